@@ -1,0 +1,163 @@
+//! Wire messages between coordinator and workers: versioned, bincode 2 encoded, size-limited.
+//!
+//! A frame is two bytes of protocol version (little endian) followed by a bincode-encoded
+//! [`Message`]; a frame of another version is refused before its body is read.
+
+use serde::{Deserialize, Serialize};
+
+/// Bumped whenever a message type changes shape.
+pub const PROTOCOL_VERSION: u16 = 1;
+/// No frame may be larger than this (a job with its robot files fits well inside).
+pub const MAX_FRAME_BYTES: usize = 4 << 20;
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum MessageError {
+    #[error("frame of {0} bytes is too short to hold a protocol version")]
+    Truncated(usize),
+    #[error("frame of {size} bytes exceeds the limit of {limit} bytes")]
+    TooLarge { size: usize, limit: usize },
+    #[error("frame has protocol version {found}, this build speaks {expected}")]
+    Version { found: u16, expected: u16 },
+    #[error("frame does not decode: {0}")]
+    Decode(String),
+    #[error("frame has {0} bytes left over after its message")]
+    Trailing(usize),
+    #[error("message does not encode: {0}")]
+    Encode(String),
+}
+
+/// A worker's self-description, answered on its hello key.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorkerHello {
+    pub worker_id: String,
+    /// Evaluations the worker runs at once.
+    pub slots: u32,
+    /// Which physics build it runs (fitness differs between builds, so runs must not mix them).
+    pub simulator: String,
+}
+
+/// Ask a worker to evaluate one genome of one job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalRequest {
+    pub run_id: String,
+    /// BLAKE3 of the job text; the worker fetches the job under this digest if it has not got it.
+    pub job_digest: String,
+    /// Unique within the run; a reply carries it back.
+    pub eval_id: u64,
+    pub genome: Vec<f64>,
+    /// The evaluation's own seed (initial-state noise, sensor noise), derived from the run seed.
+    pub seed: u64,
+}
+
+/// What one evaluation measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    pub fitness: f64,
+    pub measurements: Vec<(String, f64)>,
+    /// The simulation blew up (NaN state, bodies flying off); `fitness` is the job's worst value.
+    pub exploded: bool,
+    /// Simulation steps taken.
+    pub steps: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalReply {
+    pub eval_id: u64,
+    pub worker_id: String,
+    /// The evaluation, or why the worker could not make it (unknown job, bad genome).
+    pub outcome: Result<Evaluation, String>,
+}
+
+/// A job as workers receive it: its text and the simulator build it expects.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobBundle {
+    pub digest: String,
+    pub source: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Message {
+    Hello(WorkerHello),
+    Job(JobBundle),
+    Evaluate(EvalRequest),
+    Reply(EvalReply),
+    /// A peer refuses a request (unknown run or digest, version mismatch), with the reason.
+    Refused(String),
+}
+
+fn config() -> impl bincode::config::Config {
+    bincode::config::standard().with_limit::<MAX_FRAME_BYTES>()
+}
+
+/// The frame format, as a type: `Envelope::encode(&msg)` / `Envelope::decode(&bytes)`.
+pub struct Envelope;
+
+impl Envelope {
+    pub fn encode(message: &Message) -> Result<Vec<u8>, MessageError> {
+        let mut frame = PROTOCOL_VERSION.to_le_bytes().to_vec();
+        let body = bincode::serde::encode_to_vec(message, config()).map_err(|e| MessageError::Encode(e.to_string()))?;
+        frame.extend_from_slice(&body);
+        if frame.len() > MAX_FRAME_BYTES {
+            return Err(MessageError::TooLarge { size: frame.len(), limit: MAX_FRAME_BYTES });
+        }
+        Ok(frame)
+    }
+
+    pub fn decode(frame: &[u8]) -> Result<Message, MessageError> {
+        if frame.len() > MAX_FRAME_BYTES {
+            return Err(MessageError::TooLarge { size: frame.len(), limit: MAX_FRAME_BYTES });
+        }
+        let Some((version, body)) = frame.split_first_chunk::<2>() else {
+            return Err(MessageError::Truncated(frame.len()));
+        };
+        let found = u16::from_le_bytes(*version);
+        if found != PROTOCOL_VERSION {
+            return Err(MessageError::Version { found, expected: PROTOCOL_VERSION });
+        }
+        let (message, used): (Message, usize) =
+            bincode::serde::decode_from_slice(body, config()).map_err(|e| MessageError::Decode(e.to_string()))?;
+        if used != body.len() {
+            return Err(MessageError::Trailing(body.len() - used));
+        }
+        Ok(message)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn request() -> Message {
+        Message::Evaluate(EvalRequest {
+            run_id: "r1".into(),
+            job_digest: "ab".into(),
+            eval_id: 7,
+            genome: vec![0.5, -1.25],
+            seed: 42,
+        })
+    }
+
+    #[test]
+    fn round_trips() {
+        let frame = Envelope::encode(&request()).unwrap();
+        assert_eq!(Envelope::decode(&frame).unwrap(), request());
+    }
+
+    #[test]
+    fn refuses_other_versions_truncation_garbage_and_oversize() {
+        let mut frame = Envelope::encode(&request()).unwrap();
+        frame[0] = frame[0].wrapping_add(1);
+        assert!(matches!(Envelope::decode(&frame), Err(MessageError::Version { .. })));
+        let frame = Envelope::encode(&request()).unwrap();
+        assert!(matches!(Envelope::decode(&frame[..1]), Err(MessageError::Truncated(1))));
+        assert!(matches!(Envelope::decode(&frame[..frame.len() - 3]), Err(MessageError::Decode(_))));
+        let mut long = frame.clone();
+        long.push(0);
+        assert!(matches!(Envelope::decode(&long), Err(MessageError::Trailing(1))));
+        let huge = vec![0u8; MAX_FRAME_BYTES + 1];
+        assert!(matches!(Envelope::decode(&huge), Err(MessageError::TooLarge { .. })));
+        let mut garbage = PROTOCOL_VERSION.to_le_bytes().to_vec();
+        garbage.extend([0xff; 64]);
+        assert!(Envelope::decode(&garbage).is_err());
+    }
+}

@@ -1,0 +1,167 @@
+//! What a job simulates: the scene kinds, and the sensors, actuator channels and measurements each offers.
+
+use serde::{Deserialize, Serialize};
+
+/// Which cart-pole equations a `cart-pole` scene integrates (SPEC §4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CartPoleDynamics {
+    /// A cart on a prismatic joint and a pole on a hinge, in rapier3d.
+    RigidBody,
+    /// The equations of Barto, Sutton & Anderson (1983), explicit Euler.
+    Classic,
+}
+
+fn default_gravity() -> f64 {
+    9.8
+}
+fn default_cart_mass() -> f64 {
+    1.0
+}
+fn default_pole_mass() -> f64 {
+    0.1
+}
+fn default_half_length() -> f64 {
+    0.5
+}
+fn default_x_max() -> f64 {
+    2.4
+}
+fn default_theta_max() -> f64 {
+    12.0
+}
+fn default_friction() -> f64 {
+    0.0
+}
+
+/// The cart-pole of §2.5 / §5.3. Lengths in metres, masses in kg, forces in N, angles in degrees
+/// where the key says `_deg`; the sensors report SI units (m, m/s, rad, rad/s).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CartPole {
+    pub dynamics: CartPoleDynamics,
+    /// Failure when |x| >= x_max (m).
+    #[serde(default = "default_x_max")]
+    pub x_max: f64,
+    /// Failure when |θ| >= theta_max_deg (degrees).
+    #[serde(default = "default_theta_max")]
+    pub theta_max_deg: f64,
+    #[serde(default = "default_gravity")]
+    pub gravity: f64,
+    #[serde(default = "default_cart_mass")]
+    pub cart_mass: f64,
+    #[serde(default = "default_pole_mass")]
+    pub pole_mass: f64,
+    #[serde(default = "default_half_length")]
+    pub pole_half_length: f64,
+    /// Initial state (x, ẋ, θ, θ̇) in SI units.
+    #[serde(default)]
+    pub initial: [f64; 4],
+    /// Each evaluation adds uniform noise in ±initial_noise to every initial state variable,
+    /// drawn from the evaluation's seed (the standard environment uses 0.05).
+    #[serde(default)]
+    pub initial_noise: f64,
+    /// Rigid body only: Coulomb friction coefficient of the cart's rail (0 = none).
+    #[serde(default = "default_friction")]
+    pub cart_friction: f64,
+    /// Rigid body only: viscous damping of the pole's hinge (N·m·s/rad).
+    #[serde(default)]
+    pub hinge_damping: f64,
+}
+
+impl CartPole {
+    pub fn theta_max(&self) -> f64 {
+        self.theta_max_deg.to_radians()
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("x_max", self.x_max),
+            ("theta_max_deg", self.theta_max_deg),
+            ("gravity", self.gravity),
+            ("cart_mass", self.cart_mass),
+            ("pole_mass", self.pole_mass),
+            ("pole_half_length", self.pole_half_length),
+        ];
+        for (key, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("scene.{key} must be a positive number, found {v}"));
+            }
+        }
+        let non_negative = [
+            ("initial_noise", self.initial_noise),
+            ("cart_friction", self.cart_friction),
+            ("hinge_damping", self.hinge_damping),
+        ];
+        for (key, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("scene.{key} must be a number >= 0, found {v}"));
+            }
+        }
+        if self.initial.iter().any(|v| !v.is_finite()) {
+            return Err(format!("scene.initial must be four finite numbers, found {:?}", self.initial));
+        }
+        Ok(())
+    }
+}
+
+/// The `[scene]` table of a job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Scene {
+    CartPole(CartPole),
+}
+
+/// An actuator channel: what an action's output drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChannelKind {
+    /// Contributions of all running actions add up (forces, torques).
+    Effort,
+    /// The last (highest-priority) writer wins (joint target angles).
+    Target,
+}
+
+impl Scene {
+    /// Sensors an action may read, in SI units.
+    pub fn sensors(&self) -> &'static [&'static str] {
+        match self {
+            Scene::CartPole(_) => &["x", "x_dot", "theta", "theta_dot"],
+        }
+    }
+
+    /// Actuator channels actions may drive.
+    pub fn channels(&self) -> &'static [(&'static str, ChannelKind)] {
+        match self {
+            Scene::CartPole(_) => &[("cart.force", ChannelKind::Effort)],
+        }
+    }
+
+    /// Measurements a fitness formula may name, taken at the end of the episode.
+    pub fn measurements(&self) -> &'static [&'static str] {
+        match self {
+            Scene::CartPole(_) => &[
+                "steps",
+                "time",
+                "max_steps",
+                "final_x",
+                "final_theta",
+                "mean_abs_x",
+                "mean_abs_theta",
+            ],
+        }
+    }
+
+    /// The integration step a scene uses when the job gives none.
+    pub fn default_dt(&self) -> f64 {
+        match self {
+            Scene::CartPole(c) if c.dynamics == CartPoleDynamics::Classic => 0.02,
+            Scene::CartPole(_) => 1.0 / 30.0,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        match self {
+            Scene::CartPole(c) => c.validate(),
+        }
+    }
+}
