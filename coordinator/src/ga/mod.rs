@@ -1,0 +1,661 @@
+//! The sans-IO genetic algorithm (SPEC §3): `Evolution` owns the population, its fitness slots and the seeded rng.
+//!
+//! A caller asks for [`Evolution::population`], evaluates individuals however it likes (in any
+//! order, any number of times), [`Evolution::record`]s the first fitness of each, and calls
+//! [`Evolution::advance`] once the generation is complete. Everything random comes from one
+//! `ChaCha8Rng` used only in [`Evolution::new`] and [`Evolution::advance`], so a seed gives the same
+//! run bit for bit whatever order the records arrive in.
+//!
+//! Generation g breeds generation g + 1 with α(g) and Δ(g, ·) (g_max = `config.generations`).
+//! Elites are copied unchanged *with their fitness*, so they are not evaluated again.
+
+pub mod crossover;
+pub mod init;
+pub mod mutation;
+pub mod selection;
+pub mod stats;
+
+pub use stats::GenerationStats;
+
+use protocol::job::{GaConfig, Selection};
+use protocol::GeneDef;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use selection::{better, Roulette};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GaError {
+    #[error("invalid GA configuration: {0}")]
+    Config(String),
+    #[error("individual {index} is out of range: generation {generation} has {len} individuals")]
+    OutOfRange {
+        index: usize,
+        len: usize,
+        generation: u32,
+    },
+    #[error(
+        "individual {index} of generation {generation}: fitness {fitness} is not a finite number"
+    )]
+    NonFinite {
+        index: usize,
+        generation: u32,
+        fitness: f64,
+    },
+    #[error("individual {index} of generation {generation} already has fitness {kept}; {ignored} ignored")]
+    AlreadyRecorded {
+        index: usize,
+        generation: u32,
+        kept: f64,
+        ignored: f64,
+    },
+    #[error(
+        "generation {generation} is incomplete: {missing} of {len} individuals have no fitness"
+    )]
+    Incomplete {
+        generation: u32,
+        missing: usize,
+        len: usize,
+    },
+    #[error("the run finished at generation {generation}")]
+    Finished { generation: u32 },
+}
+
+/// A GA run in progress; serializable so it can be checkpointed.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Evolution {
+    #[serde(with = "config_as_toml")]
+    config: GaConfig,
+    genes: Vec<GeneDef>,
+    seed: u64,
+    generation: u32,
+    population: Vec<Vec<f64>>,
+    fitness: Vec<Option<f64>>,
+    rng: ChaCha8Rng,
+    evaluations: u64,
+    best: Option<(Vec<f64>, f64)>,
+    finished: bool,
+}
+
+impl Evolution {
+    /// Builds generation 0.
+    ///
+    /// # Panics
+    /// If `config` or `genes` are invalid (see [`Evolution::try_new`]).
+    pub fn new(config: GaConfig, genes: Vec<GeneDef>, seed: u64) -> Evolution {
+        Self::try_new(config, genes, seed).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// Builds generation 0, refusing a config that fails `GaConfig::validate` or a gene whose
+    /// initialisation interval is not inside its feasible interval.
+    pub fn try_new(config: GaConfig, genes: Vec<GeneDef>, seed: u64) -> Result<Evolution, GaError> {
+        config.validate().map_err(GaError::Config)?;
+        if let Some(g) = genes
+            .iter()
+            .find(|g| !g.feasible.contains_interval(&g.init))
+        {
+            return Err(GaError::Config(format!(
+                "gene {}: initialisation interval [{}, {}] is not inside the feasible interval [{}, {}]",
+                g.name, g.init.lo, g.init.hi, g.feasible.lo, g.feasible.hi
+            )));
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let n = config.population.at(0, config.generations);
+        let population = init::population(config.init, &genes, n, config.min_distance, &mut rng);
+        Ok(Evolution {
+            fitness: vec![None; n],
+            config,
+            genes,
+            seed,
+            generation: 0,
+            population,
+            rng,
+            evaluations: 0,
+            best: None,
+            finished: false,
+        })
+    }
+
+    pub fn config(&self) -> &GaConfig {
+        &self.config
+    }
+
+    pub fn genes(&self) -> &[GeneDef] {
+        &self.genes
+    }
+
+    /// The current generation, 0-based.
+    pub fn generation(&self) -> u32 {
+        self.generation
+    }
+
+    pub fn population(&self) -> &[Vec<f64>] {
+        &self.population
+    }
+
+    /// Evaluations recorded so far over the run.
+    pub fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    /// The seed for evaluating individual `index` of the current generation: a hash of
+    /// (run seed, generation, index), independent of the GA's rng.
+    pub fn eval_seed(&self, index: usize) -> u64 {
+        let h = splitmix64(self.seed);
+        let h = splitmix64(h ^ u64::from(self.generation));
+        splitmix64(h ^ index as u64)
+    }
+
+    /// Records the fitness of individual `index`; the first record wins.
+    pub fn record(&mut self, index: usize, fitness: f64) -> Result<(), GaError> {
+        let generation = self.generation;
+        let len = self.population.len();
+        let slot = self.fitness.get_mut(index).ok_or(GaError::OutOfRange {
+            index,
+            len,
+            generation,
+        })?;
+        if !fitness.is_finite() {
+            return Err(GaError::NonFinite {
+                index,
+                generation,
+                fitness,
+            });
+        }
+        if let Some(kept) = *slot {
+            return Err(GaError::AlreadyRecorded {
+                index,
+                generation,
+                kept,
+                ignored: fitness,
+            });
+        }
+        *slot = Some(fitness);
+        self.evaluations += 1;
+        Ok(())
+    }
+
+    /// Indices of the current generation still without fitness, ascending.
+    pub fn missing(&self) -> Vec<usize> {
+        (0..self.fitness.len())
+            .filter(|&i| self.fitness[i].is_none())
+            .collect()
+    }
+
+    pub fn is_complete(&self) -> bool {
+        self.fitness.iter().all(Option::is_some)
+    }
+
+    pub fn fitness(&self) -> &[Option<f64>] {
+        &self.fitness
+    }
+
+    /// Closes the complete current generation: returns its stats, then, unless the run is
+    /// finished (generation budget, `target_mean` or `target_best` reached, direction-aware),
+    /// breeds the next generation.
+    pub fn advance(&mut self) -> Result<GenerationStats, GaError> {
+        let generation = self.generation;
+        if self.finished {
+            return Err(GaError::Finished { generation });
+        }
+        let fitness: Vec<f64> = self.fitness.iter().flatten().copied().collect();
+        if fitness.len() < self.population.len() {
+            let len = self.population.len();
+            return Err(GaError::Incomplete {
+                generation,
+                missing: len - fitness.len(),
+                len,
+            });
+        }
+        let reverse = self.config.reverse;
+        let stats = GenerationStats::of(generation, self.evaluations, &fitness, reverse);
+        for (x, &f) in self.population.iter().zip(&fitness) {
+            if self
+                .best
+                .as_ref()
+                .is_none_or(|(_, b)| better(f, *b, reverse))
+            {
+                self.best = Some((x.clone(), f));
+            }
+        }
+        let reached =
+            |target: Option<f64>, value: f64| target.is_some_and(|t| !better(t, value, reverse));
+        self.finished = generation + 1 >= self.config.generations
+            || reached(self.config.target_mean, stats.mean)
+            || reached(self.config.target_best, stats.best);
+        if !self.finished {
+            self.breed(&fitness);
+        }
+        Ok(stats)
+    }
+
+    /// Replaces the population with generation g + 1: elites, then mutated children of selected pairs.
+    fn breed(&mut self, fitness: &[f64]) {
+        let (g, g_max, reverse) = (
+            self.generation,
+            self.config.generations,
+            self.config.reverse,
+        );
+        let n = self.config.population.at(g + 1, g_max);
+        let mut ranked: Vec<usize> = (0..fitness.len()).collect();
+        ranked.sort_by(|&a, &b| {
+            let order = fitness[a].total_cmp(&fitness[b]);
+            if reverse {
+                order
+            } else {
+                order.reverse()
+            }
+        });
+        let elites = &ranked[..self.config.elitism.min(n).min(ranked.len())];
+        let mut next: Vec<Vec<f64>> = elites.iter().map(|&i| self.population[i].clone()).collect();
+        let mut next_fitness: Vec<Option<f64>> = elites.iter().map(|&i| Some(fitness[i])).collect();
+        let wheel =
+            (self.config.selection == Selection::Roulette).then(|| Roulette::new(fitness, reverse));
+        let rng = &mut self.rng;
+        let parent = |rng: &mut ChaCha8Rng| match &wheel {
+            Some(wheel) => wheel.spin(rng),
+            None => selection::tournament(fitness, self.config.tournament_size, reverse, rng),
+        };
+        while next.len() < n {
+            let (p1, p2) = (parent(rng), parent(rng));
+            let (p1, p2) = (&self.population[p1], &self.population[p2]);
+            for mut child in
+                crossover::pair(&self.genes, p1, p2, &self.config.crossover, g, g_max, rng)
+            {
+                if next.len() < n {
+                    mutation::mutate(
+                        &self.genes,
+                        &mut child,
+                        &self.config.mutation,
+                        g,
+                        g_max,
+                        rng,
+                    );
+                    next.push(child);
+                    next_fitness.push(None);
+                }
+            }
+        }
+        self.population = next;
+        self.fitness = next_fitness;
+        self.generation += 1;
+    }
+
+    /// True once `advance` has closed the last generation of the run.
+    pub fn finished(&self) -> bool {
+        self.finished
+    }
+
+    /// The best individual of all closed generations and its fitness (lowest when `config.reverse`);
+    /// ties go to the earliest.
+    pub fn best(&self) -> Option<(&[f64], f64)> {
+        self.best.as_ref().map(|(x, f)| (x.as_slice(), *f))
+    }
+}
+
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// `GaConfig` goes into checkpoints as its TOML text: its job-file form (an untagged population
+/// size, `alpha` shorthands) needs a self-describing format, and bincode is not one.
+mod config_as_toml {
+    use protocol::job::GaConfig;
+    use serde::{de::Error as _, ser::Error as _, Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(config: &GaConfig, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&toml::to_string(config).map_err(S::Error::custom)?)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<GaConfig, D::Error> {
+        toml::from_str(&String::deserialize(d)?).map_err(D::Error::custom)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::gene::GeneKind;
+    use protocol::job::{Crossover, Initialisation, Mutation, PopulationSize, Probability};
+    use protocol::Interval;
+
+    fn config(population: PopulationSize, generations: u32) -> GaConfig {
+        GaConfig {
+            population,
+            generations,
+            selection: Selection::Roulette,
+            tournament_size: 2,
+            reverse: false,
+            elitism: 0,
+            init: Initialisation::Uniform,
+            min_distance: 0.1,
+            crossover: Crossover {
+                p: 0.7,
+                alpha_max: 0.5,
+                alpha_min: 0.1,
+            },
+            mutation: Mutation {
+                p: Probability(0.1),
+                b: 5.0,
+            },
+            target_mean: None,
+            target_best: None,
+        }
+    }
+
+    fn genes(n: usize) -> Vec<GeneDef> {
+        (0..n)
+            .map(|i| GeneDef {
+                name: format!("g{i}"),
+                init: Interval { lo: -1.0, hi: 1.0 },
+                feasible: Interval { lo: -2.0, hi: 2.0 },
+                kind: GeneKind::Real,
+            })
+            .collect()
+    }
+
+    fn sphere(x: &[f64]) -> f64 {
+        -x.iter().map(|v| (v - 0.3).powi(2)).sum::<f64>()
+    }
+
+    /// Records `f` for every missing individual, in the given order of indices.
+    fn evaluate(
+        evo: &mut Evolution,
+        order: impl Iterator<Item = usize>,
+        f: impl Fn(&[f64]) -> f64,
+    ) {
+        for i in order {
+            let fit = f(&evo.population()[i]);
+            evo.record(i, fit).unwrap();
+        }
+    }
+
+    fn evaluate_all(evo: &mut Evolution, f: impl Fn(&[f64]) -> f64) {
+        let missing = evo.missing();
+        evaluate(evo, missing.into_iter(), f);
+    }
+
+    fn bits(evo: &Evolution) -> Vec<Vec<u64>> {
+        evo.population()
+            .iter()
+            .map(|x| x.iter().map(|v| v.to_bits()).collect())
+            .collect()
+    }
+
+    #[test]
+    fn record_refuses_non_finite_duplicates_and_out_of_range() {
+        let mut evo = Evolution::new(config(PopulationSize::Fixed(4), 5), genes(2), 1);
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert!(matches!(
+                evo.record(0, bad),
+                Err(GaError::NonFinite { index: 0, .. })
+            ));
+        }
+        assert_eq!(
+            evo.record(4, 1.0),
+            Err(GaError::OutOfRange {
+                index: 4,
+                len: 4,
+                generation: 0
+            })
+        );
+        evo.record(0, 1.0).unwrap();
+        let err = evo.record(0, 2.0).unwrap_err();
+        assert_eq!(
+            err,
+            GaError::AlreadyRecorded {
+                index: 0,
+                generation: 0,
+                kept: 1.0,
+                ignored: 2.0
+            }
+        );
+        assert!(err.to_string().contains("already has fitness 1"), "{err}");
+        assert_eq!(evo.fitness()[0], Some(1.0));
+        assert_eq!(evo.missing(), vec![1, 2, 3]);
+        assert_eq!(evo.evaluations(), 1);
+        assert!(!evo.is_complete());
+        assert_eq!(
+            evo.advance(),
+            Err(GaError::Incomplete {
+                generation: 0,
+                missing: 3,
+                len: 4
+            })
+        );
+    }
+
+    #[test]
+    fn invalid_configurations_are_refused() {
+        let mut bad = genes(1);
+        bad[0].feasible = Interval { lo: 0.0, hi: 0.5 };
+        assert!(matches!(
+            Evolution::try_new(config(PopulationSize::Fixed(4), 5), bad, 1),
+            Err(GaError::Config(_))
+        ));
+        let err = Evolution::try_new(config(PopulationSize::Fixed(1), 5), genes(1), 1).unwrap_err();
+        assert!(err.to_string().contains("min 1"), "{err}");
+    }
+
+    #[test]
+    fn eval_seeds_depend_on_seed_generation_and_index_only() {
+        let mut evo = Evolution::new(config(PopulationSize::Fixed(8), 5), genes(2), 7);
+        let other = Evolution::new(config(PopulationSize::Fixed(8), 5), genes(2), 8);
+        let g0: Vec<u64> = (0..8).map(|i| evo.eval_seed(i)).collect();
+        let mut distinct = g0.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        assert_eq!(distinct.len(), 8);
+        assert_ne!(g0[0], other.eval_seed(0));
+        let twin = Evolution::new(config(PopulationSize::Fixed(8), 5), genes(2), 7);
+        assert_eq!(g0, (0..8).map(|i| twin.eval_seed(i)).collect::<Vec<_>>());
+        evaluate_all(&mut evo, sphere);
+        evo.advance().unwrap();
+        assert!((0..8).all(|i| evo.eval_seed(i) != g0[i]));
+    }
+
+    #[test]
+    fn same_seed_gives_the_same_run_whatever_the_record_order() {
+        let mut cfg = config(PopulationSize::Fixed(10), 20);
+        cfg.elitism = 1;
+        let mut a = Evolution::new(cfg.clone(), genes(3), 42);
+        let mut b = Evolution::new(cfg.clone(), genes(3), 42);
+        let mut c = Evolution::new(cfg, genes(3), 43);
+        for _ in 0..6 {
+            evaluate_all(&mut a, sphere);
+            let mut order = b.missing();
+            order.reverse();
+            let third = order.len() / 3;
+            order.rotate_left(third);
+            for &i in &order {
+                // A duplicate reply is refused and changes nothing.
+                let fit = sphere(&b.population()[i]);
+                b.record(i, fit).unwrap();
+                assert!(b.record(i, fit + 1.0).is_err());
+            }
+            evaluate_all(&mut c, sphere);
+            assert_eq!(a.advance().unwrap(), b.advance().unwrap());
+            c.advance().unwrap();
+        }
+        assert_eq!(a.generation(), 6);
+        assert_eq!(bits(&a), bits(&b));
+        assert_ne!(bits(&a), bits(&c));
+    }
+
+    #[test]
+    fn a_checkpointed_run_continues_identically() {
+        let mut cfg = config(PopulationSize::Shrinking { max: 12, min: 6 }, 8);
+        cfg.target_best = Some(10.0);
+        let mut a = Evolution::new(cfg, genes(3), 5);
+        for _ in 0..3 {
+            evaluate_all(&mut a, sphere);
+            a.advance().unwrap();
+        }
+        let opts = bincode::config::standard();
+        let bytes = bincode::serde::encode_to_vec(&a, opts).unwrap();
+        let (mut b, _): (Evolution, usize) =
+            bincode::serde::decode_from_slice(&bytes, opts).unwrap();
+        assert_eq!(b.config(), a.config());
+        for _ in 0..3 {
+            evaluate_all(&mut a, sphere);
+            evaluate_all(&mut b, sphere);
+            assert_eq!(a.advance().unwrap(), b.advance().unwrap());
+        }
+        assert_eq!(bits(&a), bits(&b));
+    }
+
+    #[test]
+    fn the_run_ends_after_the_generation_budget() {
+        let mut evo = Evolution::new(config(PopulationSize::Fixed(6), 3), genes(2), 3);
+        for g in 0..3 {
+            assert!(!evo.finished());
+            evaluate_all(&mut evo, sphere);
+            let stats = evo.advance().unwrap();
+            assert_eq!(
+                (stats.generation, stats.evaluations),
+                (g, 6 * u64::from(g + 1))
+            );
+        }
+        assert!(evo.finished());
+        assert_eq!(evo.generation(), 2);
+        assert_eq!(evo.advance(), Err(GaError::Finished { generation: 2 }));
+    }
+
+    /// How many generations a run on `f` closes before it finishes (budget 10).
+    fn generations_run(cfg: GaConfig, f: fn(&[f64]) -> f64) -> u32 {
+        let mut evo = Evolution::new(cfg, genes(2), 9);
+        let mut closed = 0;
+        while !evo.finished() {
+            evaluate_all(&mut evo, f);
+            evo.advance().unwrap();
+            closed += 1;
+        }
+        closed
+    }
+
+    #[test]
+    fn the_run_ends_when_target_mean_or_target_best_is_reached() {
+        let five = |_: &[f64]| 5.0;
+        let base = config(PopulationSize::Fixed(4), 10);
+        let with = |mean: Option<f64>, best: Option<f64>, reverse: bool| GaConfig {
+            target_mean: mean,
+            target_best: best,
+            reverse,
+            ..base.clone()
+        };
+        assert_eq!(generations_run(with(None, None, false), five), 10);
+        assert_eq!(generations_run(with(Some(4.0), None, false), five), 1);
+        assert_eq!(generations_run(with(Some(6.0), None, false), five), 10);
+        assert_eq!(generations_run(with(Some(6.0), None, true), five), 1);
+        assert_eq!(generations_run(with(Some(4.0), None, true), five), 10);
+        assert_eq!(generations_run(with(None, Some(5.0), false), five), 1);
+        assert_eq!(generations_run(with(None, Some(5.5), false), five), 10);
+        assert_eq!(generations_run(with(None, Some(4.5), true), five), 10);
+        // target_best uses the best, not the mean: one individual above the target is enough.
+        let first_high = |x: &[f64]| if x[0] > 0.0 { 10.0 } else { 0.0 };
+        assert_eq!(generations_run(with(None, Some(9.0), false), first_high), 1);
+        assert!(generations_run(with(Some(9.0), None, false), first_high) > 1);
+    }
+
+    #[test]
+    fn the_population_shrinks_from_200_to_50() {
+        let mut evo = Evolution::new(
+            config(PopulationSize::Shrinking { max: 200, min: 50 }, 4),
+            genes(2),
+            4,
+        );
+        let mut sizes = vec![];
+        while !evo.finished() {
+            sizes.push(evo.population().len());
+            assert_eq!(evo.fitness().len(), evo.population().len());
+            evaluate_all(&mut evo, sphere);
+            evo.advance().unwrap();
+        }
+        assert_eq!(sizes, vec![200, 150, 100, 50]);
+    }
+
+    #[test]
+    fn elitism_keeps_the_best_unchanged_with_its_fitness() {
+        for reverse in [false, true] {
+            let mut cfg = config(PopulationSize::Fixed(10), 10);
+            cfg.elitism = 2;
+            cfg.reverse = reverse;
+            cfg.mutation.p = Probability(1.0);
+            cfg.crossover.p = 1.0;
+            let mut evo = Evolution::new(cfg, genes(3), 6);
+            for _ in 0..5 {
+                evaluate_all(&mut evo, sphere);
+                let mut ranked: Vec<(f64, Vec<f64>)> = evo
+                    .population()
+                    .iter()
+                    .map(|x| (sphere(x), x.clone()))
+                    .collect();
+                ranked.sort_by(|a, b| {
+                    if reverse {
+                        a.0.total_cmp(&b.0)
+                    } else {
+                        b.0.total_cmp(&a.0)
+                    }
+                });
+                evo.advance().unwrap();
+                for (k, (fit, x)) in ranked[..2].iter().enumerate() {
+                    assert_eq!(
+                        &evo.population()[k],
+                        x,
+                        "elite {k} changed (reverse {reverse})"
+                    );
+                    assert_eq!(evo.fitness()[k], Some(*fit));
+                }
+                assert_eq!(evo.missing(), (2..10).collect::<Vec<_>>());
+                // With p_m = 1 nothing else survives unchanged.
+                assert!(evo.population()[2..]
+                    .iter()
+                    .all(|x| ranked.iter().all(|(_, y)| x != y)));
+            }
+        }
+    }
+
+    #[test]
+    fn best_is_the_best_seen_over_the_run_in_the_job_direction() {
+        for reverse in [false, true] {
+            let mut cfg = config(PopulationSize::Fixed(8), 6);
+            cfg.reverse = reverse;
+            let mut evo = Evolution::new(cfg, genes(2), 10);
+            assert!(evo.best().is_none());
+            let mut seen: Vec<(Vec<f64>, f64)> = vec![];
+            while !evo.finished() {
+                evaluate_all(&mut evo, sphere);
+                seen.extend(evo.population().iter().map(|x| (x.clone(), sphere(x))));
+                let stats = evo.advance().unwrap();
+                let (_, best) = evo.best().unwrap();
+                assert!(!better(stats.best, best, reverse));
+            }
+            let pick = |a: f64, b: f64| if reverse { a.min(b) } else { a.max(b) };
+            let expected = seen.iter().map(|s| s.1).reduce(pick).unwrap();
+            let (x, f) = evo.best().unwrap();
+            assert_eq!(f, expected);
+            assert_eq!(sphere(x), f);
+        }
+    }
+
+    #[test]
+    fn evolution_improves_a_sphere() {
+        for selection in [Selection::Roulette, Selection::Tournament] {
+            let cfg = GaConfig {
+                selection,
+                ..config(PopulationSize::Fixed(30), 30)
+            };
+            let mut evo = Evolution::new(cfg, genes(4), 11);
+            let mut means = vec![];
+            while !evo.finished() {
+                evaluate_all(&mut evo, sphere);
+                means.push(evo.advance().unwrap().mean);
+            }
+            let (first, last) = (means[0], *means.last().unwrap());
+            assert!(last > first / 10.0, "{selection:?}: mean {first} -> {last}");
+        }
+    }
+}
