@@ -1,1 +1,39 @@
-fn main() {}
+//! `coordinator`: parse arguments, set up tracing, and run the job (or replay, or serve as a worker).
+
+use clap::Parser;
+use coordinator::cli::{Cli, Command};
+use tokio_util::sync::CancellationToken;
+use worker::cli::{cancel_on_signal, init_tracing};
+
+#[tokio::main]
+async fn main() -> anyhow::Result<()> {
+    init_tracing();
+    let cli = Cli::parse();
+    let shutdown = CancellationToken::new();
+    cancel_on_signal(shutdown.clone());
+    match cli.command {
+        Some(Command::Worker(args)) => worker::serve::run(args.into_config()?, shutdown).await?,
+        Some(Command::Replay { job, best, out }) => {
+            let job = protocol::Job::load(&job)?;
+            let out = out.unwrap_or_else(|| best.with_file_name("replay.csv"));
+            let (fitness, rows) = coordinator::replay::replay_to_csv(&job, &best, &out)?;
+            println!("replayed {rows} steps, fitness {fitness}: {}", out.display());
+        }
+        None => {
+            let job = cli.run.load_job()?;
+            if cli.run.describe {
+                println!("job {} ({})", job.file.name, job.digest);
+                println!("{}", job.layout.describe());
+                return Ok(());
+            }
+            let config = cli.run.into_config(job)?;
+            println!("run directory: {}", config.run_dir.display());
+            let summary = coordinator::run(config, shutdown).await?;
+            println!(
+                "done: {} generations, {} evaluations in {:.1} s ({:.1} evals/s), best fitness {}",
+                summary.generations, summary.evaluations, summary.wall_seconds, summary.evaluations_per_second, summary.best_fitness
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,1 +1,22 @@
-fn main() {}
+//! `worker`: serves evaluations to coordinators over Zenoh (`worker --connect tcp/HOST:7447`).
+
+use clap::Parser;
+use tokio_util::sync::CancellationToken;
+use worker::cli::{cancel_on_signal, init_tracing, WorkerArgs};
+
+#[derive(Parser)]
+#[command(about = "GGE cluster worker: simulates trigger networks and replies with fitness")]
+struct Cli {
+    #[command(flatten)]
+    worker: WorkerArgs,
+}
+
+#[tokio::main]
+async fn main() -> anyhow::Result<()> {
+    init_tracing();
+    let config = Cli::parse().worker.into_config()?;
+    let shutdown = CancellationToken::new();
+    cancel_on_signal(shutdown.clone());
+    worker::serve::run(config, shutdown).await?;
+    Ok(())
+}

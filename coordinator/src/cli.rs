@@ -1,0 +1,133 @@
+//! The coordinator's command line, turned into a [`RunConfig`].
+
+use crate::run::{Evaluators, RunConfig};
+use clap::{Args, Parser, Subcommand};
+use protocol::Job;
+use std::path::PathBuf;
+use std::time::Duration;
+use worker::bus::BusArgs;
+use worker::cli::WorkerArgs;
+
+#[derive(Debug, Parser)]
+#[command(about = "GGE cluster coordinator: evolves trigger networks, evaluating them on workers over Zenoh")]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Replay a run's best individual and write the episode as CSV (time and the scene's sensors).
+    Replay {
+        #[arg(long)]
+        job: PathBuf,
+        /// A run's `best.toml`.
+        #[arg(long)]
+        best: PathBuf,
+        /// Where to write the CSV (default: `replay.csv` beside `best.toml`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Serve evaluations as a worker (how the coordinator starts its local workers).
+    #[command(hide = true)]
+    Worker(WorkerArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The job file, e.g. `scenarios/pendulum-strategy.toml`.
+    #[arg(long)]
+    pub job: Option<PathBuf>,
+    /// Print the trigger-network layout and its genes, then exit.
+    #[arg(long)]
+    pub describe: bool,
+    /// Override the job's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Worker processes to start on this machine (default: 2 without `--connect`, else 0).
+    #[arg(long)]
+    pub local_workers: Option<usize>,
+    /// Workers that must have joined before the first generation starts.
+    #[arg(long, default_value_t = 1)]
+    pub min_workers: usize,
+    /// Evaluate on threads of this process, without Zenoh (for measurements).
+    #[arg(long)]
+    pub in_process: bool,
+    /// Threads for `--in-process` (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// The run directory (default: `runs/<job>-<run id>`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The run id that names this run's keys on the bus (default: time and process id).
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Evaluation time-out in seconds until evaluation times have been measured.
+    #[arg(long, default_value_t = 30.0)]
+    pub eval_timeout: f64,
+    /// No progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+    #[command(flatten)]
+    pub bus: BusArgs,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    #[error("--job is required")]
+    NoJob,
+    #[error(transparent)]
+    Job(#[from] protocol::JobError),
+    #[error(transparent)]
+    Bus(#[from] worker::bus::BusConfigError),
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    #[error("--eval-timeout must be a positive number of seconds, found {0}")]
+    Timeout(f64),
+}
+
+fn default_run_id() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    format!("{secs}-{:x}", std::process::id())
+}
+
+impl RunArgs {
+    pub fn load_job(&self) -> Result<Job, CliError> {
+        Ok(Job::load(self.job.as_ref().ok_or(CliError::NoJob)?)?)
+    }
+
+    pub fn into_config(mut self, job: Job) -> Result<RunConfig, CliError> {
+        if !(self.eval_timeout.is_finite() && self.eval_timeout > 0.0) {
+            return Err(CliError::Timeout(self.eval_timeout));
+        }
+        let run_id = self.run_id.take().unwrap_or_else(default_run_id);
+        let run_dir = self.out.take().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{run_id}", job.file.name)));
+        let evaluators = if self.in_process {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            Evaluators::InProcess { threads: self.threads.unwrap_or(cores) }
+        } else {
+            let local = self.local_workers.unwrap_or(if self.bus.connect.is_empty() { 2 } else { 0 });
+            if self.bus.connect.is_empty() && self.bus.listen.is_empty() {
+                let port = crate::local::free_loopback_port()?;
+                self.bus.listen.push(format!("tcp/127.0.0.1:{port}"));
+            }
+            // Local workers connect to where the coordinator listens (on loopback), or where it connects.
+            let endpoint = match self.bus.listen.first() {
+                Some(l) => l.replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]"),
+                None => self.bus.connect[0].clone(),
+            };
+            Evaluators::Bus {
+                bus: self.bus.to_config()?,
+                local,
+                exe: std::env::current_exe()?,
+                endpoint,
+                min_workers: self.min_workers.max(1),
+                initial_lease: Duration::from_secs_f64(self.eval_timeout),
+            }
+        };
+        Ok(RunConfig { seed: self.seed.unwrap_or(job.file.seed), job, run_id, run_dir, evaluators, progress: !self.no_progress })
+    }
+}

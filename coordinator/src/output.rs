@@ -1,0 +1,114 @@
+//! The run directory: `generations.csv`, `best.toml`, `summary.toml`, and the per-generation line.
+
+use crate::ga::GenerationStats;
+use protocol::{Job, Network};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+pub const CSV_HEADER: &str = "generation,evaluations,best,mean,min,std";
+
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {reason}")]
+    Format { path: PathBuf, reason: String },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
+    move |source| OutputError::Io { path: path.to_path_buf(), source }
+}
+
+/// The best individual of a run, as `best.toml` holds it: enough to replay it exactly.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Best {
+    pub job: String,
+    /// Digest of the job text it was evolved on.
+    pub digest: String,
+    pub generation: u32,
+    pub index: usize,
+    /// The evaluation seed its fitness was measured with.
+    pub seed: u64,
+    pub fitness: f64,
+    /// Every evolved gene, in layout order (the exact values).
+    pub genome: Vec<f64>,
+    /// The same genes by name, for reading.
+    pub genes: toml::Table,
+    /// The trigger network the genome stands for.
+    pub network: Network,
+}
+
+impl Best {
+    pub fn new(job: &Job, generation: u32, index: usize, seed: u64, fitness: f64, genome: Vec<f64>) -> Self {
+        let genes = job
+            .layout
+            .genes()
+            .iter()
+            .zip(&genome)
+            .map(|(g, v)| (g.name.clone(), toml::Value::Float(g.kind.decode(*v))))
+            .collect();
+        let network = job.layout.decode(&genome).expect("a genome the GA made fits its layout");
+        Best { job: job.file.name.clone(), digest: job.digest.clone(), generation, index, seed, fitness, genome, genes, network }
+    }
+
+    pub fn load(path: &Path) -> Result<Self, OutputError> {
+        let text = std::fs::read_to_string(path).map_err(io(path))?;
+        toml::from_str(&text).map_err(|e| OutputError::Format { path: path.to_path_buf(), reason: e.to_string() })
+    }
+}
+
+/// Writes a file atomically: a reader sees the old or the new content, never half of one.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+/// An open run directory.
+pub struct RunDir {
+    pub path: PathBuf,
+    csv: std::fs::File,
+}
+
+impl RunDir {
+    pub fn create(path: &Path) -> Result<Self, OutputError> {
+        std::fs::create_dir_all(path).map_err(io(path))?;
+        let csv_path = path.join("generations.csv");
+        let mut csv = std::fs::File::create(&csv_path).map_err(io(&csv_path))?;
+        writeln!(csv, "{CSV_HEADER}").map_err(io(&csv_path))?;
+        Ok(Self { path: path.to_path_buf(), csv })
+    }
+
+    pub fn record(&mut self, s: &GenerationStats) -> Result<(), OutputError> {
+        let path = self.path.join("generations.csv");
+        writeln!(self.csv, "{},{},{},{},{},{}", s.generation, s.evaluations, s.best, s.mean, s.min, s.std)
+            .and_then(|_| self.csv.flush())
+            .map_err(io(&path))
+    }
+
+    pub fn write_best(&self, best: &Best) -> Result<(), OutputError> {
+        let path = self.path.join("best.toml");
+        let text = toml::to_string(best).map_err(|e| OutputError::Format { path: path.clone(), reason: e.to_string() })?;
+        let header = format!("# Best individual of job `{}`, generation {}, fitness {}\n", best.job, best.generation, best.fitness);
+        write_atomic(&path, (header + &text).as_bytes())
+    }
+
+    pub fn write_summary<T: Serialize>(&self, summary: &T) -> Result<(), OutputError> {
+        let path = self.path.join("summary.toml");
+        let text = toml::to_string(summary).map_err(|e| OutputError::Format { path: path.clone(), reason: e.to_string() })?;
+        write_atomic(&path, text.as_bytes())
+    }
+}
+
+/// The line printed per generation.
+pub fn generation_line(s: &GenerationStats, evals_per_s: f64, workers: usize, exploded: usize) -> String {
+    let mut line = format!(
+        "gen {}  best {:.4}  mean {:.4}  min {:.4}  std {:.4}  evals/s {:.1}  workers {}",
+        s.generation, s.best, s.mean, s.min, s.std, evals_per_s, workers
+    );
+    if exploded > 0 {
+        line.push_str(&format!("  exploded {exploded}"));
+    }
+    line
+}

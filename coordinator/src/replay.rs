@@ -1,0 +1,41 @@
+//! Replaying a run's best individual: the episode, step by step, as CSV.
+
+use crate::output::{Best, OutputError};
+use protocol::Job;
+use std::path::Path;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error("{path} does not fit job `{job}`: {reason}")]
+    Mismatch { path: String, job: String, reason: String },
+    #[error("replay failed: {0}")]
+    Evaluation(String),
+    #[error("{path}: {source}")]
+    Csv { path: String, source: csv::Error },
+}
+
+/// Replays `best` on `job` and writes one row per step to `out`; returns the replayed fitness
+/// and the number of rows.
+pub fn replay_to_csv(job: &Job, best_path: &Path, out: &Path) -> Result<(f64, usize), ReplayError> {
+    let best = Best::load(best_path)?;
+    let mismatch = |reason: String| ReplayError::Mismatch {
+        path: best_path.display().to_string(),
+        job: job.file.name.clone(),
+        reason,
+    };
+    if best.digest != job.digest {
+        tracing::warn!(theirs = %best.digest, ours = %job.digest, "best.toml was evolved on another version of this job file");
+    }
+    let network = job.layout.decode(&best.genome).map_err(|e| mismatch(e.to_string()))?;
+    let episode = worker::replay(job, &network, best.seed).map_err(|e| ReplayError::Evaluation(e.to_string()))?;
+    let csv_err = |source| ReplayError::Csv { path: out.display().to_string(), source };
+    let mut w = csv::Writer::from_path(out).map_err(csv_err)?;
+    w.write_record(&episode.columns).map_err(csv_err)?;
+    for row in &episode.rows {
+        w.write_record(row.iter().map(|v| v.to_string())).map_err(csv_err)?;
+    }
+    w.flush().map_err(|e| csv_err(e.into()))?;
+    Ok((episode.evaluation.fitness, episode.rows.len()))
+}

@@ -1,0 +1,240 @@
+//! One evolution run end to end: serve the job, start or find workers, evaluate each generation,
+//! advance the GA, write the run directory.
+
+use crate::dispatch::{Counters, DispatchError, Dispatcher, Task};
+use crate::ga::{Evolution, GaError};
+use crate::local::LocalWorkers;
+use crate::output::{generation_line, Best, OutputError, RunDir};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use protocol::message::{Evaluation, JobBundle};
+use protocol::{keys, Envelope, Job, Message};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use tokio_util::sync::CancellationToken;
+use tracing::{info, instrument, warn};
+
+/// Where evaluations run.
+#[derive(Debug, Clone)]
+pub enum Evaluators {
+    /// Threads inside the coordinator, no bus (for measurements and quick checks).
+    InProcess { threads: usize },
+    /// Workers on Zenoh; `local` of them started here as child processes of `exe`, connecting
+    /// to `endpoint`; the run starts once `min_workers` have joined.
+    Bus { bus: zenoh::Config, local: usize, exe: PathBuf, endpoint: String, min_workers: usize, initial_lease: Duration },
+}
+
+#[derive(Debug, Clone)]
+pub struct RunConfig {
+    pub job: Job,
+    pub seed: u64,
+    pub run_id: String,
+    pub run_dir: PathBuf,
+    pub evaluators: Evaluators,
+    pub progress: bool,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error(transparent)]
+    Dispatch(#[from] DispatchError),
+    #[error("zenoh: {0}")]
+    Zenoh(#[from] zenoh::Error),
+    #[error("GA: {0}")]
+    Ga(#[from] GaError),
+    #[error("cannot start local workers from {exe}: {source}")]
+    Spawn { exe: PathBuf, source: std::io::Error },
+    #[error("in-process evaluation of individual {index} failed: {reason}")]
+    Evaluation { index: usize, reason: String },
+}
+
+/// What a finished run reports (also written to `summary.toml`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Summary {
+    pub job: String,
+    pub run_id: String,
+    pub seed: u64,
+    pub generations: u32,
+    pub evaluations: u64,
+    pub best_fitness: f64,
+    pub exploded: u64,
+    pub wall_seconds: f64,
+    pub evaluations_per_second: f64,
+    pub dispatch: Counters,
+}
+
+/// Runs the job to its end (or until `shutdown`).
+#[instrument(skip_all, fields(job = %config.job.file.name, run = %config.run_id, seed = config.seed))]
+pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summary, RunError> {
+    let job = &config.job;
+    let mut dir = RunDir::create(&config.run_dir)?;
+    let mut evolution = Evolution::new(job.file.ga.clone(), job.layout.genes().to_vec(), config.seed);
+    let mut bus = match &config.evaluators {
+        Evaluators::InProcess { .. } => None,
+        Evaluators::Bus { bus, local, exe, endpoint, min_workers, initial_lease } => {
+            let session = zenoh::open(bus.clone()).await?;
+            serve_job(&session, &config.run_id, job, shutdown.clone()).await?;
+            let workers = LocalWorkers::spawn(exe, *local, endpoint)
+                .map_err(|source| RunError::Spawn { exe: exe.clone(), source })?;
+            let mut dispatcher = Dispatcher::new(
+                session.clone(),
+                config.run_id.clone(),
+                job.digest.clone(),
+                worker::SIMULATOR.to_string(),
+                *initial_lease,
+            )
+            .await?;
+            info!(wanted = *min_workers, "waiting for workers");
+            dispatcher.wait_for_workers(*min_workers, &shutdown).await?;
+            Some((session, dispatcher, workers))
+        }
+    };
+    let started = Instant::now();
+    let mut best: Option<Best> = None;
+    let mut exploded_total = 0u64;
+    let last = loop {
+        let generation = evolution.generation();
+        let tasks: Vec<Task> = evolution
+            .population()
+            .iter()
+            .enumerate()
+            .map(|(index, genome)| Task { index, genome: genome.clone(), seed: evolution.eval_seed(index) })
+            .collect();
+        let bar = progress_bar(config.progress, generation, tasks.len());
+        let gen_started = Instant::now();
+        let (evaluations, workers) = match (&config.evaluators, bus.as_mut()) {
+            (_, Some((_, dispatcher, _))) => {
+                let evals = dispatcher
+                    .evaluate(generation, &tasks, &shutdown, |_, workers| {
+                        bar.inc(1);
+                        let rate = bar.position() as f64 / gen_started.elapsed().as_secs_f64().max(1e-9);
+                        bar.set_message(format!("workers {workers}  {rate:.0} evals/s"));
+                    })
+                    .await?;
+                (evals, dispatcher.worker_count())
+            }
+            (Evaluators::InProcess { threads }, None) => (evaluate_in_process(job, &tasks, *threads, &bar)?, *threads),
+            (Evaluators::Bus { .. }, None) => unreachable!("a bus run has a dispatcher"),
+        };
+        bar.finish_and_clear();
+        let rate = tasks.len() as f64 / gen_started.elapsed().as_secs_f64().max(1e-9);
+        let exploded = evaluations.iter().filter(|e| e.exploded).count();
+        exploded_total += exploded as u64;
+        for (index, e) in evaluations.iter().enumerate() {
+            evolution.record(index, e.fitness)?;
+        }
+        update_best(&mut best, job, &evolution, &tasks, &evaluations);
+        let stats = evolution.advance()?;
+        dir.record(&stats)?;
+        if let Some(b) = &best {
+            dir.write_best(b)?;
+        }
+        println!("{}", generation_line(&stats, rate, workers, exploded));
+        if evolution.finished() || shutdown.is_cancelled() {
+            break stats;
+        }
+    };
+    let wall = started.elapsed().as_secs_f64();
+    let summary = Summary {
+        job: job.file.name.clone(),
+        run_id: config.run_id.clone(),
+        seed: config.seed,
+        generations: last.generation + 1,
+        evaluations: last.evaluations,
+        best_fitness: best.as_ref().map_or(f64::NAN, |b| b.fitness),
+        exploded: exploded_total,
+        wall_seconds: wall,
+        evaluations_per_second: last.evaluations as f64 / wall.max(1e-9),
+        dispatch: bus.as_ref().map(|(_, d, _)| d.counters.clone()).unwrap_or_default(),
+    };
+    dir.write_summary(&summary)?;
+    if let Some((session, dispatcher, workers)) = bus {
+        drop(dispatcher);
+        drop(workers);
+        session.close().await?;
+    }
+    Ok(summary)
+}
+
+/// Answers workers' requests for the job text under its digest until `shutdown`.
+async fn serve_job(session: &zenoh::Session, run_id: &str, job: &Job, shutdown: CancellationToken) -> Result<(), RunError> {
+    let key = keys::job(run_id, &job.digest);
+    let frame = Envelope::encode(&Message::Job(JobBundle { digest: job.digest.clone(), source: job.source.clone() }))
+        .expect("a job file is far below the frame limit");
+    let queryable = session.declare_queryable(&key).await?;
+    tokio::spawn(async move {
+        loop {
+            tokio::select! {
+                _ = shutdown.cancelled() => break,
+                q = queryable.recv_async() => {
+                    let Ok(q) = q else { break };
+                    if let Err(e) = q.reply(q.key_expr().clone(), frame.clone()).await {
+                        warn!(error = %e, "could not send the job to a worker");
+                    }
+                }
+            }
+        }
+    });
+    Ok(())
+}
+
+fn better(minimise: bool, a: f64, b: f64) -> bool {
+    if minimise {
+        a < b
+    } else {
+        a > b
+    }
+}
+
+fn update_best(best: &mut Option<Best>, job: &Job, evolution: &Evolution, tasks: &[Task], evals: &[Evaluation]) {
+    let minimise = job.minimises();
+    let Some((i, e)) = evals.iter().enumerate().reduce(|a, b| if better(minimise, b.1.fitness, a.1.fitness) { b } else { a }) else {
+        return;
+    };
+    if best.as_ref().is_none_or(|b| better(minimise, e.fitness, b.fitness)) {
+        *best = Some(Best::new(job, evolution.generation(), i, tasks[i].seed, e.fitness, tasks[i].genome.clone()));
+    }
+}
+
+fn progress_bar(enabled: bool, generation: u32, len: usize) -> ProgressBar {
+    if !enabled {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::with_draw_target(Some(len as u64), ProgressDrawTarget::stderr());
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} evals  {msg}")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(format!("gen {generation}"));
+    bar
+}
+
+/// Evaluates tasks on `threads` threads of this process, without the bus.
+fn evaluate_in_process(job: &Job, tasks: &[Task], threads: usize, bar: &ProgressBar) -> Result<Vec<Evaluation>, RunError> {
+    let threads = threads.max(1);
+    let chunk = tasks.len().div_ceil(threads).max(1);
+    std::thread::scope(|s| {
+        let handles: Vec<_> = tasks
+            .chunks(chunk)
+            .map(|part| {
+                s.spawn(move || {
+                    part.iter()
+                        .map(|t| {
+                            let r = worker::evaluate(job, &t.genome, t.seed)
+                                .map_err(|e| RunError::Evaluation { index: t.index, reason: e.to_string() });
+                            bar.inc(1);
+                            r
+                        })
+                        .collect::<Result<Vec<_>, _>>()
+                })
+            })
+            .collect();
+        let mut out = Vec::with_capacity(tasks.len());
+        for h in handles {
+            out.extend(h.join().expect("an evaluation thread panicked")?);
+        }
+        Ok(out)
+    })
+}

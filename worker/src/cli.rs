@@ -1,0 +1,47 @@
+//! Command-line options of a worker, shared by the `worker` binary and the coordinator's local workers.
+
+use crate::bus::BusArgs;
+use crate::serve::{default_worker_id, WorkerConfig};
+use clap::Args;
+
+#[derive(Debug, Clone, Args)]
+pub struct WorkerArgs {
+    #[command(flatten)]
+    pub bus: BusArgs,
+    /// This worker's id on the bus (default: host name and process id).
+    #[arg(long)]
+    pub id: Option<String>,
+    /// Evaluations run at once (default: one per core).
+    #[arg(long)]
+    pub slots: Option<usize>,
+}
+
+impl WorkerArgs {
+    pub fn into_config(self) -> Result<WorkerConfig, crate::bus::BusConfigError> {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        Ok(WorkerConfig {
+            bus: self.bus.to_config()?,
+            id: self.id.unwrap_or_else(default_worker_id),
+            slots: self.slots.unwrap_or(cores).max(1),
+        })
+    }
+}
+
+/// Logs to stderr, filtered by `RUST_LOG` (default `info`).
+pub fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+/// Cancels `token` on SIGINT or SIGTERM.
+pub fn cancel_on_signal(token: tokio_util::sync::CancellationToken) {
+    tokio::spawn(async move {
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = async { match term.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending().await } } => {}
+        }
+        token.cancel();
+    });
+}

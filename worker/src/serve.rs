@@ -1,0 +1,193 @@
+//! The worker's Zenoh loop: liveliness token, hello, evaluation requests, and the job cache.
+
+use crate::evaluate;
+use protocol::message::{EvalReply, JobBundle, WorkerHello};
+use protocol::{keys, Envelope, Job, Message};
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tokio::sync::{OnceCell, Semaphore};
+use tokio_util::sync::CancellationToken;
+use tracing::{debug, info, instrument, warn};
+use zenoh::query::Query;
+use zenoh::Session;
+
+/// How long a worker waits for a coordinator to hand it a job's text.
+const JOB_FETCH_TIMEOUT: Duration = Duration::from_secs(10);
+
+#[derive(Debug, Clone)]
+pub struct WorkerConfig {
+    pub bus: zenoh::Config,
+    pub id: String,
+    /// Evaluations run at once (one per core is the usual choice).
+    pub slots: usize,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    #[error("zenoh: {0}")]
+    Zenoh(#[from] zenoh::Error),
+}
+
+/// A default worker id: host name and process id.
+pub fn default_worker_id() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .map(|h| h.trim().to_string())
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "host".into());
+    format!("{host}-{}", std::process::id())
+}
+
+type JobCache = Mutex<HashMap<String, Arc<OnceCell<Arc<Job>>>>>;
+
+struct Worker {
+    session: Session,
+    id: String,
+    jobs: JobCache,
+    slots: Arc<Semaphore>,
+    rejected: AtomicU64,
+    evaluated: AtomicU64,
+}
+
+/// Serves evaluations until `shutdown` is cancelled.
+#[instrument(skip_all, fields(worker = %config.id, slots = config.slots))]
+pub async fn run(config: WorkerConfig, shutdown: CancellationToken) -> Result<(), ServeError> {
+    let session = zenoh::open(config.bus).await?;
+    let _token = session.liveliness().declare_token(keys::worker(&config.id)).await?;
+    let hello = session.declare_queryable(keys::worker_hello(&config.id)).await?;
+    let evals = session.declare_queryable(keys::worker_eval(&config.id)).await?;
+    let worker = Arc::new(Worker {
+        session: session.clone(),
+        id: config.id.clone(),
+        jobs: Mutex::new(HashMap::new()),
+        slots: Arc::new(Semaphore::new(config.slots.max(1))),
+        rejected: AtomicU64::new(0),
+        evaluated: AtomicU64::new(0),
+    });
+    info!(simulator = crate::SIMULATOR, "worker ready");
+    let hello_msg = Message::Hello(WorkerHello {
+        worker_id: config.id.clone(),
+        slots: config.slots.max(1) as u32,
+        simulator: crate::SIMULATOR.to_string(),
+    });
+    let hello_frame = Envelope::encode(&hello_msg).expect("a hello always encodes");
+    loop {
+        tokio::select! {
+            _ = shutdown.cancelled() => break,
+            q = hello.recv_async() => {
+                let Ok(q) = q else { break };
+                if let Err(e) = q.reply(q.key_expr().clone(), hello_frame.clone()).await {
+                    warn!(error = %e, "could not answer a hello");
+                }
+            }
+            q = evals.recv_async() => {
+                let Ok(q) = q else { break };
+                let worker = worker.clone();
+                tokio::spawn(async move { worker.serve(q).await });
+            }
+        }
+    }
+    info!(
+        evaluated = worker.evaluated.load(Ordering::Relaxed),
+        rejected = worker.rejected.load(Ordering::Relaxed),
+        "worker stopping"
+    );
+    session.close().await?;
+    Ok(())
+}
+
+impl Worker {
+    async fn serve(&self, q: Query) {
+        let frame = match self.answer(&q).await {
+            Ok(reply) => Envelope::encode(&Message::Reply(reply)),
+            Err(reason) => {
+                self.rejected.fetch_add(1, Ordering::Relaxed);
+                warn!(%reason, "request refused");
+                Envelope::encode(&Message::Refused(reason))
+            }
+        };
+        match frame {
+            Ok(frame) => {
+                if let Err(e) = q.reply(q.key_expr().clone(), frame).await {
+                    debug!(error = %e, "reply not sent (the coordinator may have gone)");
+                }
+            }
+            Err(e) => warn!(error = %e, "reply does not encode"),
+        }
+    }
+
+    async fn answer(&self, q: &Query) -> Result<EvalReply, String> {
+        let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let req = match Envelope::decode(&bytes).map_err(|e| e.to_string())? {
+            Message::Evaluate(req) => req,
+            other => return Err(format!("expected an evaluation request, got {}", kind(&other))),
+        };
+        let job = self.job(&req.run_id, &req.job_digest).await?;
+        let _permit = self.slots.clone().acquire_owned().await.map_err(|e| e.to_string())?;
+        let (genome, seed) = (req.genome, req.seed);
+        let outcome = tokio::task::spawn_blocking(move || evaluate(&job, &genome, seed))
+            .await
+            .map_err(|e| format!("evaluation task failed: {e}"))?
+            .map_err(|e| e.to_string());
+        self.evaluated.fetch_add(1, Ordering::Relaxed);
+        Ok(EvalReply { eval_id: req.eval_id, worker_id: self.id.clone(), outcome })
+    }
+
+    /// The job with this digest, fetched once from its run's coordinator and cached.
+    async fn job(&self, run_id: &str, digest: &str) -> Result<Arc<Job>, String> {
+        let cell = self.jobs.lock().expect("job cache lock").entry(digest.to_string()).or_default().clone();
+        let job = cell.get_or_try_init(|| self.fetch_job(run_id, digest)).await;
+        if job.is_err() {
+            // Let a later request try again rather than caching the failure.
+            self.jobs.lock().expect("job cache lock").remove(digest);
+        }
+        job.cloned()
+    }
+
+    #[instrument(skip(self))]
+    async fn fetch_job(&self, run_id: &str, digest: &str) -> Result<Arc<Job>, String> {
+        let replies = self
+            .session
+            .get(keys::job(run_id, digest))
+            .timeout(JOB_FETCH_TIMEOUT)
+            .await
+            .map_err(|e| format!("job {digest} of run {run_id}: {e}"))?;
+        let mut last = format!("no coordinator of run {run_id} served job {digest}");
+        while let Ok(reply) = replies.recv_async().await {
+            let sample = match reply.into_result() {
+                Ok(sample) => sample,
+                Err(e) => {
+                    last = format!("job {digest}: {}", String::from_utf8_lossy(&e.payload().to_bytes()));
+                    continue;
+                }
+            };
+            match Envelope::decode(&sample.payload().to_bytes()) {
+                Ok(Message::Job(JobBundle { digest: d, source })) if d == digest => {
+                    let actual = blake3::hash(source.as_bytes()).to_hex().to_string();
+                    if actual != digest {
+                        last = format!("job text has digest {actual}, asked for {digest}");
+                        continue;
+                    }
+                    let job = Job::parse(&source, &format!("job {digest}")).map_err(|e| e.to_string())?;
+                    info!(job = %job.file.name, "job fetched");
+                    return Ok(Arc::new(job));
+                }
+                Ok(other) => last = format!("job {digest}: expected the job, got {}", kind(&other)),
+                Err(e) => last = format!("job {digest}: {e}"),
+            }
+        }
+        Err(last)
+    }
+}
+
+fn kind(m: &Message) -> &'static str {
+    match m {
+        Message::Hello(_) => "a hello",
+        Message::Job(_) => "a job",
+        Message::Evaluate(_) => "an evaluation request",
+        Message::Reply(_) => "an evaluation reply",
+        Message::Refused(_) => "a refusal",
+    }
+}
