@@ -1,1 +1,12 @@
-//! coordinator
+//! GGE cluster coordinator: owns the population and the GA, dispatches evaluations to workers
+//! over Zenoh, and writes the run directory.
+
+pub mod cli;
+pub mod dispatch;
+pub mod ga;
+pub mod local;
+pub mod output;
+pub mod replay;
+pub mod run;
+
+pub use run::{run, RunConfig, Summary};
