@@ -38,7 +38,9 @@ impl StrategyFn {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum BoxPartition {
+    /// Written `barto-162` in job files.
     #[default]
+    #[serde(rename = "barto-162")]
     Barto162,
 }
 

@@ -40,10 +40,10 @@ fn default_friction() -> f64 {
 #[serde(deny_unknown_fields)]
 pub struct CartPole {
     pub dynamics: CartPoleDynamics,
-    /// Failure when |x| >= x_max (m).
+    /// Failure when |x| > x_max (m) (strict, as the standard classic-control environment).
     #[serde(default = "default_x_max")]
     pub x_max: f64,
-    /// Failure when |θ| >= theta_max_deg (degrees).
+    /// Failure when |θ| > theta_max_deg (degrees).
     #[serde(default = "default_theta_max")]
     pub theta_max_deg: f64,
     #[serde(default = "default_gravity")]

@@ -1,1 +1,12 @@
-//! worker
+//! GGE cluster worker: the trigger-network executor, the cart-pole scenes, fitness; the Zenoh serving loop.
+
+pub mod boxes;
+pub mod cartpole;
+pub mod evaluate;
+pub mod executor;
+
+pub use evaluate::{evaluate, replay, EvalError, Episode, SIMULATOR};
+// The Zenoh side.
+pub mod bus;
+pub mod cli;
+pub mod serve;

@@ -1,0 +1,151 @@
+//! One evaluation: a genome's (or a network's) episode on the job's scene, its measurements
+//! and fitness — pure and deterministic in (job, genome, seed).
+
+use crate::cartpole::{failed, CartPoleSim, State};
+use crate::executor::{Executor, NetworkError};
+use protocol::message::Evaluation;
+use protocol::scene::{CartPole, Scene};
+use protocol::{FormulaError, Job, LayoutError, Network};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The physics build: fitness differs between builds, so a run never mixes them. Kept in step
+/// with `Cargo.lock` by a test.
+pub const SIMULATOR: &str = "rapier3d-0.36.1/f32/enhanced-determinism";
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum EvalError {
+    #[error("bad genome: {0}")]
+    Genome(#[from] LayoutError),
+    #[error("bad network: {0}")]
+    Network(#[from] NetworkError),
+    #[error(transparent)]
+    Formula(#[from] FormulaError),
+}
+
+/// A recorded episode: one row per control step (the state at `time` and the force then
+/// applied), then a last row with the final state and force 0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Episode {
+    /// `time`, the scene's sensors, `force`.
+    pub columns: Vec<String>,
+    pub rows: Vec<Vec<f64>>,
+    pub evaluation: Evaluation,
+}
+
+/// Evaluates `genome` on `job` with the evaluation seed `seed`.
+pub fn evaluate(job: &Job, genome: &[f64], seed: u64) -> Result<Evaluation, EvalError> {
+    let network = job.layout.decode(genome)?;
+    run(job, &network, seed, None)
+}
+
+/// The same episode as [`evaluate`] for the genome that decodes to `network`, recorded.
+pub fn replay(job: &Job, network: &Network, seed: u64) -> Result<Episode, EvalError> {
+    let mut rows = Vec::new();
+    let evaluation = run(job, network, seed, Some(&mut rows))?;
+    let mut columns = vec!["time".to_string()];
+    columns.extend(job.file.scene.sensors().iter().map(|s| s.to_string()));
+    columns.push("force".into());
+    Ok(Episode {
+        columns,
+        rows,
+        evaluation,
+    })
+}
+
+/// The scene's initial state plus uniform noise in ±initial_noise on each variable, drawn in
+/// the order x, ẋ, θ, θ̇ from ChaCha8 seeded with `seed`.
+pub fn initial_state(scene: &CartPole, seed: u64) -> State {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let noise = scene.initial_noise;
+    State::from_array(scene.initial.map(|v| {
+        if noise > 0.0 {
+            v + rng.random_range(-noise..=noise)
+        } else {
+            v
+        }
+    }))
+}
+
+/// Runs the episode: up to `simulation.steps` steps, stopping at the first failed state.
+///
+/// Measurements: `steps` balanced (steps after which the state has not failed), `time` =
+/// steps·dt, `max_steps`, `final_x`/`final_theta` of the last state (the failing one, if it
+/// failed; the last finite one, if it blew up), `mean_abs_x`/`mean_abs_theta` over the states
+/// after each step taken (the initial state if none was).
+fn run(
+    job: &Job,
+    network: &Network,
+    seed: u64,
+    mut record: Option<&mut Vec<Vec<f64>>>,
+) -> Result<Evaluation, EvalError> {
+    let scene = &job.file.scene;
+    let Scene::CartPole(cp) = scene;
+    let dt = job.dt();
+    let max_steps = job.file.simulation.steps;
+    let mut executor = Executor::new(network, scene.sensors(), scene.channels())?;
+    let force_channel = scene
+        .channels()
+        .iter()
+        .position(|(c, _)| *c == "cart.force")
+        .expect("cart-pole has cart.force");
+
+    let mut state = initial_state(cp, seed);
+    let mut sim = CartPoleSim::new(cp, dt, state);
+    let (mut balanced, mut taken) = (0u32, 0u32);
+    let (mut sum_x, mut sum_theta) = (0.0, 0.0);
+    let mut exploded = false;
+    let mut down = failed(cp, &state);
+    while !down && balanced < max_steps {
+        let t = f64::from(taken) * dt;
+        let sensors = state.to_array();
+        let force = executor.step(t, dt, &sensors)[force_channel];
+        if let Some(rows) = record.as_deref_mut() {
+            rows.push([&[t][..], &sensors, &[force]].concat());
+        }
+        let Some(next) = sim.step(force) else {
+            exploded = true;
+            break;
+        };
+        state = next;
+        taken += 1;
+        sum_x += state.x.abs();
+        sum_theta += state.theta.abs();
+        down = failed(cp, &state);
+        if !down {
+            balanced += 1;
+        }
+    }
+    if let Some(rows) = record {
+        rows.push([&[f64::from(taken) * dt][..], &state.to_array(), &[0.0]].concat());
+    }
+    let (mean_abs_x, mean_abs_theta) = if taken == 0 {
+        (state.x.abs(), state.theta.abs())
+    } else {
+        (sum_x / f64::from(taken), sum_theta / f64::from(taken))
+    };
+    let measurements: Vec<(String, f64)> = [
+        ("steps", f64::from(balanced)),
+        ("time", f64::from(balanced) * dt),
+        ("max_steps", f64::from(max_steps)),
+        ("final_x", state.x),
+        ("final_theta", state.theta),
+        ("mean_abs_x", mean_abs_x),
+        ("mean_abs_theta", mean_abs_theta),
+    ]
+    .into_iter()
+    .map(|(n, v)| (n.to_string(), v))
+    .collect();
+    let fitness = job.formula.eval(&measurements)?;
+    let fitness = if exploded || !fitness.is_finite() {
+        job.file.fitness.worst
+    } else {
+        fitness
+    };
+    Ok(Evaluation {
+        fitness,
+        measurements,
+        exploded,
+        steps: taken,
+    })
+}
