@@ -120,7 +120,7 @@ impl RunArgs {
                 None => self.bus.connect[0].clone(),
             };
             Evaluators::Bus {
-                bus: self.bus.to_config()?,
+                bus: Box::new(self.bus.to_config()?),
                 local,
                 exe: std::env::current_exe()?,
                 endpoint,

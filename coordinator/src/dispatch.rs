@@ -452,16 +452,21 @@ async fn request_evaluation(session: &Session, worker: &str, frame: Vec<u8>, lea
     }
 }
 
+/// Asks a new worker who it is. Its liveliness token may reach us before its queryables'
+/// declarations do, so an empty answer is tried again a few times.
 async fn request_hello(session: &Session, worker: &str) -> Result<WorkerHello, String> {
-    let describe = |f: Failure| match f {
-        Failure::TimedOut => "did not answer its hello".to_string(),
-        Failure::NoReply => "left before answering its hello".to_string(),
-        Failure::Malformed(r) | Failure::Refused(r) => r,
-    };
-    match first_reply(session, keys::worker_hello(worker), Vec::new(), Duration::from_secs(5)).await.map_err(describe)? {
-        Message::Hello(h) => Ok(h),
-        _ => Err("answered its hello with something else".into()),
+    const TRIES: u32 = 5;
+    for attempt in 1..=TRIES {
+        match first_reply(session, keys::worker_hello(worker), Vec::new(), Duration::from_secs(5)).await {
+            Ok(Message::Hello(h)) => return Ok(h),
+            Ok(_) => return Err("answered its hello with something else".into()),
+            Err(Failure::NoReply) if attempt < TRIES => tokio::time::sleep(Duration::from_millis(200)).await,
+            Err(Failure::NoReply) => return Err("never answered its hello".into()),
+            Err(Failure::TimedOut) => return Err("did not answer its hello in time".into()),
+            Err(Failure::Malformed(r) | Failure::Refused(r)) => return Err(r),
+        }
     }
+    unreachable!("the last try returns")
 }
 
 #[cfg(test)]

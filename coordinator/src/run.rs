@@ -20,7 +20,7 @@ pub enum Evaluators {
     InProcess { threads: usize },
     /// Workers on Zenoh; `local` of them started here as child processes of `exe`, connecting
     /// to `endpoint`; the run starts once `min_workers` have joined.
-    Bus { bus: zenoh::Config, local: usize, exe: PathBuf, endpoint: String, min_workers: usize, initial_lease: Duration },
+    Bus { bus: Box<zenoh::Config>, local: usize, exe: PathBuf, endpoint: String, min_workers: usize, initial_lease: Duration },
 }
 
 #[derive(Debug, Clone)]
@@ -73,7 +73,7 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
     let mut bus = match &config.evaluators {
         Evaluators::InProcess { .. } => None,
         Evaluators::Bus { bus, local, exe, endpoint, min_workers, initial_lease } => {
-            let session = zenoh::open(bus.clone()).await?;
+            let session = zenoh::open((**bus).clone()).await?;
             serve_job(&session, &config.run_id, job, shutdown.clone()).await?;
             let workers = LocalWorkers::spawn(exe, *local, endpoint)
                 .map_err(|source| RunError::Spawn { exe: exe.clone(), source })?;
@@ -95,11 +95,11 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
     let mut exploded_total = 0u64;
     let last = loop {
         let generation = evolution.generation();
+        // Elites carried over keep their fitness; only the rest is evaluated.
         let tasks: Vec<Task> = evolution
-            .population()
-            .iter()
-            .enumerate()
-            .map(|(index, genome)| Task { index, genome: genome.clone(), seed: evolution.eval_seed(index) })
+            .missing()
+            .into_iter()
+            .map(|index| Task { index, genome: evolution.population()[index].clone(), seed: evolution.eval_seed(index) })
             .collect();
         let bar = progress_bar(config.progress, generation, tasks.len());
         let gen_started = Instant::now();
@@ -121,8 +121,8 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         let rate = tasks.len() as f64 / gen_started.elapsed().as_secs_f64().max(1e-9);
         let exploded = evaluations.iter().filter(|e| e.exploded).count();
         exploded_total += exploded as u64;
-        for (index, e) in evaluations.iter().enumerate() {
-            evolution.record(index, e.fitness)?;
+        for (task, e) in tasks.iter().zip(&evaluations) {
+            evolution.record(task.index, e.fitness)?;
         }
         update_best(&mut best, job, &evolution, &tasks, &evaluations);
         let stats = evolution.advance()?;
@@ -189,11 +189,11 @@ fn better(minimise: bool, a: f64, b: f64) -> bool {
 
 fn update_best(best: &mut Option<Best>, job: &Job, evolution: &Evolution, tasks: &[Task], evals: &[Evaluation]) {
     let minimise = job.minimises();
-    let Some((i, e)) = evals.iter().enumerate().reduce(|a, b| if better(minimise, b.1.fitness, a.1.fitness) { b } else { a }) else {
+    let Some((t, e)) = tasks.iter().zip(evals).reduce(|a, b| if better(minimise, b.1.fitness, a.1.fitness) { b } else { a }) else {
         return;
     };
     if best.as_ref().is_none_or(|b| better(minimise, e.fitness, b.fitness)) {
-        *best = Some(Best::new(job, evolution.generation(), i, tasks[i].seed, e.fitness, tasks[i].genome.clone()));
+        *best = Some(Best::new(job, evolution.generation(), t.index, t.seed, e.fitness, t.genome.clone()));
     }
 }
 

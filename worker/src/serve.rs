@@ -55,9 +55,10 @@ struct Worker {
 #[instrument(skip_all, fields(worker = %config.id, slots = config.slots))]
 pub async fn run(config: WorkerConfig, shutdown: CancellationToken) -> Result<(), ServeError> {
     let session = zenoh::open(config.bus).await?;
-    let _token = session.liveliness().declare_token(keys::worker(&config.id)).await?;
     let hello = session.declare_queryable(keys::worker_hello(&config.id)).await?;
     let evals = session.declare_queryable(keys::worker_eval(&config.id)).await?;
+    // Announced last: a coordinator that sees the token finds the queryables in place.
+    let _token = session.liveliness().declare_token(keys::worker(&config.id)).await?;
     let worker = Arc::new(Worker {
         session: session.clone(),
         id: config.id.clone(),

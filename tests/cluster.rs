@@ -1,0 +1,182 @@
+//! The cluster end to end: a real coordinator and real worker processes over Zenoh on loopback.
+//!
+//! Workers are started as `coordinator worker --connect …`, the serving loop the `worker`
+//! binary runs, from the same build.
+
+use std::io::{BufRead, BufReader};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const COORDINATOR: &str = env!("CARGO_BIN_EXE_coordinator");
+/// No test waits longer than this for a run.
+const RUN_LIMIT: Duration = Duration::from_secs(240);
+
+fn job(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/jobs").join(name)
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// A child process killed when dropped, so a failing test leaves nothing running.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn worker(port: u16, id: &str) -> Proc {
+    let child = Command::new(COORDINATOR)
+        .args(["worker", "--connect", &format!("tcp/127.0.0.1:{port}"), "--slots", "1", "--id", id])
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("worker starts");
+    Proc(child)
+}
+
+fn coordinator(port: u16, job: &Path, out: &Path, min_workers: usize) -> Proc {
+    let child = Command::new(COORDINATOR)
+        .args(["--job"])
+        .arg(job)
+        .args(["--local-workers", "0", "--listen", &format!("tcp/127.0.0.1:{port}")])
+        .args(["--min-workers", &min_workers.to_string(), "--no-progress", "--out"])
+        .arg(out)
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("coordinator starts");
+    Proc(child)
+}
+
+/// Reads the coordinator's stdout until it exits (within [`RUN_LIMIT`]); `on_line` sees each line.
+fn finish(mut c: Proc, mut on_line: impl FnMut(&str)) -> Vec<String> {
+    let stdout = c.0.stdout.take().expect("piped stdout");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let deadline = Instant::now() + RUN_LIMIT;
+    let mut lines = Vec::new();
+    loop {
+        match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(line) => {
+                on_line(&line);
+                lines.push(line);
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+        }
+        assert!(Instant::now() < deadline, "the run did not finish within {RUN_LIMIT:?}; output so far: {lines:#?}");
+    }
+    let status = loop {
+        if let Some(status) = c.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "the coordinator did not exit");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(status.success(), "coordinator failed ({status}); output: {lines:#?}");
+    lines
+}
+
+/// Runs the short job with `workers` workers; returns the run directory's `generations.csv`.
+fn run_with_workers(workers: usize, dir: &Path) -> String {
+    let port = free_port();
+    let c = coordinator(port, &job("pendulum-short.toml"), dir, workers);
+    let _ws: Vec<Proc> = (0..workers).map(|i| worker(port, &format!("w{i}-{port}"))).collect();
+    finish(c, |_| {});
+    std::fs::read_to_string(dir.join("generations.csv")).unwrap()
+}
+
+#[test]
+fn two_workers_run_a_short_job_to_the_end() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let port = free_port();
+    let c = coordinator(port, &job("pendulum-short.toml"), &dir, 2);
+    let _w = [worker(port, "a"), worker(port, "b")];
+    let lines = finish(c, |_| {});
+    let gen_lines: Vec<&String> = lines.iter().filter(|l| l.starts_with("gen ")).collect();
+    assert_eq!(gen_lines.len(), 8, "{lines:#?}");
+    assert!(gen_lines.iter().all(|l| l.contains("workers 2") && l.contains("evals/s")), "{gen_lines:#?}");
+
+    let csv = std::fs::read_to_string(dir.join("generations.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows[0], "generation,evaluations,best,mean,min,std");
+    assert_eq!(rows.len(), 9);
+    for (g, row) in rows[1..].iter().enumerate() {
+        let cols: Vec<f64> = row.split(',').map(|c| c.parse().unwrap()).collect();
+        assert_eq!(cols[0] as usize, g);
+        assert_eq!(cols[1] as usize, 12 * (g + 1));
+        assert!(cols[4] <= cols[3] && cols[3] <= cols[2], "min <= mean <= best: {row}");
+    }
+    let best = std::fs::read_to_string(dir.join("best.toml")).unwrap();
+    assert!(best.contains("[network]") && best.contains("a_theta.scale"), "{best}");
+    let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
+    assert!(summary.contains("evaluations = 96"), "{summary}");
+
+    // The best individual replays to the fitness the run recorded.
+    let out = dir.join("episode.csv");
+    let replay = Command::new(COORDINATOR)
+        .args(["replay", "--job"])
+        .arg(job("pendulum-short.toml"))
+        .arg("--best")
+        .arg(dir.join("best.toml"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
+    let recorded: f64 = best.lines().find_map(|l| l.strip_prefix("fitness = ")).unwrap().parse().unwrap();
+    let said = String::from_utf8_lossy(&replay.stdout);
+    assert!(said.contains(&format!("fitness {recorded}")), "replay said {said}, best.toml has {recorded}");
+    let episode = std::fs::read_to_string(&out).unwrap();
+    assert!(episode.starts_with("time,x,x_dot,theta,theta_dot"), "{}", &episode[..80.min(episode.len())]);
+    assert!(episode.lines().count() > 10);
+}
+
+#[test]
+fn one_and_two_workers_give_identical_generations() {
+    let tmp = tempfile::tempdir().unwrap();
+    let one = run_with_workers(1, &tmp.path().join("one"));
+    let two = run_with_workers(2, &tmp.path().join("two"));
+    assert_eq!(one, two);
+}
+
+#[test]
+fn a_worker_killed_mid_run_changes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let undisturbed = run_with_workers(2, &tmp.path().join("quiet"));
+
+    let dir = tmp.path().join("killed");
+    let port = free_port();
+    let c = coordinator(port, &job("pendulum-short.toml"), &dir, 2);
+    let mut victim = worker(port, "victim");
+    let _survivor = worker(port, "survivor");
+    let mut killed = false;
+    finish(c, |line| {
+        if !killed && line.starts_with("gen 2 ") {
+            // SIGKILL while generation 3 is being evaluated.
+            victim.0.kill().unwrap();
+            killed = true;
+        }
+    });
+    assert!(killed, "the run ended before the worker could be killed");
+    let csv = std::fs::read_to_string(dir.join("generations.csv")).unwrap();
+    assert_eq!(csv, undisturbed);
+    // The victim's evaluations in flight were sent again.
+    let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
+    let redispatched: u64 = summary.lines().find_map(|l| l.strip_prefix("redispatched = ")).unwrap().parse().unwrap();
+    assert!(redispatched >= 1, "{summary}");
+}

@@ -1,1 +1,0 @@
-//! Helpers shared by the integration tests (process spawning, run-directory checks).
