@@ -133,20 +133,33 @@ fn the_same_episode_is_bit_identical() {
 }
 
 /// `cargo test -p worker --release --test rigid_body -- --ignored --nocapture steps_per_second`
+///
+/// 3000-step episodes (a fresh world each) under a balancing feedback. A controller that drives
+/// the state to rest for minutes on end is slower (~60k steps/s measured): the state decays into
+/// f32 subnormals.
 #[test]
 #[ignore = "a measurement, not a check"]
 fn steps_per_second() {
-    let n = 300_000;
-    let mut r = Rigid::new(&scene(), 1.0 / 30.0, state(0.0, 0.0, 0.01, 0.0));
+    let (episodes, steps) = (100, 3000);
     let t = Instant::now();
-    for _ in 0..n {
-        let s = r.state();
-        let f = 30.0 * s.theta + 5.0 * s.theta_dot + 1.0 * s.x + 2.0 * s.x_dot;
-        r.step(f).unwrap();
+    for e in 0..episodes {
+        let a = f64::from(e) / f64::from(episodes) - 0.5;
+        let mut r = Rigid::new(
+            &scene(),
+            1.0 / 30.0,
+            state(0.1 * a, -0.1 * a, 0.05 * a, 0.1 * a),
+        );
+        for k in 0..steps {
+            let s = r.state();
+            let wobble = (f64::from(k) * 0.05).sin();
+            r.step(30.0 * s.theta + 5.0 * s.theta_dot + s.x + 2.0 * s.x_dot + wobble)
+                .unwrap();
+        }
     }
+    let n = f64::from(episodes * steps);
     let dt = t.elapsed().as_secs_f64();
     eprintln!(
         "rigid-body cart-pole: {n} steps in {dt:.3} s = {:.0} steps/s",
-        f64::from(n) / dt
+        n / dt
     );
 }
