@@ -14,11 +14,17 @@ const COORDINATOR: &str = env!("CARGO_BIN_EXE_coordinator");
 const RUN_LIMIT: Duration = Duration::from_secs(240);
 
 fn job(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/jobs").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../tests/jobs")
+        .join(name)
 }
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// A child process killed when dropped, so a failing test leaves nothing running.
@@ -33,7 +39,15 @@ impl Drop for Proc {
 
 fn worker(port: u16, id: &str) -> Proc {
     let child = Command::new(COORDINATOR)
-        .args(["worker", "--connect", &format!("tcp/127.0.0.1:{port}"), "--slots", "1", "--id", id])
+        .args([
+            "worker",
+            "--connect",
+            &format!("tcp/127.0.0.1:{port}"),
+            "--slots",
+            "1",
+            "--id",
+            id,
+        ])
         .env("RUST_LOG", "warn")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -46,8 +60,18 @@ fn coordinator(port: u16, job: &Path, out: &Path, min_workers: usize) -> Proc {
     let child = Command::new(COORDINATOR)
         .args(["--job"])
         .arg(job)
-        .args(["--local-workers", "0", "--listen", &format!("tcp/127.0.0.1:{port}")])
-        .args(["--min-workers", &min_workers.to_string(), "--no-progress", "--out"])
+        .args([
+            "--local-workers",
+            "0",
+            "--listen",
+            &format!("tcp/127.0.0.1:{port}"),
+        ])
+        .args([
+            "--min-workers",
+            &min_workers.to_string(),
+            "--no-progress",
+            "--out",
+        ])
         .arg(out)
         .env("RUST_LOG", "warn")
         .stdin(Stdio::null())
@@ -77,7 +101,10 @@ fn finish(mut c: Proc, mut on_line: impl FnMut(&str)) -> Vec<String> {
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
         }
-        assert!(Instant::now() < deadline, "the run did not finish within {RUN_LIMIT:?}; output so far: {lines:#?}");
+        assert!(
+            Instant::now() < deadline,
+            "the run did not finish within {RUN_LIMIT:?}; output so far: {lines:#?}"
+        );
     }
     let status = loop {
         if let Some(status) = c.0.try_wait().unwrap() {
@@ -86,7 +113,10 @@ fn finish(mut c: Proc, mut on_line: impl FnMut(&str)) -> Vec<String> {
         assert!(Instant::now() < deadline, "the coordinator did not exit");
         std::thread::sleep(Duration::from_millis(20));
     };
-    assert!(status.success(), "coordinator failed ({status}); output: {lines:#?}");
+    assert!(
+        status.success(),
+        "coordinator failed ({status}); output: {lines:#?}"
+    );
     lines
 }
 
@@ -94,7 +124,9 @@ fn finish(mut c: Proc, mut on_line: impl FnMut(&str)) -> Vec<String> {
 fn run_with_workers(workers: usize, dir: &Path) -> String {
     let port = free_port();
     let c = coordinator(port, &job("pendulum-short.toml"), dir, workers);
-    let _ws: Vec<Proc> = (0..workers).map(|i| worker(port, &format!("w{i}-{port}"))).collect();
+    let _ws: Vec<Proc> = (0..workers)
+        .map(|i| worker(port, &format!("w{i}-{port}")))
+        .collect();
     finish(c, |_| {});
     std::fs::read_to_string(dir.join("generations.csv")).unwrap()
 }
@@ -109,7 +141,12 @@ fn two_workers_run_a_short_job_to_the_end() {
     let lines = finish(c, |_| {});
     let gen_lines: Vec<&String> = lines.iter().filter(|l| l.starts_with("gen ")).collect();
     assert_eq!(gen_lines.len(), 8, "{lines:#?}");
-    assert!(gen_lines.iter().all(|l| l.contains("workers 2") && l.contains("evals/s")), "{gen_lines:#?}");
+    assert!(
+        gen_lines
+            .iter()
+            .all(|l| l.contains("workers 2") && l.contains("evals/s")),
+        "{gen_lines:#?}"
+    );
 
     let csv = std::fs::read_to_string(dir.join("generations.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().collect();
@@ -119,10 +156,16 @@ fn two_workers_run_a_short_job_to_the_end() {
         let cols: Vec<f64> = row.split(',').map(|c| c.parse().unwrap()).collect();
         assert_eq!(cols[0] as usize, g);
         assert_eq!(cols[1] as usize, 12 * (g + 1));
-        assert!(cols[4] <= cols[3] && cols[3] <= cols[2], "min <= mean <= best: {row}");
+        assert!(
+            cols[4] <= cols[3] && cols[3] <= cols[2],
+            "min <= mean <= best: {row}"
+        );
     }
     let best = std::fs::read_to_string(dir.join("best.toml")).unwrap();
-    assert!(best.contains("[network]") && best.contains("a_theta.scale"), "{best}");
+    assert!(
+        best.contains("[network]") && best.contains("a_theta.scale"),
+        "{best}"
+    );
     let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
     assert!(summary.contains("evaluations = 96"), "{summary}");
 
@@ -137,12 +180,28 @@ fn two_workers_run_a_short_job_to_the_end() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stderr));
-    let recorded: f64 = best.lines().find_map(|l| l.strip_prefix("fitness = ")).unwrap().parse().unwrap();
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    let recorded: f64 = best
+        .lines()
+        .find_map(|l| l.strip_prefix("fitness = "))
+        .unwrap()
+        .parse()
+        .unwrap();
     let said = String::from_utf8_lossy(&replay.stdout);
-    assert!(said.contains(&format!("fitness {recorded}")), "replay said {said}, best.toml has {recorded}");
+    assert!(
+        said.contains(&format!("fitness {recorded}")),
+        "replay said {said}, best.toml has {recorded}"
+    );
     let episode = std::fs::read_to_string(&out).unwrap();
-    assert!(episode.starts_with("time,x,x_dot,theta,theta_dot"), "{}", &episode[..80.min(episode.len())]);
+    assert!(
+        episode.starts_with("time,x,x_dot,theta,theta_dot"),
+        "{}",
+        &episode[..80.min(episode.len())]
+    );
     assert!(episode.lines().count() > 10);
 }
 
@@ -177,6 +236,11 @@ fn a_worker_killed_mid_run_changes_nothing() {
     assert_eq!(csv, undisturbed);
     // The victim's evaluations in flight were sent again.
     let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
-    let redispatched: u64 = summary.lines().find_map(|l| l.strip_prefix("redispatched = ")).unwrap().parse().unwrap();
+    let redispatched: u64 = summary
+        .lines()
+        .find_map(|l| l.strip_prefix("redispatched = "))
+        .unwrap()
+        .parse()
+        .unwrap();
     assert!(redispatched >= 1, "{summary}");
 }

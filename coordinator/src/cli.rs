@@ -9,7 +9,9 @@ use worker::bus::BusArgs;
 use worker::cli::WorkerArgs;
 
 #[derive(Debug, Parser)]
-#[command(about = "GGE cluster coordinator: evolves trigger networks, evaluating them on workers over Zenoh")]
+#[command(
+    about = "GGE cluster coordinator: evolves trigger networks, evaluating them on workers over Zenoh"
+)]
 #[command(args_conflicts_with_subcommands = true)]
 pub struct Cli {
     #[command(subcommand)]
@@ -90,7 +92,9 @@ pub enum CliError {
 }
 
 fn default_run_id() -> String {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
     format!("{secs}-{:x}", std::process::id())
 }
 
@@ -104,12 +108,19 @@ impl RunArgs {
             return Err(CliError::Timeout(self.eval_timeout));
         }
         let run_id = self.run_id.take().unwrap_or_else(default_run_id);
-        let run_dir = self.out.take().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{run_id}", job.file.name)));
+        let run_dir = self
+            .out
+            .take()
+            .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{run_id}", job.file.name)));
         let evaluators = if self.in_process {
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            Evaluators::InProcess { threads: self.threads.unwrap_or(cores) }
+            Evaluators::InProcess {
+                threads: self.threads.unwrap_or(cores),
+            }
         } else {
-            let local = self.local_workers.unwrap_or(if self.bus.connect.is_empty() { 2 } else { 0 });
+            let local = self
+                .local_workers
+                .unwrap_or(if self.bus.connect.is_empty() { 2 } else { 0 });
             if self.bus.connect.is_empty() && self.bus.listen.is_empty() {
                 let port = crate::local::free_loopback_port()?;
                 self.bus.listen.push(format!("tcp/127.0.0.1:{port}"));
@@ -128,6 +139,13 @@ impl RunArgs {
                 initial_lease: Duration::from_secs_f64(self.eval_timeout),
             }
         };
-        Ok(RunConfig { seed: self.seed.unwrap_or(job.file.seed), job, run_id, run_dir, evaluators, progress: !self.no_progress })
+        Ok(RunConfig {
+            seed: self.seed.unwrap_or(job.file.seed),
+            job,
+            run_id,
+            run_dir,
+            evaluators,
+            progress: !self.no_progress,
+        })
     }
 }

@@ -26,7 +26,12 @@ pub enum DispatchError {
     #[error("the run was cancelled")]
     Cancelled,
     #[error("evaluation {index} of generation {generation} failed {tries} times; last: {reason}")]
-    Failing { generation: u32, index: usize, tries: u32, reason: String },
+    Failing {
+        generation: u32,
+        index: usize,
+        tries: u32,
+        reason: String,
+    },
 }
 
 /// One evaluation to make: the individual's index in its generation, genome and evaluation seed.
@@ -67,7 +72,12 @@ impl LeaseClock {
     const MIN_SAMPLES: usize = 4;
 
     pub fn new(initial: Duration) -> Self {
-        Self { initial, floor: Duration::from_secs(2), factor: 5, recent: VecDeque::new() }
+        Self {
+            initial,
+            floor: Duration::from_secs(2),
+            factor: 5,
+            recent: VecDeque::new(),
+        }
     }
 
     pub fn observe(&mut self, took: Duration) {
@@ -114,8 +124,14 @@ struct Lease {
 }
 
 enum Event {
-    Hello { worker: String, hello: Result<WorkerHello, String> },
-    Done { attempt: u64, result: Result<EvalReply, Failure> },
+    Hello {
+        worker: String,
+        hello: Result<WorkerHello, String>,
+    },
+    Done {
+        attempt: u64,
+        result: Result<EvalReply, Failure>,
+    },
 }
 
 enum Failure {
@@ -156,8 +172,15 @@ impl Dispatcher {
         simulator: String,
         initial_lease: Duration,
     ) -> Result<Self, DispatchError> {
-        let liveliness = session.liveliness().declare_subscriber(keys::WORKERS).history(true).await?;
-        let token = session.liveliness().declare_token(format!("gge/coordinator/{run_id}")).await?;
+        let liveliness = session
+            .liveliness()
+            .declare_subscriber(keys::WORKERS)
+            .history(true)
+            .await?;
+        let token = session
+            .liveliness()
+            .declare_token(format!("gge/coordinator/{run_id}"))
+            .await?;
         let (events_tx, events_rx) = mpsc::unbounded_channel();
         Ok(Self {
             session,
@@ -182,7 +205,11 @@ impl Dispatcher {
     }
 
     /// Waits until at least `n` workers are alive and accepted.
-    pub async fn wait_for_workers(&mut self, n: usize, shutdown: &CancellationToken) -> Result<(), DispatchError> {
+    pub async fn wait_for_workers(
+        &mut self,
+        n: usize,
+        shutdown: &CancellationToken,
+    ) -> Result<(), DispatchError> {
         let mut last_notice = Instant::now();
         while self.workers.len() < n {
             tokio::select! {
@@ -320,7 +347,10 @@ impl Dispatcher {
                 }
             }
         }
-        Ok(results.into_iter().map(|r| r.expect("every task has a result")).collect())
+        Ok(results
+            .into_iter()
+            .map(|r| r.expect("every task has a result"))
+            .collect())
     }
 
     /// Leases queued tasks to workers with free capacity, least loaded first.
@@ -342,7 +372,9 @@ impl Dispatcher {
                 .iter_mut()
                 .filter(|(_, w)| w.in_flight < w.capacity())
                 .min_by(|(a_id, a), (b_id, b)| {
-                    (a.in_flight * b.capacity()).cmp(&(b.in_flight * a.capacity())).then(a_id.cmp(b_id))
+                    (a.in_flight * b.capacity())
+                        .cmp(&(b.in_flight * a.capacity()))
+                        .then(a_id.cmp(b_id))
                 })
             else {
                 return;
@@ -362,7 +394,15 @@ impl Dispatcher {
                 seed: task.seed,
             });
             let frame = Envelope::encode(&request).expect("an evaluation request encodes");
-            self.leases.insert(attempt, Lease { generation, index, worker: worker.clone(), started: Instant::now() });
+            self.leases.insert(
+                attempt,
+                Lease {
+                    generation,
+                    index,
+                    worker: worker.clone(),
+                    started: Instant::now(),
+                },
+            );
             let session = self.session.clone();
             let tx = self.events_tx.clone();
             let lease = self.clock.lease();
@@ -386,12 +426,10 @@ impl Dispatcher {
                 });
                 None
             }
-            SampleKind::Delete => {
-                self.workers.remove(&id).map(|_| {
-                    info!(worker = %id, alive = self.workers.len(), "worker gone");
-                    id
-                })
-            }
+            SampleKind::Delete => self.workers.remove(&id).map(|_| {
+                info!(worker = %id, alive = self.workers.len(), "worker gone");
+                id
+            }),
         }
     }
 
@@ -399,7 +437,14 @@ impl Dispatcher {
         match hello {
             Ok(h) if h.simulator == self.simulator => {
                 info!(worker = %worker, slots = h.slots, alive = self.workers.len() + 1, "worker joined");
-                self.workers.insert(worker, WorkerState { slots: h.slots.max(1) as usize, in_flight: 0, suspect: false });
+                self.workers.insert(
+                    worker,
+                    WorkerState {
+                        slots: h.slots.max(1) as usize,
+                        in_flight: 0,
+                        suspect: false,
+                    },
+                );
             }
             Ok(h) => {
                 self.counters.refused_workers += 1;
@@ -418,7 +463,12 @@ pub fn eval_id(generation: u32, index: usize) -> u64 {
     (u64::from(generation) << 32) | index as u64
 }
 
-async fn first_reply(session: &Session, key: String, frame: Vec<u8>, timeout: Duration) -> Result<Message, Failure> {
+async fn first_reply(
+    session: &Session,
+    key: String,
+    frame: Vec<u8>,
+    timeout: Duration,
+) -> Result<Message, Failure> {
     let replies = session
         .get(key)
         .payload(frame)
@@ -429,7 +479,8 @@ async fn first_reply(session: &Session, key: String, frame: Vec<u8>, timeout: Du
     while let Ok(reply) = replies.recv_async().await {
         match reply.into_result() {
             Ok(sample) => {
-                return Envelope::decode(&sample.payload().to_bytes()).map_err(|e| Failure::Malformed(e.to_string()));
+                return Envelope::decode(&sample.payload().to_bytes())
+                    .map_err(|e| Failure::Malformed(e.to_string()));
             }
             Err(e) => {
                 let text = String::from_utf8_lossy(&e.payload().to_bytes()).into_owned();
@@ -441,10 +492,19 @@ async fn first_reply(session: &Session, key: String, frame: Vec<u8>, timeout: Du
             }
         }
     }
-    Err(if timed_out { Failure::TimedOut } else { Failure::NoReply })
+    Err(if timed_out {
+        Failure::TimedOut
+    } else {
+        Failure::NoReply
+    })
 }
 
-async fn request_evaluation(session: &Session, worker: &str, frame: Vec<u8>, lease: Duration) -> Result<EvalReply, Failure> {
+async fn request_evaluation(
+    session: &Session,
+    worker: &str,
+    frame: Vec<u8>,
+    lease: Duration,
+) -> Result<EvalReply, Failure> {
     match first_reply(session, keys::worker_eval(worker), frame, lease).await? {
         Message::Reply(reply) => Ok(reply),
         Message::Refused(reason) => Err(Failure::Refused(reason)),
@@ -457,10 +517,19 @@ async fn request_evaluation(session: &Session, worker: &str, frame: Vec<u8>, lea
 async fn request_hello(session: &Session, worker: &str) -> Result<WorkerHello, String> {
     const TRIES: u32 = 5;
     for attempt in 1..=TRIES {
-        match first_reply(session, keys::worker_hello(worker), Vec::new(), Duration::from_secs(5)).await {
+        match first_reply(
+            session,
+            keys::worker_hello(worker),
+            Vec::new(),
+            Duration::from_secs(5),
+        )
+        .await
+        {
             Ok(Message::Hello(h)) => return Ok(h),
             Ok(_) => return Err("answered its hello with something else".into()),
-            Err(Failure::NoReply) if attempt < TRIES => tokio::time::sleep(Duration::from_millis(200)).await,
+            Err(Failure::NoReply) if attempt < TRIES => {
+                tokio::time::sleep(Duration::from_millis(200)).await
+            }
             Err(Failure::NoReply) => return Err("never answered its hello".into()),
             Err(Failure::TimedOut) => return Err("did not answer its hello in time".into()),
             Err(Failure::Malformed(r) | Failure::Refused(r)) => return Err(r),

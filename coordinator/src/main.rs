@@ -6,9 +6,18 @@ use tokio_util::sync::CancellationToken;
 use worker::cli::{cancel_on_signal, init_tracing};
 
 #[tokio::main]
-async fn main() -> anyhow::Result<()> {
+async fn main() -> std::process::ExitCode {
     init_tracing();
-    let cli = Cli::parse();
+    match run(Cli::parse()).await {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+async fn run(cli: Cli) -> anyhow::Result<()> {
     let shutdown = CancellationToken::new();
     cancel_on_signal(shutdown.clone());
     match cli.command {
@@ -17,7 +26,10 @@ async fn main() -> anyhow::Result<()> {
             let job = protocol::Job::load(&job)?;
             let out = out.unwrap_or_else(|| best.with_file_name("replay.csv"));
             let (fitness, rows) = coordinator::replay::replay_to_csv(&job, &best, &out)?;
-            println!("replayed {rows} steps, fitness {fitness}: {}", out.display());
+            println!(
+                "replayed {rows} steps, fitness {fitness}: {}",
+                out.display()
+            );
         }
         None => {
             let job = cli.run.load_job()?;
@@ -31,7 +43,11 @@ async fn main() -> anyhow::Result<()> {
             let summary = coordinator::run(config, shutdown).await?;
             println!(
                 "done: {} generations, {} evaluations in {:.1} s ({:.1} evals/s), best fitness {}",
-                summary.generations, summary.evaluations, summary.wall_seconds, summary.evaluations_per_second, summary.best_fitness
+                summary.generations,
+                summary.evaluations,
+                summary.wall_seconds,
+                summary.evaluations_per_second,
+                summary.best_fitness
             );
         }
     }

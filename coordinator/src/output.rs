@@ -11,13 +11,19 @@ pub const CSV_HEADER: &str = "generation,evaluations,best,mean,min,std";
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: {reason}")]
     Format { path: PathBuf, reason: String },
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
-    move |source| OutputError::Io { path: path.to_path_buf(), source }
+    move |source| OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// The best individual of a run, as `best.toml` holds it: enough to replay it exactly.
@@ -40,7 +46,14 @@ pub struct Best {
 }
 
 impl Best {
-    pub fn new(job: &Job, generation: u32, index: usize, seed: u64, fitness: f64, genome: Vec<f64>) -> Self {
+    pub fn new(
+        job: &Job,
+        generation: u32,
+        index: usize,
+        seed: u64,
+        fitness: f64,
+        genome: Vec<f64>,
+    ) -> Self {
         let genes = job
             .layout
             .genes()
@@ -48,13 +61,29 @@ impl Best {
             .zip(&genome)
             .map(|(g, v)| (g.name.clone(), toml::Value::Float(g.kind.decode(*v))))
             .collect();
-        let network = job.layout.decode(&genome).expect("a genome the GA made fits its layout");
-        Best { job: job.file.name.clone(), digest: job.digest.clone(), generation, index, seed, fitness, genome, genes, network }
+        let network = job
+            .layout
+            .decode(&genome)
+            .expect("a genome the GA made fits its layout");
+        Best {
+            job: job.file.name.clone(),
+            digest: job.digest.clone(),
+            generation,
+            index,
+            seed,
+            fitness,
+            genome,
+            genes,
+            network,
+        }
     }
 
     pub fn load(path: &Path) -> Result<Self, OutputError> {
         let text = std::fs::read_to_string(path).map_err(io(path))?;
-        toml::from_str(&text).map_err(|e| OutputError::Format { path: path.to_path_buf(), reason: e.to_string() })
+        toml::from_str(&text).map_err(|e| OutputError::Format {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })
     }
 }
 
@@ -77,32 +106,53 @@ impl RunDir {
         let csv_path = path.join("generations.csv");
         let mut csv = std::fs::File::create(&csv_path).map_err(io(&csv_path))?;
         writeln!(csv, "{CSV_HEADER}").map_err(io(&csv_path))?;
-        Ok(Self { path: path.to_path_buf(), csv })
+        Ok(Self {
+            path: path.to_path_buf(),
+            csv,
+        })
     }
 
     pub fn record(&mut self, s: &GenerationStats) -> Result<(), OutputError> {
         let path = self.path.join("generations.csv");
-        writeln!(self.csv, "{},{},{},{},{},{}", s.generation, s.evaluations, s.best, s.mean, s.min, s.std)
-            .and_then(|_| self.csv.flush())
-            .map_err(io(&path))
+        writeln!(
+            self.csv,
+            "{},{},{},{},{},{}",
+            s.generation, s.evaluations, s.best, s.mean, s.min, s.std
+        )
+        .and_then(|_| self.csv.flush())
+        .map_err(io(&path))
     }
 
     pub fn write_best(&self, best: &Best) -> Result<(), OutputError> {
         let path = self.path.join("best.toml");
-        let text = toml::to_string(best).map_err(|e| OutputError::Format { path: path.clone(), reason: e.to_string() })?;
-        let header = format!("# Best individual of job `{}`, generation {}, fitness {}\n", best.job, best.generation, best.fitness);
+        let text = toml::to_string(best).map_err(|e| OutputError::Format {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+        let header = format!(
+            "# Best individual of job `{}`, generation {}, fitness {}\n",
+            best.job, best.generation, best.fitness
+        );
         write_atomic(&path, (header + &text).as_bytes())
     }
 
     pub fn write_summary<T: Serialize>(&self, summary: &T) -> Result<(), OutputError> {
         let path = self.path.join("summary.toml");
-        let text = toml::to_string(summary).map_err(|e| OutputError::Format { path: path.clone(), reason: e.to_string() })?;
+        let text = toml::to_string(summary).map_err(|e| OutputError::Format {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
         write_atomic(&path, text.as_bytes())
     }
 }
 
 /// The line printed per generation.
-pub fn generation_line(s: &GenerationStats, evals_per_s: f64, workers: usize, exploded: usize) -> String {
+pub fn generation_line(
+    s: &GenerationStats,
+    evals_per_s: f64,
+    workers: usize,
+    exploded: usize,
+) -> String {
     let mut line = format!(
         "gen {}  best {:.4}  mean {:.4}  min {:.4}  std {:.4}  evals/s {:.1}  workers {}",
         s.generation, s.best, s.mean, s.min, s.std, evals_per_s, workers

@@ -9,7 +9,11 @@ pub enum ReplayError {
     #[error(transparent)]
     Output(#[from] OutputError),
     #[error("{path} does not fit job `{job}`: {reason}")]
-    Mismatch { path: String, job: String, reason: String },
+    Mismatch {
+        path: String,
+        job: String,
+        reason: String,
+    },
     #[error("replay failed: {0}")]
     Evaluation(String),
     #[error("{path}: {source}")]
@@ -28,13 +32,21 @@ pub fn replay_to_csv(job: &Job, best_path: &Path, out: &Path) -> Result<(f64, us
     if best.digest != job.digest {
         tracing::warn!(theirs = %best.digest, ours = %job.digest, "best.toml was evolved on another version of this job file");
     }
-    let network = job.layout.decode(&best.genome).map_err(|e| mismatch(e.to_string()))?;
-    let episode = worker::replay(job, &network, best.seed).map_err(|e| ReplayError::Evaluation(e.to_string()))?;
-    let csv_err = |source| ReplayError::Csv { path: out.display().to_string(), source };
+    let network = job
+        .layout
+        .decode(&best.genome)
+        .map_err(|e| mismatch(e.to_string()))?;
+    let episode = worker::replay(job, &network, best.seed)
+        .map_err(|e| ReplayError::Evaluation(e.to_string()))?;
+    let csv_err = |source| ReplayError::Csv {
+        path: out.display().to_string(),
+        source,
+    };
     let mut w = csv::Writer::from_path(out).map_err(csv_err)?;
     w.write_record(&episode.columns).map_err(csv_err)?;
     for row in &episode.rows {
-        w.write_record(row.iter().map(|v| v.to_string())).map_err(csv_err)?;
+        w.write_record(row.iter().map(|v| v.to_string()))
+            .map_err(csv_err)?;
     }
     w.flush().map_err(|e| csv_err(e.into()))?;
     Ok((episode.evaluation.fitness, episode.rows.len()))

@@ -20,7 +20,14 @@ pub enum Evaluators {
     InProcess { threads: usize },
     /// Workers on Zenoh; `local` of them started here as child processes of `exe`, connecting
     /// to `endpoint`; the run starts once `min_workers` have joined.
-    Bus { bus: Box<zenoh::Config>, local: usize, exe: PathBuf, endpoint: String, min_workers: usize, initial_lease: Duration },
+    Bus {
+        bus: Box<zenoh::Config>,
+        local: usize,
+        exe: PathBuf,
+        endpoint: String,
+        min_workers: usize,
+        initial_lease: Duration,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -44,7 +51,10 @@ pub enum RunError {
     #[error("GA: {0}")]
     Ga(#[from] GaError),
     #[error("cannot start local workers from {exe}: {source}")]
-    Spawn { exe: PathBuf, source: std::io::Error },
+    Spawn {
+        exe: PathBuf,
+        source: std::io::Error,
+    },
     #[error("in-process evaluation of individual {index} failed: {reason}")]
     Evaluation { index: usize, reason: String },
 }
@@ -69,14 +79,28 @@ pub struct Summary {
 pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summary, RunError> {
     let job = &config.job;
     let mut dir = RunDir::create(&config.run_dir)?;
-    let mut evolution = Evolution::new(job.file.ga.clone(), job.layout.genes().to_vec(), config.seed);
+    let mut evolution = Evolution::new(
+        job.file.ga.clone(),
+        job.layout.genes().to_vec(),
+        config.seed,
+    );
     let mut bus = match &config.evaluators {
         Evaluators::InProcess { .. } => None,
-        Evaluators::Bus { bus, local, exe, endpoint, min_workers, initial_lease } => {
+        Evaluators::Bus {
+            bus,
+            local,
+            exe,
+            endpoint,
+            min_workers,
+            initial_lease,
+        } => {
             let session = zenoh::open((**bus).clone()).await?;
             serve_job(&session, &config.run_id, job, shutdown.clone()).await?;
-            let workers = LocalWorkers::spawn(exe, *local, endpoint)
-                .map_err(|source| RunError::Spawn { exe: exe.clone(), source })?;
+            let workers =
+                LocalWorkers::spawn(exe, *local, endpoint).map_err(|source| RunError::Spawn {
+                    exe: exe.clone(),
+                    source,
+                })?;
             let mut dispatcher = Dispatcher::new(
                 session.clone(),
                 config.run_id.clone(),
@@ -99,7 +123,11 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         let tasks: Vec<Task> = evolution
             .missing()
             .into_iter()
-            .map(|index| Task { index, genome: evolution.population()[index].clone(), seed: evolution.eval_seed(index) })
+            .map(|index| Task {
+                index,
+                genome: evolution.population()[index].clone(),
+                seed: evolution.eval_seed(index),
+            })
             .collect();
         let bar = progress_bar(config.progress, generation, tasks.len());
         let gen_started = Instant::now();
@@ -108,13 +136,16 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
                 let evals = dispatcher
                     .evaluate(generation, &tasks, &shutdown, |_, workers| {
                         bar.inc(1);
-                        let rate = bar.position() as f64 / gen_started.elapsed().as_secs_f64().max(1e-9);
+                        let rate =
+                            bar.position() as f64 / gen_started.elapsed().as_secs_f64().max(1e-9);
                         bar.set_message(format!("workers {workers}  {rate:.0} evals/s"));
                     })
                     .await?;
                 (evals, dispatcher.worker_count())
             }
-            (Evaluators::InProcess { threads }, None) => (evaluate_in_process(job, &tasks, *threads, &bar)?, *threads),
+            (Evaluators::InProcess { threads }, None) => {
+                (evaluate_in_process(job, &tasks, *threads, &bar)?, *threads)
+            }
             (Evaluators::Bus { .. }, None) => unreachable!("a bus run has a dispatcher"),
         };
         bar.finish_and_clear();
@@ -146,7 +177,10 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         exploded: exploded_total,
         wall_seconds: wall,
         evaluations_per_second: last.evaluations as f64 / wall.max(1e-9),
-        dispatch: bus.as_ref().map(|(_, d, _)| d.counters.clone()).unwrap_or_default(),
+        dispatch: bus
+            .as_ref()
+            .map(|(_, d, _)| d.counters.clone())
+            .unwrap_or_default(),
     };
     dir.write_summary(&summary)?;
     if let Some((session, dispatcher, workers)) = bus {
@@ -158,10 +192,18 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
 }
 
 /// Answers workers' requests for the job text under its digest until `shutdown`.
-async fn serve_job(session: &zenoh::Session, run_id: &str, job: &Job, shutdown: CancellationToken) -> Result<(), RunError> {
+async fn serve_job(
+    session: &zenoh::Session,
+    run_id: &str,
+    job: &Job,
+    shutdown: CancellationToken,
+) -> Result<(), RunError> {
     let key = keys::job(run_id, &job.digest);
-    let frame = Envelope::encode(&Message::Job(JobBundle { digest: job.digest.clone(), source: job.source.clone() }))
-        .expect("a job file is far below the frame limit");
+    let frame = Envelope::encode(&Message::Job(JobBundle {
+        digest: job.digest.clone(),
+        source: job.source.clone(),
+    }))
+    .expect("a job file is far below the frame limit");
     let queryable = session.declare_queryable(&key).await?;
     tokio::spawn(async move {
         loop {
@@ -187,13 +229,35 @@ fn better(minimise: bool, a: f64, b: f64) -> bool {
     }
 }
 
-fn update_best(best: &mut Option<Best>, job: &Job, evolution: &Evolution, tasks: &[Task], evals: &[Evaluation]) {
+fn update_best(
+    best: &mut Option<Best>,
+    job: &Job,
+    evolution: &Evolution,
+    tasks: &[Task],
+    evals: &[Evaluation],
+) {
     let minimise = job.minimises();
-    let Some((t, e)) = tasks.iter().zip(evals).reduce(|a, b| if better(minimise, b.1.fitness, a.1.fitness) { b } else { a }) else {
+    let Some((t, e)) = tasks.iter().zip(evals).reduce(|a, b| {
+        if better(minimise, b.1.fitness, a.1.fitness) {
+            b
+        } else {
+            a
+        }
+    }) else {
         return;
     };
-    if best.as_ref().is_none_or(|b| better(minimise, e.fitness, b.fitness)) {
-        *best = Some(Best::new(job, evolution.generation(), t.index, t.seed, e.fitness, t.genome.clone()));
+    if best
+        .as_ref()
+        .is_none_or(|b| better(minimise, e.fitness, b.fitness))
+    {
+        *best = Some(Best::new(
+            job,
+            evolution.generation(),
+            t.index,
+            t.seed,
+            e.fitness,
+            t.genome.clone(),
+        ));
     }
 }
 
@@ -212,7 +276,12 @@ fn progress_bar(enabled: bool, generation: u32, len: usize) -> ProgressBar {
 }
 
 /// Evaluates tasks on `threads` threads of this process, without the bus.
-fn evaluate_in_process(job: &Job, tasks: &[Task], threads: usize, bar: &ProgressBar) -> Result<Vec<Evaluation>, RunError> {
+fn evaluate_in_process(
+    job: &Job,
+    tasks: &[Task],
+    threads: usize,
+    bar: &ProgressBar,
+) -> Result<Vec<Evaluation>, RunError> {
     let threads = threads.max(1);
     let chunk = tasks.len().div_ceil(threads).max(1);
     std::thread::scope(|s| {
@@ -222,8 +291,12 @@ fn evaluate_in_process(job: &Job, tasks: &[Task], threads: usize, bar: &Progress
                 s.spawn(move || {
                     part.iter()
                         .map(|t| {
-                            let r = worker::evaluate(job, &t.genome, t.seed)
-                                .map_err(|e| RunError::Evaluation { index: t.index, reason: e.to_string() });
+                            let r = worker::evaluate(job, &t.genome, t.seed).map_err(|e| {
+                                RunError::Evaluation {
+                                    index: t.index,
+                                    reason: e.to_string(),
+                                }
+                            });
                             bar.inc(1);
                             r
                         })

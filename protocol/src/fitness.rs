@@ -11,8 +11,14 @@ pub enum FormulaError {
     #[error("fitness formula `{formula}` does not parse: {reason}")]
     Parse { formula: String, reason: String },
     #[error("fitness formula `{formula}` names `{name}`, which is not a measurement of this scene (known: {known})")]
-    UnknownName { formula: String, name: String, known: String },
-    #[error("fitness formula `{formula}` needs measurement `{name}`, which the episode did not report")]
+    UnknownName {
+        formula: String,
+        name: String,
+        known: String,
+    },
+    #[error(
+        "fitness formula `{formula}` needs measurement `{name}`, which the episode did not report"
+    )]
     Missing { formula: String, name: String },
     #[error("fitness formula `{formula}` failed: {reason}")]
     Eval { formula: String, reason: String },
@@ -31,16 +37,28 @@ impl Formula {
         let expr = exmex::parse::<f64>(text).map_err(|e| FormulaError::Parse {
             formula: text.to_string(),
             // exmex appends its internal token dump after the sentence; keep the sentence.
-            reason: e.to_string().split(", Operator {").next().unwrap_or_default().to_string(),
+            reason: e
+                .to_string()
+                .split(", Operator {")
+                .next()
+                .unwrap_or_default()
+                .to_string(),
         })?;
-        if let Some(name) = expr.var_names().iter().find(|n| !known.contains(&n.as_str())) {
+        if let Some(name) = expr
+            .var_names()
+            .iter()
+            .find(|n| !known.contains(&n.as_str()))
+        {
             return Err(FormulaError::UnknownName {
                 formula: text.to_string(),
                 name: name.clone(),
                 known: known.join(", "),
             });
         }
-        Ok(Self { text: text.to_string(), expr })
+        Ok(Self {
+            text: text.to_string(),
+            expr,
+        })
     }
 
     pub fn text(&self) -> &str {
@@ -55,14 +73,20 @@ impl Formula {
             .var_names()
             .iter()
             .map(|name| {
-                measurements.iter().find(|(n, _)| n == name).map(|(_, v)| *v).ok_or_else(|| {
-                    FormulaError::Missing { formula: self.text.clone(), name: name.clone() }
-                })
+                measurements
+                    .iter()
+                    .find(|(n, _)| n == name)
+                    .map(|(_, v)| *v)
+                    .ok_or_else(|| FormulaError::Missing {
+                        formula: self.text.clone(),
+                        name: name.clone(),
+                    })
             })
             .collect::<Result<Vec<f64>, _>>()?;
-        self.expr
-            .eval(&values)
-            .map_err(|e| FormulaError::Eval { formula: self.text.clone(), reason: e.to_string() })
+        self.expr.eval(&values).map_err(|e| FormulaError::Eval {
+            formula: self.text.clone(),
+            reason: e.to_string(),
+        })
     }
 }
 
@@ -86,15 +110,25 @@ mod tests {
     fn evaluates_over_named_measurements() {
         let f = Formula::parse("100 - d^3", &["d"]).unwrap();
         assert_eq!(f.eval(&[("d".into(), 2.0)]).unwrap(), 92.0);
-        let f = Formula::parse("1000*x - 1000*abs(y) - 2000*abs(theta)", &["x", "y", "theta"]).unwrap();
+        let f = Formula::parse(
+            "1000*x - 1000*abs(y) - 2000*abs(theta)",
+            &["x", "y", "theta"],
+        )
+        .unwrap();
         let m = vec![("x".into(), 1.0), ("y".into(), -0.5), ("theta".into(), 0.1)];
         assert!((f.eval(&m).unwrap() - 300.0).abs() < 1e-9);
     }
 
     #[test]
     fn refuses_unknown_names_and_bad_syntax() {
-        assert!(matches!(Formula::parse("steps + q", &["steps"]), Err(FormulaError::UnknownName { .. })));
-        assert!(matches!(Formula::parse("steps +* 2", &["steps"]), Err(FormulaError::Parse { .. })));
+        assert!(matches!(
+            Formula::parse("steps + q", &["steps"]),
+            Err(FormulaError::UnknownName { .. })
+        ));
+        assert!(matches!(
+            Formula::parse("steps +* 2", &["steps"]),
+            Err(FormulaError::Parse { .. })
+        ));
     }
 
     #[test]

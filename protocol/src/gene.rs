@@ -13,7 +13,9 @@ pub struct Interval {
 impl Interval {
     pub fn new(lo: f64, hi: f64) -> Result<Self, String> {
         if !lo.is_finite() || !hi.is_finite() {
-            return Err(format!("an interval needs finite bounds, found [{lo}, {hi}]"));
+            return Err(format!(
+                "an interval needs finite bounds, found [{lo}, {hi}]"
+            ));
         }
         if lo > hi {
             return Err(format!("an interval needs lo <= hi, found [{lo}, {hi}]"));
@@ -77,7 +79,9 @@ impl TryFrom<RawGeneSpec> for GeneSpec {
         match (raw.fixed, raw.init, raw.feasible) {
             (Some(v), None, None) if v.is_finite() => Ok(GeneSpec::Fixed(v)),
             (Some(v), None, None) => Err(format!("a fixed gene needs a finite value, found {v}")),
-            (Some(_), _, _) => Err("a gene is either `fixed = v` or has `init`/`feasible` intervals, not both".into()),
+            (Some(_), _, _) => Err(
+                "a gene is either `fixed = v` or has `init`/`feasible` intervals, not both".into(),
+            ),
             (None, Some(init), feasible) => {
                 let feasible = feasible.unwrap_or(init);
                 if !feasible.contains_interval(&init) {
@@ -88,8 +92,13 @@ impl TryFrom<RawGeneSpec> for GeneSpec {
                 }
                 Ok(GeneSpec::Evolved { init, feasible })
             }
-            (None, None, Some(feasible)) => Ok(GeneSpec::Evolved { init: feasible, feasible }),
-            (None, None, None) => Err("a gene needs `fixed = v` or an `init = [lo, hi]` interval".into()),
+            (None, None, Some(feasible)) => Ok(GeneSpec::Evolved {
+                init: feasible,
+                feasible,
+            }),
+            (None, None, None) => {
+                Err("a gene needs `fixed = v` or an `init = [lo, hi]` interval".into())
+            }
         }
     }
 }
@@ -97,10 +106,16 @@ impl TryFrom<RawGeneSpec> for GeneSpec {
 impl From<GeneSpec> for RawGeneSpec {
     fn from(g: GeneSpec) -> Self {
         match g {
-            GeneSpec::Fixed(v) => RawGeneSpec { fixed: Some(v), init: None, feasible: None },
-            GeneSpec::Evolved { init, feasible } => {
-                RawGeneSpec { fixed: None, init: Some(init), feasible: Some(feasible) }
-            }
+            GeneSpec::Fixed(v) => RawGeneSpec {
+                fixed: Some(v),
+                init: None,
+                feasible: None,
+            },
+            GeneSpec::Evolved { init, feasible } => RawGeneSpec {
+                fixed: None,
+                init: Some(init),
+                feasible: Some(feasible),
+            },
         }
     }
 }
@@ -112,7 +127,10 @@ impl GeneSpec {
 
     pub fn range(lo: f64, hi: f64) -> Self {
         let i = Interval { lo, hi };
-        GeneSpec::Evolved { init: i, feasible: i }
+        GeneSpec::Evolved {
+            init: i,
+            feasible: i,
+        }
     }
 }
 

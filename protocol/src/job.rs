@@ -9,11 +9,18 @@ use std::path::Path;
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
     #[error("{origin}: cannot read the job file: {source}")]
-    Read { origin: String, source: std::io::Error },
+    Read {
+        origin: String,
+        source: std::io::Error,
+    },
     #[error("{origin}: {message}")]
     Syntax { origin: String, message: String },
     #[error("{origin}:{line}: {message}")]
-    Invalid { origin: String, line: usize, message: String },
+    Invalid {
+        origin: String,
+        line: usize,
+        message: String,
+    },
 }
 
 /// A probability in [0, 1].
@@ -129,7 +136,11 @@ impl TryFrom<RawCrossover> for Crossover {
         if !(alpha_min >= 0.0 && alpha_max >= alpha_min && alpha_max.is_finite()) {
             return Err(format!("expected 0 <= alpha_min <= alpha_max, found alpha_min {alpha_min}, alpha_max {alpha_max}"));
         }
-        Ok(Crossover { p: r.p.0, alpha_max, alpha_min })
+        Ok(Crossover {
+            p: r.p.0,
+            alpha_max,
+            alpha_min,
+        })
     }
 }
 
@@ -180,22 +191,36 @@ impl GaConfig {
             PopulationSize::Shrinking { max, min } => (max, min),
         };
         if min < 2 || min > max {
-            return Err(format!("ga.population needs 2 <= min <= max, found min {min}, max {max}"));
+            return Err(format!(
+                "ga.population needs 2 <= min <= max, found min {min}, max {max}"
+            ));
         }
         if self.generations == 0 {
             return Err("ga.generations must be at least 1".into());
         }
         if self.elitism >= min {
-            return Err(format!("ga.elitism ({}) must be below the population size ({min})", self.elitism));
+            return Err(format!(
+                "ga.elitism ({}) must be below the population size ({min})",
+                self.elitism
+            ));
         }
         if self.selection == Selection::Tournament && !(1..=min).contains(&self.tournament_size) {
-            return Err(format!("ga.tournament_size must be in 1..={min}, found {}", self.tournament_size));
+            return Err(format!(
+                "ga.tournament_size must be in 1..={min}, found {}",
+                self.tournament_size
+            ));
         }
         if !(self.mutation.b.is_finite() && self.mutation.b >= 0.0) {
-            return Err(format!("ga.mutation.b must be a number >= 0, found {}", self.mutation.b));
+            return Err(format!(
+                "ga.mutation.b must be a number >= 0, found {}",
+                self.mutation.b
+            ));
         }
         if !(0.0..=1.0).contains(&self.min_distance) {
-            return Err(format!("ga.min_distance must be in [0, 1], found {}", self.min_distance));
+            return Err(format!(
+                "ga.min_distance must be in [0, 1], found {}",
+                self.min_distance
+            ));
         }
         Ok(())
     }
@@ -235,7 +260,10 @@ pub struct JobFile {
 }
 
 fn default_simulation() -> SimulationSpec {
-    SimulationSpec { dt: None, steps: default_steps() }
+    SimulationSpec {
+        dt: None,
+        steps: default_steps(),
+    }
 }
 
 /// A loaded, validated job: the file, its compiled layout and formula, and its content digest.
@@ -252,20 +280,26 @@ pub struct Job {
 
 /// The 1-based line of the first occurrence of `needle` in `text` (1 if absent).
 fn line_of(text: &str, needle: &str) -> usize {
-    text.find(needle).map_or(1, |at| text[..at].matches('\n').count() + 1)
+    text.find(needle)
+        .map_or(1, |at| text[..at].matches('\n').count() + 1)
 }
 
 impl Job {
     pub fn load(path: &Path) -> Result<Self, JobError> {
         let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| JobError::Read { origin: origin.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| JobError::Read {
+            origin: origin.clone(),
+            source,
+        })?;
         Self::parse(&text, &origin)
     }
 
     /// Parses and validates a job's text; `origin` names it in errors (a path, or `job <digest>`).
     pub fn parse(text: &str, origin: &str) -> Result<Self, JobError> {
-        let file: JobFile = toml::from_str(text)
-            .map_err(|e| JobError::Syntax { origin: origin.to_string(), message: e.to_string() })?;
+        let file: JobFile = toml::from_str(text).map_err(|e| JobError::Syntax {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        })?;
         let invalid = |needle: &str, message: String| JobError::Invalid {
             origin: origin.to_string(),
             line: line_of(text, needle),
@@ -275,29 +309,41 @@ impl Job {
         file.ga.validate().map_err(|m| invalid("[ga]", m))?;
         let dt = file.simulation.dt.unwrap_or(file.scene.default_dt());
         if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
-            return Err(invalid("[simulation]", format!("simulation.dt must be in (0, 1] s, found {dt}")));
+            return Err(invalid(
+                "[simulation]",
+                format!("simulation.dt must be in (0, 1] s, found {dt}"),
+            ));
         }
         if file.simulation.steps == 0 {
-            return Err(invalid("[simulation]", "simulation.steps must be at least 1".into()));
+            return Err(invalid(
+                "[simulation]",
+                "simulation.steps must be at least 1".into(),
+            ));
         }
         let channels: Vec<&str> = file.scene.channels().iter().map(|(n, _)| *n).collect();
-        let layout = Layout::new(file.network.clone(), file.scene.sensors(), &channels).map_err(|e| {
-            let needle = match &e {
-                crate::LayoutError::UnknownSensor { sensor, .. } => format!("\"{sensor}\""),
-                crate::LayoutError::UnknownChannel { channel, .. } => format!("\"{channel}\""),
-                crate::LayoutError::UnknownNode { name, .. } => format!("\"{name}\""),
-                crate::LayoutError::DuplicateNode(n) | crate::LayoutError::ReservedName(n) => format!("\"{n}\""),
-                crate::LayoutError::BadAction { action, .. } => format!("\"{action}\""),
-                _ => "[network]".into(),
-            };
-            invalid(&needle, e.to_string())
-        })?;
+        let layout =
+            Layout::new(file.network.clone(), file.scene.sensors(), &channels).map_err(|e| {
+                let needle = match &e {
+                    crate::LayoutError::UnknownSensor { sensor, .. } => format!("\"{sensor}\""),
+                    crate::LayoutError::UnknownChannel { channel, .. } => format!("\"{channel}\""),
+                    crate::LayoutError::UnknownNode { name, .. } => format!("\"{name}\""),
+                    crate::LayoutError::DuplicateNode(n) | crate::LayoutError::ReservedName(n) => {
+                        format!("\"{n}\"")
+                    }
+                    crate::LayoutError::BadAction { action, .. } => format!("\"{action}\""),
+                    _ => "[network]".into(),
+                };
+                invalid(&needle, e.to_string())
+            })?;
         let spanned = &file.fitness.formula;
-        let formula = Formula::parse(spanned.get_ref(), file.scene.measurements()).map_err(|e| JobError::Invalid {
-            origin: origin.to_string(),
-            line: text[..spanned.span().start].matches('\n').count() + 1,
-            message: e.to_string(),
-        })?;
+        let formula =
+            Formula::parse(spanned.get_ref(), file.scene.measurements()).map_err(|e| {
+                JobError::Invalid {
+                    origin: origin.to_string(),
+                    line: text[..spanned.span().start].matches('\n').count() + 1,
+                    message: e.to_string(),
+                }
+            })?;
         Ok(Job {
             digest: blake3::hash(text.as_bytes()).to_hex().to_string(),
             source: text.to_string(),
@@ -308,7 +354,10 @@ impl Job {
     }
 
     pub fn dt(&self) -> f64 {
-        self.file.simulation.dt.unwrap_or(self.file.scene.default_dt())
+        self.file
+            .simulation
+            .dt
+            .unwrap_or(self.file.scene.default_dt())
     }
 
     /// Whether lower fitness is better (probability reversal, eq. 4.2).

@@ -11,7 +11,8 @@ pub const WORKERS: &str = "gge/worker/*";
 
 /// The worker's id from its liveliness key, if the key is one.
 pub fn worker_id_of(key: &str) -> Option<&str> {
-    key.strip_prefix("gge/worker/").filter(|id| !id.is_empty() && !id.contains('/'))
+    key.strip_prefix("gge/worker/")
+        .filter(|id| !id.is_empty() && !id.contains('/'))
 }
 
 /// Queryable on which a worker answers [`crate::message::WorkerHello`].

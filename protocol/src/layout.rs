@@ -16,17 +16,33 @@ pub enum LayoutError {
     #[error("`{0}` is reserved for the root node")]
     ReservedName(String),
     #[error("vector {index} names node `{name}`, which the layout does not have (nodes: {known})")]
-    UnknownNode { index: usize, name: String, known: String },
+    UnknownNode {
+        index: usize,
+        name: String,
+        known: String,
+    },
     #[error("action `{action}` reads sensor `{sensor}`, which this scene does not have (sensors: {known})")]
-    UnknownSensor { action: String, sensor: String, known: String },
+    UnknownSensor {
+        action: String,
+        sensor: String,
+        known: String,
+    },
     #[error("action `{action}` drives channel `{channel}`, which this scene does not have (channels: {known})")]
-    UnknownChannel { action: String, channel: String, known: String },
+    UnknownChannel {
+        action: String,
+        channel: String,
+        known: String,
+    },
     #[error("action `{action}`: {reason}")]
     BadAction { action: String, reason: String },
     #[error("a genome of {found} genes does not fit this layout of {expected}")]
     GenomeLength { expected: usize, found: usize },
     #[error("gene {index} (`{name}`) is {value}, which is not a finite number")]
-    NotFinite { index: usize, name: String, value: f64 },
+    NotFinite {
+        index: usize,
+        name: String,
+        value: f64,
+    },
 }
 
 fn default_priority() -> GeneSpec {
@@ -88,9 +104,24 @@ pub struct ActionSpec {
 /// An action's parameters by type, checked: what [`walk`] reads.
 #[derive(Debug, Clone, PartialEq)]
 enum Params {
-    Strategy { input: String, input_norm: f64, functions: Vec<StrategyFn>, scale: GeneSpec },
-    Pid { input: String, setpoint: f64, kp: GeneSpec, ki: GeneSpec, kd: GeneSpec },
-    Boxes { partition: BoxPartition, force: f64, genes: GeneSpec },
+    Strategy {
+        input: String,
+        input_norm: f64,
+        functions: Vec<StrategyFn>,
+        scale: GeneSpec,
+    },
+    Pid {
+        input: String,
+        setpoint: f64,
+        kp: GeneSpec,
+        ki: GeneSpec,
+        kd: GeneSpec,
+    },
+    Boxes {
+        partition: BoxPartition,
+        force: f64,
+        genes: GeneSpec,
+    },
 }
 
 impl ActionSpec {
@@ -115,18 +146,37 @@ impl ActionSpec {
             ActionType::Boxes => (&["partition", "force", "genes"], "boxes"),
         };
         if let Some((key, _)) = present.iter().find(|(k, set)| *set && !allowed.contains(k)) {
-            return Err(format!("`{key}` does not apply to a {kind} action (its keys: {})", allowed.join(", ")));
+            return Err(format!(
+                "`{key}` does not apply to a {kind} action (its keys: {})",
+                allowed.join(", ")
+            ));
         }
-        let need = |v: Option<GeneSpec>, key: &str| v.ok_or(format!("a {kind} action needs `{key}`"));
-        let input = || self.input.clone().ok_or(format!("a {kind} action needs `input`"));
+        let need =
+            |v: Option<GeneSpec>, key: &str| v.ok_or(format!("a {kind} action needs `{key}`"));
+        let input = || {
+            self.input
+                .clone()
+                .ok_or(format!("a {kind} action needs `input`"))
+        };
         Ok(match self.kind {
             ActionType::Strategy => {
                 let input_norm = self.input_norm.unwrap_or(1.0);
                 if !(input_norm.is_finite() && input_norm > 0.0) {
-                    return Err(format!("input_norm must be a positive number, found {input_norm}"));
+                    return Err(format!(
+                        "input_norm must be a positive number, found {input_norm}"
+                    ));
                 }
-                let functions = if self.functions.is_empty() { StrategyFn::ALL.to_vec() } else { self.functions.clone() };
-                Params::Strategy { input: input()?, input_norm, functions, scale: need(self.scale, "scale")? }
+                let functions = if self.functions.is_empty() {
+                    StrategyFn::ALL.to_vec()
+                } else {
+                    self.functions.clone()
+                };
+                Params::Strategy {
+                    input: input()?,
+                    input_norm,
+                    functions,
+                    scale: need(self.scale, "scale")?,
+                }
             }
             ActionType::Pid => Params::Pid {
                 input: input()?,
@@ -193,10 +243,22 @@ fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f
     for (a, params) in spec.actions.iter().zip(&layout.params) {
         let n = &a.name;
         let kind = match params {
-            Params::Strategy { input, input_norm, functions, scale } => {
-                let function_gene =
-                    if functions.len() == 1 { GeneSpec::Fixed(0.0) } else { GeneSpec::range(0.0, functions.len() as f64) };
-                let f = value(format!("{n}.function"), &function_gene, GeneKind::Discrete(functions.len()));
+            Params::Strategy {
+                input,
+                input_norm,
+                functions,
+                scale,
+            } => {
+                let function_gene = if functions.len() == 1 {
+                    GeneSpec::Fixed(0.0)
+                } else {
+                    GeneSpec::range(0.0, functions.len() as f64)
+                };
+                let f = value(
+                    format!("{n}.function"),
+                    &function_gene,
+                    GeneKind::Discrete(functions.len()),
+                );
                 ActionKind::Strategy {
                     input: input.clone(),
                     input_norm: *input_norm,
@@ -204,23 +266,46 @@ fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f
                     scale: value(format!("{n}.scale"), scale, GeneKind::Real),
                 }
             }
-            Params::Pid { input, setpoint, kp, ki, kd } => ActionKind::Pid {
+            Params::Pid {
+                input,
+                setpoint,
+                kp,
+                ki,
+                kd,
+            } => ActionKind::Pid {
                 input: input.clone(),
                 setpoint: *setpoint,
                 kp: value(format!("{n}.kp"), kp, GeneKind::Real),
                 ki: value(format!("{n}.ki"), ki, GeneKind::Real),
                 kd: value(format!("{n}.kd"), kd, GeneKind::Real),
             },
-            Params::Boxes { partition, force, genes } => {
+            Params::Boxes {
+                partition,
+                force,
+                genes,
+            } => {
                 let right = (0..partition.boxes())
                     .map(|i| value(format!("{n}.box{i}"), genes, GeneKind::Real) >= 0.5)
                     .collect();
-                ActionKind::Boxes { partition: *partition, force: *force, right }
+                ActionKind::Boxes {
+                    partition: *partition,
+                    force: *force,
+                    right,
+                }
             }
         };
         let priority = value(format!("{n}.priority"), &a.priority, GeneKind::Real);
-        let duration = a.duration.as_ref().map(|d| value(format!("{n}.duration"), d, GeneKind::Real));
-        actions.push(Action { name: n.clone(), channel: a.channel.clone(), priority, duration, kind });
+        let duration = a
+            .duration
+            .as_ref()
+            .map(|d| value(format!("{n}.duration"), d, GeneKind::Real));
+        actions.push(Action {
+            name: n.clone(),
+            channel: a.channel.clone(),
+            priority,
+            duration,
+            kind,
+        });
     }
     let mut vectors = Vec::new();
     for v in &spec.vectors {
@@ -230,16 +315,32 @@ fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f
         if !active {
             continue;
         }
-        let (source, target) =
-            if signed >= 0.0 { (v.from.clone(), v.to.clone()) } else { (v.to.clone(), v.from.clone()) };
-        vectors.push(Vector { source, target, magnitude: signed.abs() });
+        let (source, target) = if signed >= 0.0 {
+            (v.from.clone(), v.to.clone())
+        } else {
+            (v.to.clone(), v.from.clone())
+        };
+        vectors.push(Vector {
+            source,
+            target,
+            magnitude: signed.abs(),
+        });
     }
-    Network { force_scale: spec.force_scale, time_unit: spec.time_unit, actions, vectors }
+    Network {
+        force_scale: spec.force_scale,
+        time_unit: spec.time_unit,
+        actions,
+        vectors,
+    }
 }
 
 impl Layout {
     /// Checks the layout against the scene's sensors and channels and derives the genome schema.
-    pub fn new(spec: NetworkSpec, sensors: &[&str], channels: &[&str]) -> Result<Self, LayoutError> {
+    pub fn new(
+        spec: NetworkSpec,
+        sensors: &[&str],
+        channels: &[&str],
+    ) -> Result<Self, LayoutError> {
         let mut names: Vec<&str> = vec![ROOT];
         let mut params = Vec::with_capacity(spec.actions.len());
         for a in &spec.actions {
@@ -251,7 +352,10 @@ impl Layout {
                 return Err(LayoutError::DuplicateNode(name.to_string()));
             }
             names.push(name);
-            let p = a.params().map_err(|reason| LayoutError::BadAction { action: name.to_string(), reason })?;
+            let p = a.params().map_err(|reason| LayoutError::BadAction {
+                action: name.to_string(),
+                reason,
+            })?;
             if let Params::Strategy { input, .. } | Params::Pid { input, .. } = &p {
                 if !sensors.contains(&input.as_str()) {
                     return Err(LayoutError::UnknownSensor {
@@ -273,16 +377,29 @@ impl Layout {
         for (index, v) in spec.vectors.iter().enumerate() {
             for end in [&v.from, &v.to] {
                 if !names.contains(&end.as_str()) {
-                    return Err(LayoutError::UnknownNode { index, name: end.clone(), known: names.join(", ") });
+                    return Err(LayoutError::UnknownNode {
+                        index,
+                        name: end.clone(),
+                        known: names.join(", "),
+                    });
                 }
             }
         }
-        let mut layout = Self { spec, params, genes: Vec::new() };
+        let mut layout = Self {
+            spec,
+            params,
+            genes: Vec::new(),
+        };
         let mut genes = Vec::new();
         walk(&layout, &mut |name, g, kind| match *g {
             GeneSpec::Fixed(v) => v,
             GeneSpec::Evolved { init, feasible } => {
-                genes.push(GeneDef { name, init, feasible, kind });
+                genes.push(GeneDef {
+                    name,
+                    init,
+                    feasible,
+                    kind,
+                });
                 init.lo
             }
         });
@@ -302,10 +419,17 @@ impl Layout {
     /// Checks that a genome fits this layout: right length, every gene finite.
     pub fn check(&self, genome: &[f64]) -> Result<(), LayoutError> {
         if genome.len() != self.genes.len() {
-            return Err(LayoutError::GenomeLength { expected: self.genes.len(), found: genome.len() });
+            return Err(LayoutError::GenomeLength {
+                expected: self.genes.len(),
+                found: genome.len(),
+            });
         }
         if let Some((index, &value)) = genome.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(LayoutError::NotFinite { index, name: self.genes[index].name.clone(), value });
+            return Err(LayoutError::NotFinite {
+                index,
+                name: self.genes[index].name.clone(),
+                value,
+            });
         }
         Ok(())
     }
@@ -328,7 +452,12 @@ impl Layout {
     /// ending with `genes: N`.
     pub fn describe(&self) -> String {
         let mut out = String::new();
-        let _ = writeln!(out, "nodes: {} (root + {} actions)", self.spec.actions.len() + 1, self.spec.actions.len());
+        let _ = writeln!(
+            out,
+            "nodes: {} (root + {} actions)",
+            self.spec.actions.len() + 1,
+            self.spec.actions.len()
+        );
         for (a, p) in self.spec.actions.iter().zip(&self.params) {
             let kind = match p {
                 Params::Strategy { input, .. } => format!("strategy on {input}"),

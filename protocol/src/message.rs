@@ -95,27 +95,37 @@ pub struct Envelope;
 impl Envelope {
     pub fn encode(message: &Message) -> Result<Vec<u8>, MessageError> {
         let mut frame = PROTOCOL_VERSION.to_le_bytes().to_vec();
-        let body = bincode::serde::encode_to_vec(message, config()).map_err(|e| MessageError::Encode(e.to_string()))?;
+        let body = bincode::serde::encode_to_vec(message, config())
+            .map_err(|e| MessageError::Encode(e.to_string()))?;
         frame.extend_from_slice(&body);
         if frame.len() > MAX_FRAME_BYTES {
-            return Err(MessageError::TooLarge { size: frame.len(), limit: MAX_FRAME_BYTES });
+            return Err(MessageError::TooLarge {
+                size: frame.len(),
+                limit: MAX_FRAME_BYTES,
+            });
         }
         Ok(frame)
     }
 
     pub fn decode(frame: &[u8]) -> Result<Message, MessageError> {
         if frame.len() > MAX_FRAME_BYTES {
-            return Err(MessageError::TooLarge { size: frame.len(), limit: MAX_FRAME_BYTES });
+            return Err(MessageError::TooLarge {
+                size: frame.len(),
+                limit: MAX_FRAME_BYTES,
+            });
         }
         let Some((version, body)) = frame.split_first_chunk::<2>() else {
             return Err(MessageError::Truncated(frame.len()));
         };
         let found = u16::from_le_bytes(*version);
         if found != PROTOCOL_VERSION {
-            return Err(MessageError::Version { found, expected: PROTOCOL_VERSION });
+            return Err(MessageError::Version {
+                found,
+                expected: PROTOCOL_VERSION,
+            });
         }
-        let (message, used): (Message, usize) =
-            bincode::serde::decode_from_slice(body, config()).map_err(|e| MessageError::Decode(e.to_string()))?;
+        let (message, used): (Message, usize) = bincode::serde::decode_from_slice(body, config())
+            .map_err(|e| MessageError::Decode(e.to_string()))?;
         if used != body.len() {
             return Err(MessageError::Trailing(body.len() - used));
         }
@@ -147,15 +157,30 @@ mod tests {
     fn refuses_other_versions_truncation_garbage_and_oversize() {
         let mut frame = Envelope::encode(&request()).unwrap();
         frame[0] = frame[0].wrapping_add(1);
-        assert!(matches!(Envelope::decode(&frame), Err(MessageError::Version { .. })));
+        assert!(matches!(
+            Envelope::decode(&frame),
+            Err(MessageError::Version { .. })
+        ));
         let frame = Envelope::encode(&request()).unwrap();
-        assert!(matches!(Envelope::decode(&frame[..1]), Err(MessageError::Truncated(1))));
-        assert!(matches!(Envelope::decode(&frame[..frame.len() - 3]), Err(MessageError::Decode(_))));
+        assert!(matches!(
+            Envelope::decode(&frame[..1]),
+            Err(MessageError::Truncated(1))
+        ));
+        assert!(matches!(
+            Envelope::decode(&frame[..frame.len() - 3]),
+            Err(MessageError::Decode(_))
+        ));
         let mut long = frame.clone();
         long.push(0);
-        assert!(matches!(Envelope::decode(&long), Err(MessageError::Trailing(1))));
+        assert!(matches!(
+            Envelope::decode(&long),
+            Err(MessageError::Trailing(1))
+        ));
         let huge = vec![0u8; MAX_FRAME_BYTES + 1];
-        assert!(matches!(Envelope::decode(&huge), Err(MessageError::TooLarge { .. })));
+        assert!(matches!(
+            Envelope::decode(&huge),
+            Err(MessageError::TooLarge { .. })
+        ));
         let mut garbage = PROTOCOL_VERSION.to_le_bytes().to_vec();
         garbage.extend([0xff; 64]);
         assert!(Envelope::decode(&garbage).is_err());

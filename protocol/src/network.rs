@@ -19,8 +19,13 @@ pub enum StrategyFn {
 }
 
 impl StrategyFn {
-    pub const ALL: [StrategyFn; 5] =
-        [StrategyFn::X, StrategyFn::X2, StrategyFn::X3, StrategyFn::Sqrt, StrategyFn::Cbrt];
+    pub const ALL: [StrategyFn; 5] = [
+        StrategyFn::X,
+        StrategyFn::X2,
+        StrategyFn::X3,
+        StrategyFn::Sqrt,
+        StrategyFn::Cbrt,
+    ];
 
     pub fn apply(self, x: f64) -> f64 {
         match self {
@@ -57,11 +62,26 @@ impl BoxPartition {
 #[serde(tag = "type", rename_all = "kebab-case")]
 pub enum ActionKind {
     /// `output = scale · F · g(input / input_norm)`.
-    Strategy { input: String, input_norm: f64, function: StrategyFn, scale: f64 },
+    Strategy {
+        input: String,
+        input_norm: f64,
+        function: StrategyFn,
+        scale: f64,
+    },
     /// `u = kp·e + ki·∫e dt + kd·de/dt` with `e = input − setpoint` (eq. 4.7).
-    Pid { input: String, setpoint: f64, kp: f64, ki: f64, kd: f64 },
+    Pid {
+        input: String,
+        setpoint: f64,
+        kp: f64,
+        ki: f64,
+        kd: f64,
+    },
     /// A fixed-magnitude force, `+force` in boxes whose gene is ≥ 0.5 and `−force` in the others.
-    Boxes { partition: BoxPartition, force: f64, right: Vec<bool> },
+    Boxes {
+        partition: BoxPartition,
+        force: f64,
+        right: Vec<bool>,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -99,7 +99,10 @@ impl CartPole {
             }
         }
         if self.initial.iter().any(|v| !v.is_finite()) {
-            return Err(format!("scene.initial must be four finite numbers, found {:?}", self.initial));
+            return Err(format!(
+                "scene.initial must be four finite numbers, found {:?}",
+                self.initial
+            ));
         }
         Ok(())
     }

@@ -4,7 +4,9 @@ use protocol::Job;
 use std::path::Path;
 
 fn scenario(name: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(name)
 }
 
 #[test]
@@ -22,7 +24,9 @@ fn every_scenario_loads() {
 }
 
 fn refused(text: &str) -> String {
-    Job::parse(text, "bad.toml").expect_err("should be refused").to_string()
+    Job::parse(text, "bad.toml")
+        .expect_err("should be refused")
+        .to_string()
 }
 
 fn base() -> String {
@@ -33,7 +37,15 @@ fn base() -> String {
 fn strategy_layout_has_four_genes() {
     let job = Job::load(&scenario("pendulum-strategy.toml")).unwrap();
     let names: Vec<_> = job.layout.genes().iter().map(|g| g.name.as_str()).collect();
-    assert_eq!(names, ["a_theta.function", "a_theta.scale", "a_x.function", "a_x.scale"]);
+    assert_eq!(
+        names,
+        [
+            "a_theta.function",
+            "a_theta.scale",
+            "a_x.function",
+            "a_x.scale"
+        ]
+    );
     assert!(job.layout.describe().ends_with("genes: 4"));
 }
 
@@ -51,23 +63,41 @@ fn wrong_type_and_out_of_range_values_are_refused_with_line() {
     let e = refused(&base().replace("population = 10", "population = \"ten\""));
     assert!(e.contains("line 52"), "{e}");
     let e = refused(&base().replace("p = 0.1, alpha", "p = 1.5, alpha"));
-    assert!(e.contains("probability in [0, 1], found 1.5") && e.contains("line 54"), "{e}");
-    let e = refused(&base().replace("init = [0.0, 1.0], feasible = [-2.0, 2.0]", "init = [0.0, 3.0], feasible = [-2.0, 2.0]"));
-    assert!(e.contains("must lie inside the feasible interval") && e.contains("line 28"), "{e}");
+    assert!(
+        e.contains("probability in [0, 1], found 1.5") && e.contains("line 54"),
+        "{e}"
+    );
+    let e = refused(&base().replace(
+        "init = [0.0, 1.0], feasible = [-2.0, 2.0]",
+        "init = [0.0, 3.0], feasible = [-2.0, 2.0]",
+    ));
+    assert!(
+        e.contains("must lie inside the feasible interval") && e.contains("line 28"),
+        "{e}"
+    );
 }
 
 #[test]
 fn bad_formulas_are_refused_with_line() {
     let e = refused(&base().replace("formula = \"steps\"", "formula = \"steps +* 2\""));
-    assert!(e.starts_with("bad.toml:49:") && e.contains("does not parse"), "{e}");
+    assert!(
+        e.starts_with("bad.toml:49:") && e.contains("does not parse"),
+        "{e}"
+    );
     let e = refused(&base().replace("formula = \"steps\"", "formula = \"steps + speed\""));
-    assert!(e.starts_with("bad.toml:49:") && e.contains("`speed`"), "{e}");
+    assert!(
+        e.starts_with("bad.toml:49:") && e.contains("`speed`"),
+        "{e}"
+    );
 }
 
 #[test]
 fn unknown_sensor_and_node_are_refused() {
     let e = refused(&base().replace("input = \"theta\"", "input = \"omega\""));
-    assert!(e.contains("sensor `omega`") && e.starts_with("bad.toml:26:"), "{e}");
+    assert!(
+        e.contains("sensor `omega`") && e.starts_with("bad.toml:26:"),
+        "{e}"
+    );
     let e = refused(&base().replace("to = \"a_x\"", "to = \"a_y\""));
     assert!(e.contains("`a_y`") && e.starts_with("bad.toml:45:"), "{e}");
 }

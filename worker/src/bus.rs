@@ -29,13 +29,16 @@ impl BusArgs {
     pub fn to_config(&self) -> Result<zenoh::Config, BusConfigError> {
         let err = |e: Box<dyn std::error::Error + Send + Sync>| BusConfigError(e.to_string());
         let mut c = match &self.config {
-            Some(path) => zenoh::Config::from_file(path).map_err(|e| BusConfigError(format!("{}: {e}", path.display())))?,
+            Some(path) => zenoh::Config::from_file(path)
+                .map_err(|e| BusConfigError(format!("{}: {e}", path.display())))?,
             None => zenoh::Config::default(),
         };
         let json = |v: &[String]| serde_json_list(v);
-        c.insert_json5("mode", &format!("\"{}\"", self.mode)).map_err(err)?;
+        c.insert_json5("mode", &format!("\"{}\"", self.mode))
+            .map_err(err)?;
         if !self.connect.is_empty() {
-            c.insert_json5("connect/endpoints", &json(&self.connect)).map_err(err)?;
+            c.insert_json5("connect/endpoints", &json(&self.connect))
+                .map_err(err)?;
             // Retry quickly and for ever: a worker may start before its coordinator.
             c.insert_json5(
                 "connect/retry",
@@ -44,14 +47,17 @@ impl BusArgs {
             .map_err(err)?;
         }
         if !self.listen.is_empty() {
-            c.insert_json5("listen/endpoints", &json(&self.listen)).map_err(err)?;
+            c.insert_json5("listen/endpoints", &json(&self.listen))
+                .map_err(err)?;
         }
         if self.config.is_none() || !self.scout {
             let on = if self.scout { "true" } else { "false" };
-            c.insert_json5("scouting/multicast/enabled", on).map_err(err)?;
+            c.insert_json5("scouting/multicast/enabled", on)
+                .map_err(err)?;
         }
         // Measured: without this, session opens occasionally take 500 ms (FACTS.md).
-        c.insert_json5("open/return_conditions/declares", "false").map_err(err)?;
+        c.insert_json5("open/return_conditions/declares", "false")
+            .map_err(err)?;
         Ok(c)
     }
 }

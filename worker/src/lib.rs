@@ -5,7 +5,7 @@ pub mod cartpole;
 pub mod evaluate;
 pub mod executor;
 
-pub use evaluate::{evaluate, replay, EvalError, Episode, SIMULATOR};
+pub use evaluate::{evaluate, replay, Episode, EvalError, SIMULATOR};
 // The Zenoh side.
 pub mod bus;
 pub mod cli;

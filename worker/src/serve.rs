@@ -55,10 +55,17 @@ struct Worker {
 #[instrument(skip_all, fields(worker = %config.id, slots = config.slots))]
 pub async fn run(config: WorkerConfig, shutdown: CancellationToken) -> Result<(), ServeError> {
     let session = zenoh::open(config.bus).await?;
-    let hello = session.declare_queryable(keys::worker_hello(&config.id)).await?;
-    let evals = session.declare_queryable(keys::worker_eval(&config.id)).await?;
+    let hello = session
+        .declare_queryable(keys::worker_hello(&config.id))
+        .await?;
+    let evals = session
+        .declare_queryable(keys::worker_eval(&config.id))
+        .await?;
     // Announced last: a coordinator that sees the token finds the queryables in place.
-    let _token = session.liveliness().declare_token(keys::worker(&config.id)).await?;
+    let _token = session
+        .liveliness()
+        .declare_token(keys::worker(&config.id))
+        .await?;
     let worker = Arc::new(Worker {
         session: session.clone(),
         id: config.id.clone(),
@@ -120,26 +127,51 @@ impl Worker {
     }
 
     async fn answer(&self, q: &Query) -> Result<EvalReply, String> {
-        let bytes = q.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+        let bytes = q
+            .payload()
+            .map(|p| p.to_bytes().into_owned())
+            .unwrap_or_default();
         let req = match Envelope::decode(&bytes).map_err(|e| e.to_string())? {
             Message::Evaluate(req) => req,
-            other => return Err(format!("expected an evaluation request, got {}", kind(&other))),
+            other => {
+                return Err(format!(
+                    "expected an evaluation request, got {}",
+                    kind(&other)
+                ))
+            }
         };
         let job = self.job(&req.run_id, &req.job_digest).await?;
-        let _permit = self.slots.clone().acquire_owned().await.map_err(|e| e.to_string())?;
+        let _permit = self
+            .slots
+            .clone()
+            .acquire_owned()
+            .await
+            .map_err(|e| e.to_string())?;
         let (genome, seed) = (req.genome, req.seed);
         let outcome = tokio::task::spawn_blocking(move || evaluate(&job, &genome, seed))
             .await
             .map_err(|e| format!("evaluation task failed: {e}"))?
             .map_err(|e| e.to_string());
         self.evaluated.fetch_add(1, Ordering::Relaxed);
-        Ok(EvalReply { eval_id: req.eval_id, worker_id: self.id.clone(), outcome })
+        Ok(EvalReply {
+            eval_id: req.eval_id,
+            worker_id: self.id.clone(),
+            outcome,
+        })
     }
 
     /// The job with this digest, fetched once from its run's coordinator and cached.
     async fn job(&self, run_id: &str, digest: &str) -> Result<Arc<Job>, String> {
-        let cell = self.jobs.lock().expect("job cache lock").entry(digest.to_string()).or_default().clone();
-        let job = cell.get_or_try_init(|| self.fetch_job(run_id, digest)).await;
+        let cell = self
+            .jobs
+            .lock()
+            .expect("job cache lock")
+            .entry(digest.to_string())
+            .or_default()
+            .clone();
+        let job = cell
+            .get_or_try_init(|| self.fetch_job(run_id, digest))
+            .await;
         if job.is_err() {
             // Let a later request try again rather than caching the failure.
             self.jobs.lock().expect("job cache lock").remove(digest);
@@ -160,7 +192,10 @@ impl Worker {
             let sample = match reply.into_result() {
                 Ok(sample) => sample,
                 Err(e) => {
-                    last = format!("job {digest}: {}", String::from_utf8_lossy(&e.payload().to_bytes()));
+                    last = format!(
+                        "job {digest}: {}",
+                        String::from_utf8_lossy(&e.payload().to_bytes())
+                    );
                     continue;
                 }
             };
@@ -171,7 +206,8 @@ impl Worker {
                         last = format!("job text has digest {actual}, asked for {digest}");
                         continue;
                     }
-                    let job = Job::parse(&source, &format!("job {digest}")).map_err(|e| e.to_string())?;
+                    let job =
+                        Job::parse(&source, &format!("job {digest}")).map_err(|e| e.to_string())?;
                     info!(job = %job.file.name, "job fetched");
                     return Ok(Arc::new(job));
                 }
