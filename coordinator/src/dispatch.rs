@@ -9,6 +9,7 @@ use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 use tracing::{debug, info, instrument, warn};
 use zenoh::handlers::FifoChannelHandler;
+use zenoh::query::ConsolidationMode;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::{Sample, SampleKind};
@@ -55,6 +56,7 @@ pub struct Counters {
     pub refused_by_worker: u64,
     pub failed_evaluations: u64,
     pub refused_workers: u64,
+    pub straggler_duplicates: u64,
 }
 
 /// The evaluation time-out: measured, not fixed. Until enough evaluations have been timed it is
@@ -85,6 +87,11 @@ impl LeaseClock {
             self.recent.pop_front();
         }
         self.recent.push_back(took);
+    }
+
+    /// The mean of the recent evaluation times, once there are enough of them.
+    pub fn typical(&self) -> Option<Duration> {
+        (self.recent.len() >= Self::MIN_SAMPLES).then(|| self.recent.iter().sum::<Duration>() / self.recent.len() as u32)
     }
 
     pub fn lease(&self) -> Duration {
@@ -123,6 +130,16 @@ struct Lease {
     started: Instant,
 }
 
+/// The state of one generation's evaluation.
+struct Round {
+    generation: u32,
+    results: Vec<Option<Evaluation>>,
+    remaining: usize,
+    queue: VecDeque<usize>,
+    /// Failed answers (not time-outs) per task.
+    errors: Vec<u32>,
+}
+
 enum Event {
     Hello {
         worker: String,
@@ -131,6 +148,8 @@ enum Event {
     Done {
         attempt: u64,
         result: Result<EvalReply, Failure>,
+        /// Replies that came for this query but were not valid answers to it.
+        rejected: Vec<String>,
     },
 }
 
@@ -139,10 +158,8 @@ enum Failure {
     TimedOut,
     /// The reply stream ended with no reply (the worker died).
     NoReply,
-    /// A reply that is not an evaluation reply.
-    Malformed(String),
-    /// The worker refused the request, with its reason.
-    Refused(String),
+    /// Only invalid replies or a refusal came; the last reason.
+    Rejected(String),
 }
 
 /// Sends evaluations to the workers it discovers; one per run.
@@ -228,33 +245,37 @@ impl Dispatcher {
     }
 
     /// Evaluates every task of one generation, whatever workers come and go; returns the
-    /// evaluations in task order. `on_done` is called once per task as its first valid reply lands.
+    /// evaluations in task order. `on_done(task, evaluation, workers)` is called once per task,
+    /// when its first valid reply lands.
     #[instrument(skip_all, fields(generation, tasks = tasks.len()))]
     pub async fn evaluate(
         &mut self,
         generation: u32,
         tasks: &[Task],
         shutdown: &CancellationToken,
-        mut on_done: impl FnMut(&Evaluation, usize),
+        mut on_done: impl FnMut(&Task, &Evaluation, usize),
     ) -> Result<Vec<Evaluation>, DispatchError> {
-        let mut results: Vec<Option<Evaluation>> = vec![None; tasks.len()];
-        let mut remaining = tasks.len();
-        let mut queue: VecDeque<usize> = (0..tasks.len()).collect();
-        let mut errors: Vec<u32> = vec![0; tasks.len()];
+        let mut round = Round {
+            generation,
+            results: vec![None; tasks.len()],
+            remaining: tasks.len(),
+            queue: (0..tasks.len()).collect(),
+            errors: vec![0; tasks.len()],
+        };
         let mut last_notice = Instant::now();
-        while remaining > 0 {
-            self.assign(generation, tasks, &mut queue, &results);
+        while round.remaining > 0 {
+            self.assign(tasks, &mut round);
             tokio::select! {
                 _ = shutdown.cancelled() => return Err(DispatchError::Cancelled),
                 s = self.liveliness.recv_async() => {
                     let Ok(s) = s else { continue };
                     if let Some(gone) = self.on_liveliness(s) {
-                        // Its gets end on their own; re-queue at once rather than wait for them.
+                        // Its queries end on their own; re-queue at once rather than wait for them.
                         let lost: Vec<u64> = self.leases.iter().filter(|(_, l)| l.worker == gone).map(|(a, _)| *a).collect();
                         for attempt in lost {
                             let lease = self.leases.remove(&attempt).expect("lease exists");
-                            if lease.generation == generation && results[lease.index].is_none() {
-                                queue.push_front(lease.index);
+                            if lease.generation == generation && round.results[lease.index].is_none() {
+                                round.queue.push_front(lease.index);
                                 self.counters.redispatched += 1;
                             }
                         }
@@ -262,155 +283,182 @@ impl Dispatcher {
                 }
                 e = self.events_rx.recv() => match e.expect("the dispatcher holds a sender") {
                     Event::Hello { worker, hello } => self.on_hello(worker, hello),
-                    Event::Done { attempt, result } => {
-                        let Some(lease) = self.leases.remove(&attempt) else {
-                            self.counters.stale_replies += 1;
-                            continue;
-                        };
-                        if let Some(w) = self.workers.get_mut(&lease.worker) {
-                            w.in_flight = w.in_flight.saturating_sub(1);
+                    Event::Done { attempt, result, rejected } => {
+                        if let Some((index, evaluation)) = self.on_done(&mut round, attempt, result, rejected)? {
+                            on_done(&tasks[index], &evaluation, self.workers.len());
+                            round.results[index] = Some(evaluation);
+                            round.remaining -= 1;
                         }
-                        if lease.generation != generation {
-                            self.counters.stale_replies += 1;
-                            continue;
-                        }
-                        let expected = eval_id(generation, lease.index);
-                        let failure = match result {
-                            Ok(reply) if reply.eval_id != expected => {
-                                Failure::Malformed(format!("reply for evaluation {} to a request for {expected}", reply.eval_id))
-                            }
-                            Ok(EvalReply { outcome: Ok(evaluation), .. }) if evaluation.fitness.is_finite() => {
-                                if let Some(w) = self.workers.get_mut(&lease.worker) {
-                                    w.suspect = false;
-                                }
-                                if results[lease.index].is_some() {
-                                    self.counters.duplicate_replies += 1;
-                                } else {
-                                    self.clock.observe(lease.started.elapsed());
-                                    on_done(&evaluation, self.workers.len());
-                                    results[lease.index] = Some(evaluation);
-                                    remaining -= 1;
-                                }
-                                continue;
-                            }
-                            Ok(EvalReply { outcome: Ok(evaluation), .. }) => {
-                                Failure::Malformed(format!("fitness {} is not a finite number", evaluation.fitness))
-                            }
-                            Ok(EvalReply { outcome: Err(reason), .. }) => {
-                                self.counters.failed_evaluations += 1;
-                                Failure::Refused(reason)
-                            }
-                            Err(f) => f,
-                        };
-                        if results[lease.index].is_some() {
-                            continue;
-                        }
-                        match &failure {
-                            Failure::TimedOut => {
-                                self.counters.timeouts += 1;
-                                if let Some(w) = self.workers.get_mut(&lease.worker) {
-                                    w.suspect = true;
-                                }
-                                warn!(worker = %lease.worker, index = lease.index, lease_ms = self.clock.lease().as_millis() as u64, "evaluation timed out; sending it again");
-                            }
-                            Failure::NoReply => {
-                                self.counters.lost_replies += 1;
-                                debug!(worker = %lease.worker, index = lease.index, "no reply; sending it again");
-                            }
-                            Failure::Malformed(reason) | Failure::Refused(reason) => {
-                                if matches!(failure, Failure::Malformed(_)) {
-                                    self.counters.malformed_replies += 1;
-                                } else {
-                                    self.counters.refused_by_worker += 1;
-                                }
-                                warn!(worker = %lease.worker, index = lease.index, %reason, "evaluation failed; sending it again");
-                                errors[lease.index] += 1;
-                                if errors[lease.index] >= MAX_ERRORS_PER_EVALUATION {
-                                    return Err(DispatchError::Failing {
-                                        generation,
-                                        index: lease.index,
-                                        tries: errors[lease.index],
-                                        reason: reason.clone(),
-                                    });
-                                }
-                            }
-                        }
-                        queue.push_front(lease.index);
-                        self.counters.redispatched += 1;
                     }
                 },
                 _ = tokio::time::sleep(Duration::from_secs(1)) => {
                     if self.workers.is_empty() && last_notice.elapsed() >= NO_WORKER_NOTICE {
-                        warn!(generation, pending = remaining, "no worker alive; waiting for one (nothing is lost)");
+                        warn!(generation, pending = round.remaining, "no worker alive; waiting for one (nothing is lost)");
                         last_notice = Instant::now();
                     }
                 }
             }
         }
-        Ok(results
-            .into_iter()
-            .map(|r| r.expect("every task has a result"))
-            .collect())
+        Ok(round.results.into_iter().map(|r| r.expect("every task has a result")).collect())
     }
 
-    /// Leases queued tasks to workers with free capacity, least loaded first.
-    fn assign(
+    /// Settles one answered (or failed) lease: returns the evaluation if it is the first valid
+    /// one for its task, re-queues the task if it failed.
+    fn on_done(
         &mut self,
-        generation: u32,
-        tasks: &[Task],
-        queue: &mut VecDeque<usize>,
-        results: &[Option<Evaluation>],
-    ) {
-        loop {
-            let Some(&index) = queue.front() else { return };
-            if results[index].is_some() {
-                queue.pop_front();
-                continue;
-            }
-            let Some((id, w)) = self
-                .workers
-                .iter_mut()
-                .filter(|(_, w)| w.in_flight < w.capacity())
-                .min_by(|(a_id, a), (b_id, b)| {
-                    (a.in_flight * b.capacity())
-                        .cmp(&(b.in_flight * a.capacity()))
-                        .then(a_id.cmp(b_id))
-                })
-            else {
-                return;
-            };
-            queue.pop_front();
-            w.in_flight += 1;
-            let worker = id.clone();
-            let attempt = self.next_attempt;
-            self.next_attempt += 1;
-            self.counters.dispatched += 1;
-            let task = &tasks[index];
-            let request = Message::Evaluate(EvalRequest {
-                run_id: self.run_id.clone(),
-                job_digest: self.job_digest.clone(),
-                eval_id: eval_id(generation, index),
-                genome: task.genome.clone(),
-                seed: task.seed,
-            });
-            let frame = Envelope::encode(&request).expect("an evaluation request encodes");
-            self.leases.insert(
-                attempt,
-                Lease {
-                    generation,
-                    index,
-                    worker: worker.clone(),
-                    started: Instant::now(),
-                },
-            );
-            let session = self.session.clone();
-            let tx = self.events_tx.clone();
-            let lease = self.clock.lease();
-            tokio::spawn(async move {
-                let result = request_evaluation(&session, &worker, frame, lease).await;
-                let _ = tx.send(Event::Done { attempt, result });
-            });
+        round: &mut Round,
+        attempt: u64,
+        result: Result<EvalReply, Failure>,
+        rejected: Vec<String>,
+    ) -> Result<Option<(usize, Evaluation)>, DispatchError> {
+        for reason in &rejected {
+            self.counters.malformed_replies += 1;
+            warn!(%reason, "reply rejected");
         }
+        let Some(lease) = self.leases.remove(&attempt) else {
+            self.counters.stale_replies += 1;
+            return Ok(None);
+        };
+        if let Some(w) = self.workers.get_mut(&lease.worker) {
+            w.in_flight = w.in_flight.saturating_sub(1);
+        }
+        if lease.generation != round.generation {
+            self.counters.stale_replies += 1;
+            return Ok(None);
+        }
+        let index = lease.index;
+        let reason = match result {
+            Ok(EvalReply { outcome: Ok(evaluation), .. }) if evaluation.fitness.is_finite() => {
+                if let Some(w) = self.workers.get_mut(&lease.worker) {
+                    w.suspect = false;
+                }
+                if round.results[index].is_some() {
+                    self.counters.duplicate_replies += 1;
+                    return Ok(None);
+                }
+                self.clock.observe(lease.started.elapsed());
+                return Ok(Some((index, evaluation)));
+            }
+            _ if round.results[index].is_some() => return Ok(None),
+            Ok(EvalReply { outcome: Ok(evaluation), .. }) => {
+                self.counters.malformed_replies += 1;
+                format!("fitness {} is not a finite number", evaluation.fitness)
+            }
+            Ok(EvalReply { outcome: Err(reason), .. }) => {
+                self.counters.failed_evaluations += 1;
+                reason
+            }
+            Err(Failure::TimedOut) => {
+                self.counters.timeouts += 1;
+                if let Some(w) = self.workers.get_mut(&lease.worker) {
+                    w.suspect = true;
+                }
+                warn!(worker = %lease.worker, index, lease_ms = self.clock.lease().as_millis() as u64, "evaluation timed out; sending it again");
+                String::new()
+            }
+            Err(Failure::NoReply) => {
+                self.counters.lost_replies += 1;
+                debug!(worker = %lease.worker, index, "no reply; sending it again");
+                String::new()
+            }
+            Err(Failure::Rejected(reason)) => {
+                self.counters.refused_by_worker += 1;
+                reason
+            }
+        };
+        if !reason.is_empty() {
+            warn!(worker = %lease.worker, index, %reason, "evaluation failed; sending it again");
+            round.errors[index] += 1;
+            if round.errors[index] >= MAX_ERRORS_PER_EVALUATION {
+                return Err(DispatchError::Failing {
+                    generation: round.generation,
+                    index,
+                    tries: round.errors[index],
+                    reason,
+                });
+            }
+        }
+        if !self.leases.values().any(|l| l.generation == round.generation && l.index == index) {
+            round.queue.push_front(index);
+            self.counters.redispatched += 1;
+        }
+        Ok(None)
+    }
+
+    /// Leases queued tasks to workers with free capacity, least loaded first. With the queue
+    /// empty, an idle worker takes a duplicate of the oldest straggler (first valid reply wins).
+    fn assign(&mut self, tasks: &[Task], round: &mut Round) {
+        loop {
+            while round.queue.front().is_some_and(|&i| round.results[i].is_some()) {
+                round.queue.pop_front();
+            }
+            let Some((worker, idle)) = self.pick_worker() else { return };
+            let index = match round.queue.pop_front() {
+                Some(index) => index,
+                None if idle => match self.straggler(round) {
+                    Some(index) => {
+                        self.counters.straggler_duplicates += 1;
+                        index
+                    }
+                    None => return,
+                },
+                None => return,
+            };
+            self.send(worker, round.generation, index, &tasks[index]);
+        }
+    }
+
+    /// The worker with the most free capacity, and whether it is idle.
+    fn pick_worker(&self) -> Option<(String, bool)> {
+        self.workers
+            .iter()
+            .filter(|(_, w)| w.in_flight < w.capacity())
+            .min_by(|(a_id, a), (b_id, b)| {
+                (a.in_flight * b.capacity()).cmp(&(b.in_flight * a.capacity())).then(a_id.cmp(b_id))
+            })
+            .map(|(id, w)| (id.clone(), w.in_flight == 0 && !w.suspect))
+    }
+
+    /// The task of this round leased once, longest ago, and for longer than a typical evaluation.
+    fn straggler(&self, round: &Round) -> Option<usize> {
+        let typical = self.clock.typical()?;
+        let mut count: HashMap<usize, (usize, Instant)> = HashMap::new();
+        for l in self.leases.values().filter(|l| l.generation == round.generation) {
+            let e = count.entry(l.index).or_insert((0, l.started));
+            e.0 += 1;
+            e.1 = e.1.min(l.started);
+        }
+        count
+            .into_iter()
+            .filter(|(i, (n, started))| *n == 1 && round.results[*i].is_none() && started.elapsed() > typical)
+            .min_by_key(|(i, (_, started))| (*started, *i))
+            .map(|(i, _)| i)
+    }
+
+    fn send(&mut self, worker: String, generation: u32, index: usize, task: &Task) {
+        if let Some(w) = self.workers.get_mut(&worker) {
+            w.in_flight += 1;
+        }
+        let attempt = self.next_attempt;
+        self.next_attempt += 1;
+        self.counters.dispatched += 1;
+        let id = eval_id(generation, index);
+        let request = Message::Evaluate(EvalRequest {
+            run_id: self.run_id.clone(),
+            job_digest: self.job_digest.clone(),
+            eval_id: id,
+            genome: task.genome.clone(),
+            seed: task.seed,
+        });
+        let frame = Envelope::encode(&request).expect("an evaluation request encodes");
+        self.leases.insert(attempt, Lease { generation, index, worker: worker.clone(), started: Instant::now() });
+        let session = self.session.clone();
+        let tx = self.events_tx.clone();
+        let lease = self.clock.lease();
+        tokio::spawn(async move {
+            let (result, rejected) = request_evaluation(&session, &worker, id, frame, lease).await;
+            let _ = tx.send(Event::Done { attempt, result, rejected });
+        });
     }
 
     /// A worker appeared (hello sent) or disappeared (returns its id).
@@ -463,53 +511,70 @@ pub fn eval_id(generation: u32, index: usize) -> u64 {
     (u64::from(generation) << 32) | index as u64
 }
 
-async fn first_reply(
+/// Sends one query and reads its replies until a valid one. Anyone on the bus can answer on a
+/// worker's key, so a reply that does not decode or does not answer this query is rejected
+/// (and reported in the second value), not taken.
+async fn query<T>(
     session: &Session,
     key: String,
     frame: Vec<u8>,
     timeout: Duration,
-) -> Result<Message, Failure> {
-    let replies = session
+    mut accept: impl FnMut(Message) -> Result<T, String>,
+) -> (Result<T, Failure>, Vec<String>) {
+    let mut rejected = Vec::new();
+    let replies = match session
         .get(key)
         .payload(frame)
+        .consolidation(ConsolidationMode::None)
         .timeout(timeout)
         .await
-        .map_err(|e| Failure::Malformed(format!("query failed: {e}")))?;
+    {
+        Ok(replies) => replies,
+        Err(e) => return (Err(Failure::Rejected(format!("query failed: {e}"))), rejected),
+    };
     let mut timed_out = false;
     while let Ok(reply) = replies.recv_async().await {
-        match reply.into_result() {
-            Ok(sample) => {
-                return Envelope::decode(&sample.payload().to_bytes())
-                    .map_err(|e| Failure::Malformed(e.to_string()));
-            }
+        let reason = match reply.into_result() {
+            Ok(sample) => match Envelope::decode(&sample.payload().to_bytes()) {
+                Ok(message) => match accept(message) {
+                    Ok(value) => return (Ok(value), rejected),
+                    Err(reason) => reason,
+                },
+                Err(e) => e.to_string(),
+            },
             Err(e) => {
                 let text = String::from_utf8_lossy(&e.payload().to_bytes()).into_owned();
                 if text.contains("Timeout") {
                     timed_out = true;
-                } else {
-                    return Err(Failure::Malformed(text));
+                    continue;
                 }
+                text
             }
-        }
+        };
+        rejected.push(reason);
     }
-    Err(if timed_out {
-        Failure::TimedOut
-    } else {
-        Failure::NoReply
-    })
+    let failure = match rejected.last() {
+        Some(reason) => Failure::Rejected(reason.clone()),
+        None if timed_out => Failure::TimedOut,
+        None => Failure::NoReply,
+    };
+    (Err(failure), rejected)
 }
 
 async fn request_evaluation(
     session: &Session,
     worker: &str,
+    eval_id: u64,
     frame: Vec<u8>,
     lease: Duration,
-) -> Result<EvalReply, Failure> {
-    match first_reply(session, keys::worker_eval(worker), frame, lease).await? {
-        Message::Reply(reply) => Ok(reply),
-        Message::Refused(reason) => Err(Failure::Refused(reason)),
-        _ => Err(Failure::Malformed("expected an evaluation reply".into())),
-    }
+) -> (Result<EvalReply, Failure>, Vec<String>) {
+    query(session, keys::worker_eval(worker), frame, lease, |m| match m {
+        Message::Reply(r) if r.eval_id == eval_id => Ok(r),
+        Message::Reply(r) => Err(format!("a reply for evaluation {} to a request for {eval_id}", r.eval_id)),
+        Message::Refused(reason) => Err(format!("refused: {reason}")),
+        other => Err(format!("{} instead of an evaluation reply", protocol::message::kind(&other))),
+    })
+    .await
 }
 
 /// Asks a new worker who it is. Its liveliness token may reach us before its queryables'
@@ -517,22 +582,17 @@ async fn request_evaluation(
 async fn request_hello(session: &Session, worker: &str) -> Result<WorkerHello, String> {
     const TRIES: u32 = 5;
     for attempt in 1..=TRIES {
-        match first_reply(
-            session,
-            keys::worker_hello(worker),
-            Vec::new(),
-            Duration::from_secs(5),
-        )
-        .await
-        {
-            Ok(Message::Hello(h)) => return Ok(h),
-            Ok(_) => return Err("answered its hello with something else".into()),
-            Err(Failure::NoReply) if attempt < TRIES => {
-                tokio::time::sleep(Duration::from_millis(200)).await
-            }
+        let (hello, _) = query(session, keys::worker_hello(worker), Vec::new(), Duration::from_secs(5), |m| match m {
+            Message::Hello(h) => Ok(h),
+            other => Err(format!("{} instead of a hello", protocol::message::kind(&other))),
+        })
+        .await;
+        match hello {
+            Ok(h) => return Ok(h),
+            Err(Failure::NoReply) if attempt < TRIES => tokio::time::sleep(Duration::from_millis(200)).await,
             Err(Failure::NoReply) => return Err("never answered its hello".into()),
             Err(Failure::TimedOut) => return Err("did not answer its hello in time".into()),
-            Err(Failure::Malformed(r) | Failure::Refused(r)) => return Err(r),
+            Err(Failure::Rejected(reason)) => return Err(reason),
         }
     }
     unreachable!("the last try returns")

@@ -24,6 +24,7 @@ impl LocalWorkers {
                 Command::new(exe)
                     .args(["worker", "--connect", endpoint, "--slots", "1", "--id"])
                     .arg(format!("local-{run_tag}-{i}"))
+                    .args(["--parent-pid", &run_tag.to_string()])
                     .stdin(Stdio::null())
                     .stdout(Stdio::null())
                     .kill_on_drop(true)

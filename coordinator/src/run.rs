@@ -134,7 +134,7 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         let (evaluations, workers) = match (&config.evaluators, bus.as_mut()) {
             (_, Some((_, dispatcher, _))) => {
                 let evals = dispatcher
-                    .evaluate(generation, &tasks, &shutdown, |_, workers| {
+                    .evaluate(generation, &tasks, &shutdown, |_, _, workers| {
                         bar.inc(1);
                         let rate =
                             bar.position() as f64 / gen_started.elapsed().as_secs_f64().max(1e-9);

@@ -14,6 +14,9 @@ pub struct WorkerArgs {
     /// Evaluations run at once (default: one per core).
     #[arg(long)]
     pub slots: Option<usize>,
+    /// Stop when this process ends (how a coordinator's local workers follow it, even after a kill -9).
+    #[arg(long, hide = true)]
+    pub parent_pid: Option<u32>,
 }
 
 impl WorkerArgs {
@@ -23,6 +26,7 @@ impl WorkerArgs {
             bus: self.bus.to_config()?,
             id: self.id.unwrap_or_else(default_worker_id),
             slots: self.slots.unwrap_or(cores).max(1),
+            parent_pid: self.parent_pid,
         })
     }
 }

@@ -22,6 +22,8 @@ pub struct WorkerConfig {
     pub id: String,
     /// Evaluations run at once (one per core is the usual choice).
     pub slots: usize,
+    /// Stop when this process is gone.
+    pub parent_pid: Option<u32>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -54,6 +56,9 @@ struct Worker {
 /// Serves evaluations until `shutdown` is cancelled.
 #[instrument(skip_all, fields(worker = %config.id, slots = config.slots))]
 pub async fn run(config: WorkerConfig, shutdown: CancellationToken) -> Result<(), ServeError> {
+    if let Some(pid) = config.parent_pid {
+        tokio::spawn(cancel_when_gone(pid, shutdown.clone()));
+    }
     let session = zenoh::open(config.bus).await?;
     let hello = session
         .declare_queryable(keys::worker_hello(&config.id))
@@ -136,7 +141,7 @@ impl Worker {
             other => {
                 return Err(format!(
                     "expected an evaluation request, got {}",
-                    kind(&other)
+                    protocol::message::kind(&other)
                 ))
             }
         };
@@ -211,7 +216,7 @@ impl Worker {
                     info!(job = %job.file.name, "job fetched");
                     return Ok(Arc::new(job));
                 }
-                Ok(other) => last = format!("job {digest}: expected the job, got {}", kind(&other)),
+                Ok(other) => last = format!("job {digest}: expected the job, got {}", protocol::message::kind(&other)),
                 Err(e) => last = format!("job {digest}: {e}"),
             }
         }
@@ -219,12 +224,15 @@ impl Worker {
     }
 }
 
-fn kind(m: &Message) -> &'static str {
-    match m {
-        Message::Hello(_) => "a hello",
-        Message::Job(_) => "a job",
-        Message::Evaluate(_) => "an evaluation request",
-        Message::Reply(_) => "an evaluation reply",
-        Message::Refused(_) => "a refusal",
+/// Cancels `shutdown` once process `pid` has ended.
+async fn cancel_when_gone(pid: u32, shutdown: CancellationToken) {
+    let proc_dir = std::path::PathBuf::from(format!("/proc/{pid}"));
+    while proc_dir.exists() {
+        tokio::select! {
+            _ = shutdown.cancelled() => return,
+            _ = tokio::time::sleep(Duration::from_millis(500)) => {}
+        }
     }
+    info!(parent = pid, "parent process gone; stopping");
+    shutdown.cancel();
 }

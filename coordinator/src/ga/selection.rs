@@ -1,9 +1,10 @@
 //! Parent selection: roulette wheel with the φ shift (eq. 4.1), optional probability reversal (eq. 4.2), tournament.
 //!
-//! φ is a per-generation window: `φ(f) = f − f_min + ε·(f_max − f_min)` with ε = [`PHI_EPSILON`],
-//! and the uniform distribution when every fitness is equal. It is non-decreasing, maps every
-//! finite fitness to ℝ⁺, keeps the worst individual selectable (weight ε of the spread), and is
-//! invariant to shifting and scaling the fitness. It is used for selection only.
+//! φ shifts only when it must: a generation whose fitness is all positive keeps `φ(f) = f`
+//! (plain fitness-proportionate selection, as the thesis's step-count fitness has it); otherwise
+//! `φ(f) = f − f_min + ε·(f_max − f_min)` with ε = [`PHI_EPSILON`], which keeps the worst
+//! individual selectable; uniform when every fitness is equal. φ is non-decreasing, maps every
+//! finite fitness to ℝ⁺, and is used for selection only.
 
 use rand::distr::weighted::WeightedIndex;
 use rand::distr::Distribution;
@@ -31,6 +32,9 @@ pub fn phi(fitness: &[f64]) -> Vec<f64> {
     // NaN when every fitness is 0.
     if spread.is_nan() || spread <= 0.0 {
         return vec![1.0; fitness.len()];
+    }
+    if lo > 0.0 {
+        return fitness.iter().map(|f| f / scale).collect();
     }
     fitness
         .iter()
@@ -116,16 +120,20 @@ mod tests {
         counts
     }
 
-    // φ of [1, 2, 3, 4]: spread 3, ε·spread = 0.3, so φ = [0.3, 1.3, 2.3, 3.3], Σ = 7.2.
-    const PHI_1234: [f64; 4] = [0.3 / 7.2, 1.3 / 7.2, 2.3 / 7.2, 3.3 / 7.2];
+    // Positive fitness [1, 2, 3, 4] is used as it is: P = f / 10.
+    const PHI_1234: [f64; 4] = [0.1, 0.2, 0.3, 0.4];
+    // Fitness with a value <= 0 is shifted: [-3, -2, -1, 0] has spread 3, ε·spread = 0.3,
+    // so φ = [0.3, 1.3, 2.3, 3.3], Σ = 7.2.
+    const PHI_SHIFTED: [f64; 4] = [0.3 / 7.2, 1.3 / 7.2, 2.3 / 7.2, 3.3 / 7.2];
 
     #[test]
     fn roulette_frequencies_follow_eq_4_1_with_the_phi_shift() {
         assert_frequencies(&spin_counts(&[1.0, 2.0, 3.0, 4.0], false, 1), &PHI_1234);
-        // Shifting and scaling the fitness (even to negative values) changes nothing.
+        assert_frequencies(&spin_counts(&[-3.0, -2.0, -1.0, 0.0], false, 2), &PHI_SHIFTED);
+        // Shifting and scaling non-positive fitness changes nothing.
         assert_frequencies(
             &spin_counts(&[-1e6, -0.7e6, -0.4e6, -0.1e6], false, 2),
-            &PHI_1234,
+            &PHI_SHIFTED,
         );
     }
 
