@@ -85,6 +85,17 @@ pub enum Message {
     Refused(String),
 }
 
+/// What a message is, for error messages ("a hello").
+pub fn kind(m: &Message) -> &'static str {
+    match m {
+        Message::Hello(_) => "a hello",
+        Message::Job(_) => "a job",
+        Message::Evaluate(_) => "an evaluation request",
+        Message::Reply(_) => "an evaluation reply",
+        Message::Refused(_) => "a refusal",
+    }
+}
+
 fn config() -> impl bincode::config::Config {
     bincode::config::standard().with_limit::<MAX_FRAME_BYTES>()
 }
