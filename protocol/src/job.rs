@@ -320,24 +320,33 @@ impl Job {
                 "simulation.steps must be at least 1".into(),
             ));
         }
-        let channels: Vec<&str> = file.scene.channels().iter().map(|(n, _)| *n).collect();
-        let layout =
-            Layout::new(file.network.clone(), file.scene.sensors(), &channels).map_err(|e| {
-                let needle = match &e {
-                    crate::LayoutError::UnknownSensor { sensor, .. } => format!("\"{sensor}\""),
-                    crate::LayoutError::UnknownChannel { channel, .. } => format!("\"{channel}\""),
-                    crate::LayoutError::UnknownNode { name, .. } => format!("\"{name}\""),
-                    crate::LayoutError::DuplicateNode(n) | crate::LayoutError::ReservedName(n) => {
-                        format!("\"{n}\"")
-                    }
-                    crate::LayoutError::BadAction { action, .. } => format!("\"{action}\""),
-                    _ => "[network]".into(),
-                };
-                invalid(&needle, e.to_string())
-            })?;
+        let layout = Layout::new(
+            file.network.clone(),
+            &file.scene.sensors(),
+            &file.scene.channels(),
+        )
+        .map_err(|e| {
+            use crate::LayoutError as E;
+            let needle = match &e {
+                E::UnknownSensor { sensor, .. } => format!("\"{sensor}\""),
+                E::UnknownChannel { channel, .. } => format!("\"{channel}\""),
+                E::UnknownNode { name, .. } | E::UnknownSubnetwork { name, .. } => {
+                    format!("\"{name}\"")
+                }
+                E::DuplicateNode(n) | E::ReservedName(n) | E::NestingCycle(n) => {
+                    format!("\"{n}\"")
+                }
+                E::BadAction { action, .. } => format!("\"{action}\""),
+                E::BadRestart { restart, .. } => format!("restart = \"{restart}\""),
+                E::BadVector { from, .. } => format!("from = \"{from}\""),
+                E::BadUnguided(_) => "unguided".into(),
+                _ => "[network]".into(),
+            };
+            invalid(&needle, e.to_string())
+        })?;
         let spanned = &file.fitness.formula;
         let formula =
-            Formula::parse(spanned.get_ref(), file.scene.measurements()).map_err(|e| {
+            Formula::parse(spanned.get_ref(), &file.scene.measurements()).map_err(|e| {
                 JobError::Invalid {
                     origin: origin.to_string(),
                     line: text[..spanned.span().start].matches('\n').count() + 1,

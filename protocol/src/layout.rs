@@ -2,7 +2,11 @@
 //! it implies, and decoding a genome into a [`Network`].
 
 use crate::gene::{GeneDef, GeneKind, GeneSpec};
-use crate::network::{Action, ActionKind, BoxPartition, Network, StrategyFn, Vector, ROOT};
+use crate::network::{
+    Action, ActionKind, BoxPartition, Network, Reset, StrategyFn, Subnetwork, Vector, ROOT,
+};
+use crate::scene::ChannelKind;
+use crate::unguided::{self, UnguidedSpec};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
@@ -21,6 +25,29 @@ pub enum LayoutError {
         name: String,
         known: String,
     },
+    #[error("vector {index} ({from} -> {to}): {reason}")]
+    BadVector {
+        index: usize,
+        from: String,
+        to: String,
+        reason: String,
+    },
+    #[error(
+        "`{node}` names subnetwork `{name}`, which the layout does not have (subnetworks: {known})"
+    )]
+    UnknownSubnetwork {
+        node: String,
+        name: String,
+        known: String,
+    },
+    #[error("subnetwork `{0}` is nested in itself (its parents form a cycle)")]
+    NestingCycle(String),
+    #[error("reset `{reset}` restarts `{restart}`, which is neither the root nor a subnetwork (subnetworks: {known})")]
+    BadRestart {
+        reset: String,
+        restart: String,
+        known: String,
+    },
     #[error("action `{action}` reads sensor `{sensor}`, which this scene does not have (sensors: {known})")]
     UnknownSensor {
         action: String,
@@ -35,6 +62,8 @@ pub enum LayoutError {
     },
     #[error("action `{action}`: {reason}")]
     BadAction { action: String, reason: String },
+    #[error("network.unguided: {0}")]
+    BadUnguided(String),
     #[error("a genome of {found} genes does not fit this layout of {expected}")]
     GenomeLength { expected: usize, found: usize },
     #[error("gene {index} (`{name}`) is {value}, which is not a finite number")]
@@ -45,14 +74,17 @@ pub enum LayoutError {
     },
 }
 
-fn default_priority() -> GeneSpec {
+pub(crate) fn default_priority() -> GeneSpec {
     GeneSpec::Fixed(0.0)
 }
-fn default_active() -> GeneSpec {
+pub(crate) fn default_active() -> GeneSpec {
     GeneSpec::Fixed(1.0)
 }
 fn default_time_unit() -> f64 {
     1.0
+}
+fn default_restart() -> String {
+    ROOT.to_string()
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -64,6 +96,19 @@ pub enum ActionType {
     Pid,
     /// A fixed-magnitude left/right force chosen per box of a state-space partition (§2.5.2).
     Boxes,
+    /// Direct joint control (§4.4.1): `hold` a target angle, or `free` the axis.
+    Direct,
+}
+
+/// The command of a direct joint-control action (§4.4.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Command {
+    /// Drive the axis to `target` within `urgency` s with at most `max_torque`, then hold it.
+    #[default]
+    Hold,
+    /// Release the axis: only its stops remain.
+    Free,
 }
 
 /// One action node as a job file writes it. The keys a type needs are checked when the layout
@@ -74,7 +119,11 @@ pub struct ActionSpec {
     pub name: String,
     #[serde(rename = "type")]
     pub kind: ActionType,
+    /// The actuator channel: an effort channel for strategy, pid and boxes; a target channel
+    /// (a joint axis) for direct actions.
     pub channel: String,
+    /// The subnetwork (relay) the action belongs to; absent: the top level.
+    pub subnetwork: Option<String>,
     /// strategy, pid: the sensor read.
     pub input: Option<String>,
     /// strategy: the input is divided by this before `g` (e.g. θ_max, so `g` sees ±1 at the limit).
@@ -95,9 +144,18 @@ pub struct ActionSpec {
     pub force: Option<f64>,
     /// boxes: guidance for every box gene (`< 0.5` left, otherwise right; default [0, 1]).
     pub genes: Option<GeneSpec>,
+    /// direct: `hold` (default) or `free`.
+    pub command: Option<Command>,
+    /// direct hold: the target angle in radians (guidance: inside the joint's stops).
+    pub target: Option<GeneSpec>,
+    /// direct hold: the maximum torque ("muscle strength", N·m).
+    pub max_torque: Option<GeneSpec>,
+    /// direct: seconds allotted to reach the target, the action's duration `t_a` (free: default 0).
+    pub urgency: Option<GeneSpec>,
     #[serde(default = "default_priority")]
     pub priority: GeneSpec,
-    /// Seconds the action runs once triggered; absent: until the episode ends (continuous).
+    /// strategy, pid, boxes: seconds the action runs once triggered; absent: until the episode
+    /// ends or a reset (continuous).
     pub duration: Option<GeneSpec>,
 }
 
@@ -122,12 +180,20 @@ enum Params {
         force: f64,
         genes: GeneSpec,
     },
+    Hold {
+        target: GeneSpec,
+        max_torque: GeneSpec,
+        urgency: GeneSpec,
+    },
+    Free {
+        urgency: GeneSpec,
+    },
 }
 
 impl ActionSpec {
     /// The typed parameters, or which key is missing or does not belong to this type.
     fn params(&self) -> Result<Params, String> {
-        let present: [(&str, bool); 11] = [
+        let present: [(&str, bool); 16] = [
             ("input", self.input.is_some()),
             ("input_norm", self.input_norm.is_some()),
             ("functions", !self.functions.is_empty()),
@@ -139,11 +205,25 @@ impl ActionSpec {
             ("partition", self.partition.is_some()),
             ("force", self.force.is_some()),
             ("genes", self.genes.is_some()),
+            ("command", self.command.is_some()),
+            ("target", self.target.is_some()),
+            ("max_torque", self.max_torque.is_some()),
+            ("urgency", self.urgency.is_some()),
+            ("duration", self.duration.is_some()),
         ];
-        let (allowed, kind): (&[&str], &str) = match self.kind {
-            ActionType::Strategy => (&["input", "input_norm", "functions", "scale"], "strategy"),
-            ActionType::Pid => (&["input", "setpoint", "kp", "ki", "kd"], "pid"),
-            ActionType::Boxes => (&["partition", "force", "genes"], "boxes"),
+        let command = self.command.unwrap_or_default();
+        let (allowed, kind): (&[&str], &str) = match (self.kind, command) {
+            (ActionType::Strategy, _) => (
+                &["input", "input_norm", "functions", "scale", "duration"],
+                "strategy",
+            ),
+            (ActionType::Pid, _) => (&["input", "setpoint", "kp", "ki", "kd", "duration"], "pid"),
+            (ActionType::Boxes, _) => (&["partition", "force", "genes", "duration"], "boxes"),
+            (ActionType::Direct, Command::Hold) => (
+                &["command", "target", "max_torque", "urgency"],
+                "direct hold",
+            ),
+            (ActionType::Direct, Command::Free) => (&["command", "urgency"], "direct free"),
         };
         if let Some((key, _)) = present.iter().find(|(k, set)| *set && !allowed.contains(k)) {
             return Err(format!(
@@ -196,8 +276,41 @@ impl ActionSpec {
                     genes: self.genes.unwrap_or(GeneSpec::range(0.0, 1.0)),
                 }
             }
+            ActionType::Direct => match command {
+                Command::Hold => Params::Hold {
+                    target: need(self.target, "target")?,
+                    max_torque: need(self.max_torque, "max_torque")?,
+                    urgency: need(self.urgency, "urgency")?,
+                },
+                Command::Free => Params::Free {
+                    urgency: self.urgency.unwrap_or(GeneSpec::Fixed(0.0)),
+                },
+            },
         })
     }
+}
+
+/// A subnetwork and its relay node (the subnetwork header, §4.3.3), as a job file writes it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubnetworkSpec {
+    /// The subnetwork's name, also the name of its relay node.
+    pub name: String,
+    /// Orders the subnetwork among its siblings each control step (ascending, §4.3.6).
+    #[serde(default = "default_priority")]
+    pub priority: GeneSpec,
+    /// The subnetwork this one is nested in (its relay heads this relay); absent: the top level.
+    pub parent: Option<String>,
+}
+
+/// A reset node (§4.3.4) as a job file writes it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResetSpec {
+    pub name: String,
+    /// The node triggered after the reset: `root` (default) or a subnetwork's relay.
+    #[serde(default = "default_restart")]
+    pub restart: String,
 }
 
 /// A trigger vector between two nodes (§4.3.2): signed value (sign = direction, magnitude =
@@ -222,7 +335,14 @@ pub struct NetworkSpec {
     /// Seconds one trigger-magnitude unit stands for when the source has no duration (§4.3.6).
     #[serde(default = "default_time_unit")]
     pub time_unit: f64,
+    /// Generate the unguided layout (§4.6.1): `actions` are copied into every subnetwork.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unguided: Option<UnguidedSpec>,
+    #[serde(default)]
+    pub subnetworks: Vec<SubnetworkSpec>,
     pub actions: Vec<ActionSpec>,
+    #[serde(default)]
+    pub resets: Vec<ResetSpec>,
     #[serde(default)]
     pub vectors: Vec<VectorSpec>,
 }
@@ -230,18 +350,30 @@ pub struct NetworkSpec {
 /// A layout compiled against its scene: the genome schema, and the way back from a genome to a network.
 #[derive(Debug, Clone)]
 pub struct Layout {
+    /// The explicit layout (an unguided one expanded).
     spec: NetworkSpec,
     params: Vec<Params>,
     genes: Vec<GeneDef>,
 }
 
-/// Walks the layout in a fixed order, asking `value` for each parameter; the same walk builds
-/// the gene list and decodes a genome, so the two can never disagree.
+/// Walks the layout in a fixed order (subnetworks, actions, vectors), asking `value` for each
+/// parameter; the same walk builds the gene list and decodes a genome, so the two can never
+/// disagree.
 fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f64) -> Network {
     let spec = &layout.spec;
+    let subnetworks = spec
+        .subnetworks
+        .iter()
+        .map(|s| Subnetwork {
+            name: s.name.clone(),
+            priority: value(format!("{}.priority", s.name), &s.priority, GeneKind::Real),
+            parent: s.parent.clone(),
+        })
+        .collect();
     let mut actions = Vec::with_capacity(spec.actions.len());
     for (a, params) in spec.actions.iter().zip(&layout.params) {
         let n = &a.name;
+        let mut real = |key: &str, g: &GeneSpec| value(format!("{n}.{key}"), g, GeneKind::Real);
         let kind = match params {
             Params::Strategy {
                 input,
@@ -275,9 +407,9 @@ fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f
             } => ActionKind::Pid {
                 input: input.clone(),
                 setpoint: *setpoint,
-                kp: value(format!("{n}.kp"), kp, GeneKind::Real),
-                ki: value(format!("{n}.ki"), ki, GeneKind::Real),
-                kd: value(format!("{n}.kd"), kd, GeneKind::Real),
+                kp: real("kp", kp),
+                ki: real("ki", ki),
+                kd: real("kd", kd),
             },
             Params::Boxes {
                 partition,
@@ -285,7 +417,7 @@ fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f
                 genes,
             } => {
                 let right = (0..partition.boxes())
-                    .map(|i| value(format!("{n}.box{i}"), genes, GeneKind::Real) >= 0.5)
+                    .map(|i| real(&format!("box{i}"), genes) >= 0.5)
                     .collect();
                 ActionKind::Boxes {
                     partition: *partition,
@@ -293,6 +425,18 @@ fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f
                     right,
                 }
             }
+            Params::Hold {
+                target,
+                max_torque,
+                urgency,
+            } => ActionKind::Hold {
+                target: real("target", target),
+                max_torque: real("max_torque", max_torque),
+                urgency: real("urgency", urgency),
+            },
+            Params::Free { urgency } => ActionKind::Free {
+                urgency: real("urgency", urgency),
+            },
         };
         let priority = value(format!("{n}.priority"), &a.priority, GeneKind::Real);
         let duration = a
@@ -304,9 +448,18 @@ fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f
             channel: a.channel.clone(),
             priority,
             duration,
+            subnetwork: a.subnetwork.clone(),
             kind,
         });
     }
+    let resets = spec
+        .resets
+        .iter()
+        .map(|r| Reset {
+            name: r.name.clone(),
+            restart: r.restart.clone(),
+        })
+        .collect();
     let mut vectors = Vec::new();
     for v in &spec.vectors {
         let label = format!("{}->{}", v.from, v.to);
@@ -329,29 +482,119 @@ fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f
     Network {
         force_scale: spec.force_scale,
         time_unit: spec.time_unit,
+        subnetworks,
         actions,
+        resets,
         vectors,
     }
 }
 
+/// Checks the node names, the nesting of subnetworks, the resets and the vectors' ends.
+fn check_structure(spec: &NetworkSpec) -> Result<(), LayoutError> {
+    let subnetworks: Vec<&str> = spec.subnetworks.iter().map(|s| s.name.as_str()).collect();
+    let known_subnetworks = || subnetworks.join(", ");
+    let mut names: Vec<&str> = vec![ROOT];
+    let all = spec
+        .subnetworks
+        .iter()
+        .map(|s| &s.name)
+        .chain(spec.actions.iter().map(|a| &a.name))
+        .chain(spec.resets.iter().map(|r| &r.name));
+    for name in all {
+        if name == ROOT {
+            return Err(LayoutError::ReservedName(name.clone()));
+        }
+        if names.contains(&name.as_str()) {
+            return Err(LayoutError::DuplicateNode(name.clone()));
+        }
+        names.push(name);
+    }
+    let memberships = spec
+        .subnetworks
+        .iter()
+        .map(|s| (&s.name, &s.parent))
+        .chain(spec.actions.iter().map(|a| (&a.name, &a.subnetwork)));
+    for (node, parent) in memberships {
+        if let Some(p) = parent {
+            if !subnetworks.contains(&p.as_str()) {
+                return Err(LayoutError::UnknownSubnetwork {
+                    node: node.clone(),
+                    name: p.clone(),
+                    known: known_subnetworks(),
+                });
+            }
+        }
+    }
+    for s in &spec.subnetworks {
+        let mut at = s;
+        for _ in 0..=spec.subnetworks.len() {
+            match &at.parent {
+                None => break,
+                Some(p) => at = spec.subnetworks.iter().find(|x| &x.name == p).unwrap(),
+            }
+        }
+        if at.parent.is_some() {
+            return Err(LayoutError::NestingCycle(s.name.clone()));
+        }
+    }
+    for r in &spec.resets {
+        if r.restart != ROOT && !subnetworks.contains(&r.restart.as_str()) {
+            return Err(LayoutError::BadRestart {
+                reset: r.name.clone(),
+                restart: r.restart.clone(),
+                known: known_subnetworks(),
+            });
+        }
+    }
+    for (index, v) in spec.vectors.iter().enumerate() {
+        for end in [&v.from, &v.to] {
+            if !names.contains(&end.as_str()) {
+                return Err(LayoutError::UnknownNode {
+                    index,
+                    name: end.clone(),
+                    known: names.join(", "),
+                });
+            }
+        }
+        let bad = |reason: &str| LayoutError::BadVector {
+            index,
+            from: v.from.clone(),
+            to: v.to.clone(),
+            reason: reason.to_string(),
+        };
+        if v.from == v.to {
+            return Err(bad("a vector needs two different nodes"));
+        }
+        if v.to == ROOT {
+            return Err(bad(
+                "the root has no input vectors; write the vector from the root",
+            ));
+        }
+        if spec.resets.iter().any(|r| r.name == v.from) {
+            return Err(bad(
+                "a reset has no output vectors (its output is `restart`); write the vector into the reset",
+            ));
+        }
+    }
+    Ok(())
+}
+
 impl Layout {
-    /// Checks the layout against the scene's sensors and channels and derives the genome schema.
+    /// Checks the layout against the scene's sensors and channels (with their kinds) and
+    /// derives the genome schema. An unguided layout is expanded first.
     pub fn new(
         spec: NetworkSpec,
         sensors: &[&str],
-        channels: &[&str],
+        channels: &[(&str, ChannelKind)],
     ) -> Result<Self, LayoutError> {
-        let mut names: Vec<&str> = vec![ROOT];
+        let spec = match &spec.unguided {
+            Some(u) => unguided::expand(&spec, u)?,
+            None => spec,
+        };
+        check_structure(&spec)?;
         let mut params = Vec::with_capacity(spec.actions.len());
         for a in &spec.actions {
             let name = a.name.as_str();
-            if name == ROOT {
-                return Err(LayoutError::ReservedName(name.to_string()));
-            }
-            if names.contains(&name) {
-                return Err(LayoutError::DuplicateNode(name.to_string()));
-            }
-            names.push(name);
             let p = a.params().map_err(|reason| LayoutError::BadAction {
                 action: name.to_string(),
                 reason,
@@ -365,25 +608,35 @@ impl Layout {
                     });
                 }
             }
-            if !channels.contains(&a.channel.as_str()) {
+            let Some(&(_, channel_kind)) = channels.iter().find(|(c, _)| *c == a.channel) else {
                 return Err(LayoutError::UnknownChannel {
                     action: name.to_string(),
                     channel: a.channel.clone(),
-                    known: channels.join(", "),
+                    known: channels
+                        .iter()
+                        .map(|(c, _)| *c)
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                });
+            };
+            let (needs, kind) = match p {
+                Params::Hold { .. } | Params::Free { .. } => (ChannelKind::Target, "direct"),
+                Params::Strategy { .. } => (ChannelKind::Effort, "strategy"),
+                Params::Pid { .. } => (ChannelKind::Effort, "pid"),
+                Params::Boxes { .. } => (ChannelKind::Effort, "boxes"),
+            };
+            if channel_kind != needs {
+                return Err(LayoutError::BadAction {
+                    action: name.to_string(),
+                    reason: format!(
+                        "channel `{}` takes {}; a {kind} action needs {} channel",
+                        a.channel,
+                        kind_name(channel_kind),
+                        kind_name(needs)
+                    ),
                 });
             }
             params.push(p);
-        }
-        for (index, v) in spec.vectors.iter().enumerate() {
-            for end in [&v.from, &v.to] {
-                if !names.contains(&end.as_str()) {
-                    return Err(LayoutError::UnknownNode {
-                        index,
-                        name: end.clone(),
-                        known: names.join(", "),
-                    });
-                }
-            }
         }
         let mut layout = Self {
             spec,
@@ -412,6 +665,7 @@ impl Layout {
         &self.genes
     }
 
+    /// The explicit layout: an unguided one as generated.
     pub fn spec(&self) -> &NetworkSpec {
         &self.spec
     }
@@ -448,25 +702,105 @@ impl Layout {
         }))
     }
 
-    /// A human-readable listing of the layout: nodes, vectors, and every gene with its intervals,
-    /// ending with `genes: N`.
+    /// The subnetwork a node is counted in: an action's own, a relay's own (it heads it).
+    fn home(&self, node: &str) -> Option<&str> {
+        let spec = &self.spec;
+        if let Some(s) = spec.subnetworks.iter().find(|s| s.name == node) {
+            return Some(&s.name);
+        }
+        spec.actions
+            .iter()
+            .find(|a| a.name == node)
+            .and_then(|a| a.subnetwork.as_deref())
+    }
+
+    /// A human-readable listing of the layout: subnetworks, nodes, vectors, and every gene
+    /// with its intervals, ending with `genes: N`.
     pub fn describe(&self) -> String {
+        let spec = &self.spec;
         let mut out = String::new();
         let _ = writeln!(
             out,
-            "nodes: {} (root + {} actions)",
-            self.spec.actions.len() + 1,
-            self.spec.actions.len()
+            "nodes: {} (root + {} relays + {} actions + {} resets)",
+            1 + spec.subnetworks.len() + spec.actions.len() + spec.resets.len(),
+            spec.subnetworks.len(),
+            spec.actions.len(),
+            spec.resets.len()
         );
-        for (a, p) in self.spec.actions.iter().zip(&self.params) {
+        let genes_of = |prefix: &str| {
+            self.genes
+                .iter()
+                .filter(|g| g.name.starts_with(prefix))
+                .count()
+        };
+        let (mut inside, mut between) = (0, 0);
+        for v in &spec.vectors {
+            match (self.home(&v.from), self.home(&v.to)) {
+                (Some(a), Some(b)) if a == b => inside += 1,
+                (Some(_), Some(_)) => between += 1,
+                _ => {}
+            }
+        }
+        for s in &spec.subnetworks {
+            let n = &s.name;
+            let actions: Vec<&ActionSpec> = spec
+                .actions
+                .iter()
+                .filter(|a| a.subnetwork.as_deref() == Some(n))
+                .collect();
+            let inside: Vec<&VectorSpec> = spec
+                .vectors
+                .iter()
+                .filter(|v| self.home(&v.from) == Some(n) && self.home(&v.to) == Some(n))
+                .collect();
+            let action_genes: usize = actions
+                .iter()
+                .map(|a| genes_of(&format!("{}.", a.name)))
+                .sum();
+            let vector_genes: usize = inside
+                .iter()
+                .map(|v| genes_of(&format!("{}->{}.", v.from, v.to)))
+                .sum();
+            let parent = s
+                .parent
+                .as_ref()
+                .map_or(String::new(), |p| format!(" in {p}"));
+            let _ = writeln!(
+                out,
+                "  subnetwork {n}{parent}: {} actions ({action_genes} genes), {} vectors inside ({vector_genes} genes), {} relay genes",
+                actions.len(),
+                inside.len(),
+                genes_of(&format!("{n}.priority"))
+            );
+        }
+        for (a, p) in spec.actions.iter().zip(&self.params) {
             let kind = match p {
                 Params::Strategy { input, .. } => format!("strategy on {input}"),
                 Params::Pid { input, .. } => format!("pid on {input}"),
                 Params::Boxes { partition, .. } => format!("boxes ({} boxes)", partition.boxes()),
+                Params::Hold { .. } => "hold".to_string(),
+                Params::Free { .. } => "free".to_string(),
             };
-            let _ = writeln!(out, "  action {:<12} {kind} -> {}", a.name, a.channel);
+            let within = a
+                .subnetwork
+                .as_ref()
+                .map_or(String::new(), |s| format!(" (in {s})"));
+            let _ = writeln!(
+                out,
+                "  action {:<12} {kind} -> {}{within}",
+                a.name, a.channel
+            );
         }
-        for v in &self.spec.vectors {
+        for r in &spec.resets {
+            let _ = writeln!(out, "  reset {} -> restarts {}", r.name, r.restart);
+        }
+        let _ = writeln!(
+            out,
+            "vectors: {} ({inside} inside subnetworks, {between} between subnetworks, {} with the root, a reset or the top level)",
+            spec.vectors.len(),
+            spec.vectors.len() - inside - between
+        );
+        for v in &spec.vectors {
             let _ = writeln!(out, "  vector {} -> {}", v.from, v.to);
         }
         let _ = writeln!(out, "{:<28} {:>24} {:>24}", "gene", "init", "feasible");
@@ -485,5 +819,12 @@ impl Layout {
         }
         let _ = write!(out, "genes: {}", self.genes.len());
         out
+    }
+}
+
+fn kind_name(kind: ChannelKind) -> &'static str {
+    match kind {
+        ChannelKind::Effort => "an effort",
+        ChannelKind::Target => "a target",
     }
 }

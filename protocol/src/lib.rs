@@ -3,6 +3,7 @@
 //! Nothing here does I/O beyond reading a job file and decoding bytes; the coordinator and the
 //! worker both build on these types, so a job means the same thing on every machine.
 
+pub mod dot;
 pub mod fitness;
 pub mod gene;
 pub mod job;
@@ -11,7 +12,9 @@ pub mod layout;
 pub mod message;
 pub mod network;
 pub mod scene;
+pub mod unguided;
 
+pub use dot::to_dot;
 pub use fitness::{Formula, FormulaError, Measurements};
 pub use gene::{GeneDef, GeneSpec, Interval};
 pub use job::{Job, JobError};

@@ -82,22 +82,68 @@ pub enum ActionKind {
         force: f64,
         right: Vec<bool>,
     },
+    /// Direct joint control, `hold` (§4.4.1): drive the channel's joint axis to `target` (rad)
+    /// within `urgency` seconds with at most `max_torque` (N·m), then keep holding it until
+    /// another action commands the axis. `urgency` is the action's duration `t_a`.
+    Hold {
+        target: f64,
+        max_torque: f64,
+        urgency: f64,
+    },
+    /// Direct joint control, `free` (§4.4.1): release the axis (only its stops remain).
+    /// `urgency` is the action's duration `t_a` for its output vectors.
+    Free { urgency: f64 },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Action {
     pub name: String,
     pub channel: String,
-    /// Applied in ascending priority each control step.
+    /// Applied in ascending priority each control step, inside its subnetwork.
     pub priority: f64,
-    /// Seconds the action runs once triggered; `None` runs until the episode ends.
+    /// Seconds a strategy, PID or boxes action runs once triggered; `None` runs until the
+    /// episode ends or a reset. Direct actions use their urgency instead.
     pub duration: Option<f64>,
+    /// The subnetwork (relay) the action belongs to; `None`: the top level.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub subnetwork: Option<String>,
     #[serde(flatten)]
     pub kind: ActionKind,
 }
 
+impl Action {
+    /// The action's duration `t_a` once triggered: the urgency of a direct action, the
+    /// `duration` of the others (`None`: continuous). Negative values read as 0.
+    pub fn time(&self) -> Option<f64> {
+        match self.kind {
+            ActionKind::Hold { urgency, .. } | ActionKind::Free { urgency } => Some(urgency),
+            _ => self.duration,
+        }
+        .map(|d| d.max(0.0))
+    }
+}
+
+/// A subnetwork and its header, the relay node of the same name (§4.3.3, §4.3.5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Subnetwork {
+    pub name: String,
+    /// Orders this subnetwork among its siblings (ascending, §4.3.6).
+    pub priority: f64,
+    /// The subnetwork this one is nested in; `None`: the top level.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parent: Option<String>,
+}
+
+/// A reset node (§4.3.4): when triggered, every node's trigger state returns to its initial
+/// state, then `restart` (the root or a relay) is triggered.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reset {
+    pub name: String,
+    pub restart: String,
+}
+
 /// An active trigger vector with its sign resolved: `source` triggers `target` at
-/// `t0 + delay·t_a` (or `t0 + delay` seconds for sources with no duration).
+/// `t0 + magnitude·t_a` (or `t0 + magnitude·time_unit` for sources with no duration).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Vector {
     pub source: String,
@@ -106,14 +152,45 @@ pub struct Vector {
     pub magnitude: f64,
 }
 
+/// The kinds of node a network has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NodeKind {
+    Root,
+    Relay,
+    Action,
+    Reset,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Network {
     /// The job's global force constant `F` of control-strategy actions.
     pub force_scale: f64,
     /// Seconds one trigger-magnitude unit stands for when the source has no duration.
     pub time_unit: f64,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub subnetworks: Vec<Subnetwork>,
     pub actions: Vec<Action>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub resets: Vec<Reset>,
+    /// The active vectors only.
     pub vectors: Vec<Vector>,
+}
+
+impl Network {
+    /// What kind of node `name` is, if the network has it.
+    pub fn kind_of(&self, name: &str) -> Option<NodeKind> {
+        if name == ROOT {
+            Some(NodeKind::Root)
+        } else if self.subnetworks.iter().any(|s| s.name == name) {
+            Some(NodeKind::Relay)
+        } else if self.actions.iter().any(|a| a.name == name) {
+            Some(NodeKind::Action)
+        } else if self.resets.iter().any(|r| r.name == name) {
+            Some(NodeKind::Reset)
+        } else {
+            None
+        }
+    }
 }
 
 #[cfg(test)]

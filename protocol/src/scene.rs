@@ -108,41 +108,85 @@ impl CartPole {
     }
 }
 
+/// A scene that only names its sensors, actuator channels and measurements, with no dynamics:
+/// for validating and describing layouts (gene counts) before a robot exists. Workers refuse
+/// to evaluate it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ChannelsOnly {
+    /// Sensors actions may read.
+    #[serde(default)]
+    pub sensors: Vec<String>,
+    /// Target channels (joint axes driven by direct joint control; the last writer wins).
+    #[serde(default)]
+    pub targets: Vec<String>,
+    /// Effort channels (forces, torques, angle adjustments; contributions add up).
+    #[serde(default)]
+    pub efforts: Vec<String>,
+    /// Measurements a fitness formula may name.
+    #[serde(default)]
+    pub measurements: Vec<String>,
+}
+
+impl ChannelsOnly {
+    pub fn validate(&self) -> Result<(), String> {
+        let mut seen: Vec<&str> = Vec::new();
+        for name in self.targets.iter().chain(&self.efforts) {
+            if seen.contains(&name.as_str()) {
+                return Err(format!("scene channel `{name}` is declared twice"));
+            }
+            seen.push(name);
+        }
+        Ok(())
+    }
+}
+
 /// The `[scene]` table of a job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Scene {
     CartPole(CartPole),
+    /// `kind = "channels"`: names only, no dynamics (see [`ChannelsOnly`]).
+    Channels(ChannelsOnly),
 }
 
 /// An actuator channel: what an action's output drives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ChannelKind {
-    /// Contributions of all running actions add up (forces, torques).
+    /// Contributions of all running actions add up (forces, torques, angle adjustments);
+    /// strategy, PID and boxes actions drive these.
     Effort,
-    /// The last (highest-priority) writer wins (joint target angles).
+    /// A joint axis's commanded angle: the last (highest-priority) writer wins and the command
+    /// stands until another action commands the axis; direct joint control drives these.
     Target,
 }
 
 impl Scene {
     /// Sensors an action may read, in SI units.
-    pub fn sensors(&self) -> &'static [&'static str] {
+    pub fn sensors(&self) -> Vec<&str> {
         match self {
-            Scene::CartPole(_) => &["x", "x_dot", "theta", "theta_dot"],
+            Scene::CartPole(_) => vec!["x", "x_dot", "theta", "theta_dot"],
+            Scene::Channels(c) => c.sensors.iter().map(String::as_str).collect(),
         }
     }
 
     /// Actuator channels actions may drive.
-    pub fn channels(&self) -> &'static [(&'static str, ChannelKind)] {
+    pub fn channels(&self) -> Vec<(&str, ChannelKind)> {
         match self {
-            Scene::CartPole(_) => &[("cart.force", ChannelKind::Effort)],
+            Scene::CartPole(_) => vec![("cart.force", ChannelKind::Effort)],
+            Scene::Channels(c) => c
+                .targets
+                .iter()
+                .map(|n| (n.as_str(), ChannelKind::Target))
+                .chain(c.efforts.iter().map(|n| (n.as_str(), ChannelKind::Effort)))
+                .collect(),
         }
     }
 
     /// Measurements a fitness formula may name, taken at the end of the episode.
-    pub fn measurements(&self) -> &'static [&'static str] {
+    pub fn measurements(&self) -> Vec<&str> {
         match self {
-            Scene::CartPole(_) => &[
+            Scene::CartPole(_) => vec![
                 "steps",
                 "time",
                 "max_steps",
@@ -151,6 +195,7 @@ impl Scene {
                 "mean_abs_x",
                 "mean_abs_theta",
             ],
+            Scene::Channels(c) => c.measurements.iter().map(String::as_str).collect(),
         }
     }
 
@@ -158,13 +203,22 @@ impl Scene {
     pub fn default_dt(&self) -> f64 {
         match self {
             Scene::CartPole(c) if c.dynamics == CartPoleDynamics::Classic => 0.02,
-            Scene::CartPole(_) => 1.0 / 30.0,
+            Scene::CartPole(_) | Scene::Channels(_) => 1.0 / 30.0,
+        }
+    }
+
+    /// The `kind` a job file writes for this scene.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Scene::CartPole(_) => "cart-pole",
+            Scene::Channels(_) => "channels",
         }
     }
 
     pub fn validate(&self) -> Result<(), String> {
         match self {
             Scene::CartPole(c) => c.validate(),
+            Scene::Channels(c) => c.validate(),
         }
     }
 }

@@ -21,6 +21,8 @@ pub enum EvalError {
     Network(#[from] NetworkError),
     #[error(transparent)]
     Formula(#[from] FormulaError),
+    #[error("scene kind `{0}` has no dynamics: it only names channels for validating layouts, a worker cannot evaluate it")]
+    NoDynamics(&'static str),
 }
 
 /// A recorded episode: one row per control step (the state at `time` and the force then
@@ -80,10 +82,13 @@ fn run(
     mut record: Option<&mut Vec<Vec<f64>>>,
 ) -> Result<Evaluation, EvalError> {
     let scene = &job.file.scene;
-    let Scene::CartPole(cp) = scene;
+    let cp = match scene {
+        Scene::CartPole(cp) => cp,
+        Scene::Channels(_) => return Err(EvalError::NoDynamics(scene.kind())),
+    };
     let dt = job.dt();
     let max_steps = job.file.simulation.steps;
-    let mut executor = Executor::new(network, scene.sensors(), scene.channels())?;
+    let mut executor = Executor::new(network, &scene.sensors(), &scene.channels())?;
     let force_channel = scene
         .channels()
         .iter()
@@ -99,7 +104,7 @@ fn run(
     while !down && balanced < max_steps {
         let t = f64::from(taken) * dt;
         let sensors = state.to_array();
-        let force = executor.step(t, dt, &sensors)[force_channel];
+        let force = executor.step(t, dt, &sensors)[force_channel].effort();
         if let Some(rows) = record.as_deref_mut() {
             rows.push([&[t][..], &sensors, &[force]].concat());
         }

@@ -1,23 +1,39 @@
-//! The trigger-network executor (§4.3): when each node starts, which actions run at a time,
-//! and what the running actions write to the actuator channels each control step.
+//! The trigger-network executor (SPEC §1, §4.3): when each node starts, which actions run at a
+//! time, and what the running actions write to the actuator channels each control step.
 //!
-//! Trigger times depend only on the network, never on the simulated state, so they are
-//! resolved once, when the executor is built:
-//! - the root starts at t = 0 and has no duration: its vector of magnitude m fires at m·time_unit;
-//! - an action with duration t_a (negative read as 0) fires its vector at t0 + m·t_a;
-//! - a continuous action (no duration) never ends: a vector of magnitude m < 1 fires at
-//!   t0 + m·time_unit (the fraction of a nominal one-unit run), one with m ≥ 1 never fires;
-//! - a node starts when every vector into it has fired (the latest of them); a node with no
-//!   vector into it never runs; vectors into the root are ignored (the root has no iVEC);
+//! Trigger times depend only on the network, never on the simulated state. They are resolved
+//! per *epoch*: the first epoch begins when the root is triggered at t = 0, and each reset
+//! begins a new one. Within an epoch:
+//! - the epoch's entry node (the root, or the relay a reset restarts) starts at the epoch's time;
+//! - a vector of magnitude m from a source started at t0 fires at t0 + m·t_a when the source
+//!   has a duration t_a (an action's `duration`, a direct action's urgency; negative read as
+//!   0), and at t0 + m·time_unit when it has none (root, relay); a continuous action (no
+//!   duration) never ends: a vector with m < 1 fires at t0 + m·time_unit (the fraction of a
+//!   nominal one-unit run), one with m ≥ 1 never fires;
+//! - any other node starts when every vector into it has fired (the latest of them, fluent
+//!   EX, eq. 4.3); a node with no vector into it never runs; vectors into the root and out of
+//!   a reset do nothing (the root has no iVEC, a reset's one output is its restart);
 //! - nodes on or behind a cycle never start: resolution stops when a pass makes no progress.
 //!
-//! An action runs on the steps whose time t satisfies start ≤ t < start + duration (to 1e-9 s).
-//! Each step the running actions are applied in ascending priority (ties in layout order):
-//! effort channels sum their contributions, target channels keep the last write.
+//! A reset that starts ends the epoch: every node's trigger state returns to "not triggered"
+//! (running actions stop, PID memories clear; channel commands already given stand, as the
+//! robot keeps its state) and its restart node begins the next epoch at the reset's time. If
+//! several resets start, the earliest wins (ties: layout order). At most one reset fires per
+//! control step; one that comes due again within the same step fires at the next step, so a
+//! zero-time loop restarts once per step instead of hanging.
+//!
+//! An action is applied on the steps whose time t satisfies start ≤ t < start + t_a (to 1e-9 s;
+//! continuous: every step from its start), and at least on the first step at or after its
+//! start (so a zero-urgency `free` still commands its axis). Each step the running actions are
+//! applied in ascending priority: by the priorities of their enclosing subnetworks from the top
+//! level down, then by their own (ties: subnetworks before actions, then layout order). Effort
+//! channels sum their contributions; on a target channel the last writer wins, and its command
+//! stands after the action ends, until another action commands the axis.
 
 use crate::boxes::box_index;
-use protocol::network::{ActionKind, Network, StrategyFn, ROOT};
+use protocol::network::{ActionKind, Network, NodeKind, StrategyFn, ROOT};
 use protocol::scene::ChannelKind;
+use std::cmp::Ordering;
 
 /// Tolerance on trigger times, so a trigger at 0.5 s starts on the step at 15·(1/30) s.
 const TIME_EPS: f64 = 1e-9;
@@ -36,85 +52,213 @@ pub enum NetworkError {
         channel: String,
         known: String,
     },
+    #[error("action `{action}` drives channel `{channel}`, which takes {takes}; a {kind} action needs {needs} channel")]
+    WrongChannel {
+        action: String,
+        channel: String,
+        kind: &'static str,
+        takes: &'static str,
+        needs: &'static str,
+    },
     #[error("a vector names node `{0}`, which the network does not have")]
     UnknownNode(String),
+    #[error("`{node}` is in subnetwork `{subnetwork}`, which the network does not have or which is nested in itself")]
+    BadSubnetwork { node: String, subnetwork: String },
+    #[error("reset `{reset}` restarts `{restart}`, which is neither the root nor a relay")]
+    BadRestart { reset: String, restart: String },
 }
 
-/// When a vector of magnitude `m` from a source started at `t0` fires, if ever.
-fn fire_time(t0: f64, duration: Option<f64>, is_root: bool, m: f64, time_unit: f64) -> Option<f64> {
-    match (is_root, duration) {
-        (true, _) => Some(t0 + m * time_unit),
-        (false, Some(d)) => Some(t0 + m * d.max(0.0)),
-        (false, None) if m < 1.0 => Some(t0 + m * time_unit),
-        (false, None) => None,
+/// What one channel receives in one control step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Output {
+    /// An effort channel: the sum of the running actions' contributions (0 when none runs).
+    Effort(f64),
+    /// A target channel (a joint axis): the command standing on it.
+    Target(Command),
+}
+
+impl Output {
+    /// The effort on an effort channel; 0 on a target channel.
+    pub fn effort(&self) -> f64 {
+        match self {
+            Output::Effort(u) => *u,
+            Output::Target(_) => 0.0,
+        }
     }
 }
 
-/// Start time of every action (`None`: never starts), by the rules of the module doc.
+/// The command standing on a joint axis (§4.4.1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Command {
+    /// Released: only the joint's stops act. Every axis starts free.
+    Free,
+    /// Drive the axis to `angle` (rad) with at most `max_torque` (N·m), arriving `remaining`
+    /// seconds from now; at 0, hold it there.
+    Hold {
+        angle: f64,
+        max_torque: f64,
+        remaining: f64,
+    },
+}
+
+/// How a node's output vectors count time.
+#[derive(Debug, Clone, Copy)]
+enum Timing {
+    /// Root, relay, reset: magnitudes in time units.
+    Instant,
+    /// An action with duration t_a.
+    Timed(f64),
+    /// An action that runs until the episode ends.
+    Continuous,
+}
+
+/// The trigger structure: node 0 is the root, then the relays, the actions and the resets,
+/// each in network order.
+#[derive(Debug, Clone)]
+struct Graph {
+    timing: Vec<Timing>,
+    /// Per node: (source node, magnitude) of each vector into it.
+    inputs: Vec<Vec<(usize, f64)>>,
+    time_unit: f64,
+}
+
+impl Graph {
+    fn new(network: &Network) -> Result<Self, NetworkError> {
+        let mut timing = vec![Timing::Instant; 1 + network.subnetworks.len()];
+        timing.extend(network.actions.iter().map(|a| match a.time() {
+            Some(d) => Timing::Timed(d),
+            None => Timing::Continuous,
+        }));
+        timing.extend(network.resets.iter().map(|_| Timing::Instant));
+        let mut inputs = vec![Vec::new(); timing.len()];
+        for v in &network.vectors {
+            let source = node_index(network, &v.source)?;
+            let target = node_index(network, &v.target)?;
+            let from_reset = network.kind_of(&v.source) == Some(NodeKind::Reset);
+            if target != 0 && !from_reset {
+                inputs[target].push((source, v.magnitude));
+            }
+        }
+        Ok(Self {
+            timing,
+            inputs,
+            time_unit: network.time_unit,
+        })
+    }
+
+    /// When a vector of magnitude `m` from `source`, started at `t0`, fires, if ever.
+    fn fire(&self, source: usize, t0: f64, m: f64) -> Option<f64> {
+        match self.timing[source] {
+            Timing::Instant => Some(t0 + m * self.time_unit),
+            Timing::Timed(d) => Some(t0 + m * d),
+            Timing::Continuous if m < 1.0 => Some(t0 + m * self.time_unit),
+            Timing::Continuous => None,
+        }
+    }
+
+    /// The start time of every node (`None`: never) in an epoch begun by triggering `entry` at `t`.
+    fn epoch(&self, entry: usize, t: f64) -> Vec<Option<f64>> {
+        let n = self.timing.len();
+        // resolved[i]: Some(start) once known, where start None means "never".
+        let mut resolved: Vec<Option<Option<f64>>> = vec![None; n];
+        resolved[entry] = Some(Some(t));
+        loop {
+            let mut progress = false;
+            for i in 0..n {
+                if resolved[i].is_some() {
+                    continue;
+                }
+                if self.inputs[i].is_empty() {
+                    resolved[i] = Some(None);
+                    progress = true;
+                    continue;
+                }
+                let mut start = Some(f64::NEG_INFINITY);
+                let mut ready = true;
+                for &(source, m) in &self.inputs[i] {
+                    let Some(t0) = resolved[source] else {
+                        ready = false;
+                        break;
+                    };
+                    let fired = t0.and_then(|t0| self.fire(source, t0, m));
+                    start = match (start, fired) {
+                        (Some(a), Some(b)) => Some(a.max(b)),
+                        _ => None,
+                    };
+                }
+                if ready {
+                    resolved[i] = Some(start);
+                    progress = true;
+                }
+            }
+            if !progress {
+                break;
+            }
+        }
+        resolved.into_iter().map(Option::flatten).collect()
+    }
+}
+
+/// The index of a node in [`Graph`] order.
+fn node_index(network: &Network, name: &str) -> Result<usize, NetworkError> {
+    let relays = network.subnetworks.len();
+    let actions = network.actions.len();
+    if name == ROOT {
+        return Ok(0);
+    }
+    if let Some(i) = network.subnetworks.iter().position(|s| s.name == name) {
+        return Ok(1 + i);
+    }
+    if let Some(i) = network.actions.iter().position(|a| a.name == name) {
+        return Ok(1 + relays + i);
+    }
+    if let Some(i) = network.resets.iter().position(|r| r.name == name) {
+        return Ok(1 + relays + actions + i);
+    }
+    Err(NetworkError::UnknownNode(name.to_string()))
+}
+
+/// Start time of every action in the first epoch (`None`: never starts), by the rules of the
+/// module doc.
 pub fn start_times(network: &Network) -> Result<Vec<Option<f64>>, NetworkError> {
-    let index = |name: &str| -> Result<Option<usize>, NetworkError> {
-        if name == ROOT {
-            return Ok(None);
-        }
-        network
-            .actions
-            .iter()
-            .position(|a| a.name == name)
-            .map(Some)
-            .ok_or_else(|| NetworkError::UnknownNode(name.to_string()))
-    };
-    let n = network.actions.len();
-    // Inputs of each action: (source action or root, magnitude).
-    let mut inputs: Vec<Vec<(Option<usize>, f64)>> = vec![Vec::new(); n];
-    for v in &network.vectors {
-        let source = index(&v.source)?;
-        if let Some(target) = index(&v.target)? {
-            inputs[target].push((source, v.magnitude));
+    let starts = Graph::new(network)?.epoch(0, 0.0);
+    let first = 1 + network.subnetworks.len();
+    Ok(starts[first..first + network.actions.len()].to_vec())
+}
+
+/// The priority path of a node inside `subnetwork`: (priority, node index) of each enclosing
+/// subnetwork from the top level down.
+fn subnetwork_path(
+    network: &Network,
+    node: &str,
+    subnetwork: Option<&str>,
+) -> Result<Vec<(f64, usize)>, NetworkError> {
+    let mut path = Vec::new();
+    let mut at = subnetwork;
+    while let Some(name) = at {
+        let found = network.subnetworks.iter().position(|s| s.name == name);
+        let (Some(i), true) = (found, path.len() < network.subnetworks.len()) else {
+            return Err(NetworkError::BadSubnetwork {
+                node: node.to_string(),
+                subnetwork: name.to_string(),
+            });
+        };
+        path.push((network.subnetworks[i].priority, 1 + i));
+        at = network.subnetworks[i].parent.as_deref();
+    }
+    path.reverse();
+    Ok(path)
+}
+
+/// Lexicographic order of priority paths: priority first, then node index.
+fn path_order(a: &[(f64, usize)], b: &[(f64, usize)]) -> Ordering {
+    for (x, y) in a.iter().zip(b) {
+        let o = x.0.total_cmp(&y.0).then(x.1.cmp(&y.1));
+        if o != Ordering::Equal {
+            return o;
         }
     }
-    // resolved[i]: Some(start) once known, where start None means "never".
-    let mut resolved: Vec<Option<Option<f64>>> = vec![None; n];
-    loop {
-        let mut progress = false;
-        for i in 0..n {
-            if resolved[i].is_some() {
-                continue;
-            }
-            if inputs[i].is_empty() {
-                resolved[i] = Some(None);
-                progress = true;
-                continue;
-            }
-            let mut start = Some(f64::NEG_INFINITY);
-            let mut ready = true;
-            for &(source, m) in &inputs[i] {
-                let fired = match source {
-                    None => fire_time(0.0, None, true, m, network.time_unit),
-                    Some(s) => match resolved[s] {
-                        None => {
-                            ready = false;
-                            break;
-                        }
-                        Some(t0) => t0.and_then(|t0| {
-                            fire_time(t0, network.actions[s].duration, false, m, network.time_unit)
-                        }),
-                    },
-                };
-                start = match (start, fired) {
-                    (Some(a), Some(b)) => Some(a.max(b)),
-                    _ => None,
-                };
-            }
-            if ready {
-                resolved[i] = Some(start);
-                progress = true;
-            }
-        }
-        if !progress {
-            break;
-        }
-    }
-    Ok(resolved.into_iter().map(Option::flatten).collect())
+    a.len().cmp(&b.len())
 }
 
 /// What an action computes, with its sensors resolved to indices.
@@ -144,9 +288,17 @@ enum Law {
         force: f64,
         right: Vec<bool>,
     },
+    /// Direct joint control: a standing command on a target channel.
+    Hold {
+        angle: f64,
+        max_torque: f64,
+        urgency: f64,
+    },
+    Free,
 }
 
 impl Law {
+    /// The contribution of an effort law.
     fn output(&mut self, sensors: &[f64], dt: f64) -> f64 {
         match self {
             Law::Strategy {
@@ -182,43 +334,98 @@ impl Law {
                     -*force
                 }
             }
+            Law::Hold { .. } | Law::Free => 0.0,
+        }
+    }
+
+    /// Forgets what the law remembers: it starts afresh when its node is triggered again.
+    fn restart(&mut self) {
+        if let Law::Pid {
+            integral, previous, ..
+        } = self
+        {
+            *integral = 0.0;
+            *previous = None;
         }
     }
 }
 
+/// One action as the executor runs it.
 #[derive(Debug, Clone)]
-struct Node {
-    start: Option<f64>,
-    end: f64,
+struct Run {
+    node: usize,
+    /// t_a; `None`: continuous.
+    time: Option<f64>,
     channel: usize,
     law: Law,
+    /// Applied at least once in this epoch.
+    applied: bool,
+}
+
+/// A standing command, with the time its approach ends.
+#[derive(Debug, Clone, Copy)]
+enum Standing {
+    Free,
+    Hold {
+        angle: f64,
+        max_torque: f64,
+        deadline: f64,
+    },
 }
 
 /// Runs one decoded network over an episode.
 #[derive(Debug, Clone)]
 pub struct Executor {
-    /// Actions in ascending priority (stable: ties keep layout order).
-    nodes: Vec<Node>,
+    graph: Graph,
+    /// Node index of the first reset.
+    first_reset: usize,
+    /// Per reset: the node its restart triggers.
+    restarts: Vec<usize>,
+    /// Start of every node in the current epoch.
+    starts: Vec<Option<f64>>,
+    /// The reset that ends the current epoch, if any starts: (time, reset node).
+    reset_due: Option<(f64, usize)>,
+    /// Time of the previous step.
+    previous_step: Option<f64>,
+    /// Actions in application order (ascending priority).
+    runs: Vec<Run>,
     kinds: Vec<ChannelKind>,
-    out: Vec<f64>,
+    standing: Vec<Standing>,
+    /// Per channel, this step's effort sum.
+    effort: Vec<f64>,
+    out: Vec<Output>,
 }
 
 impl Executor {
-    /// Resolves the network against a scene's sensors and channels, and its trigger times.
+    /// Resolves the network against a scene's sensors and channels, and its first epoch.
     pub fn new(
         network: &Network,
         sensors: &[&str],
         channels: &[(&str, ChannelKind)],
     ) -> Result<Self, NetworkError> {
-        let starts = start_times(network)?;
-        let mut nodes = Vec::with_capacity(network.actions.len());
-        let mut order: Vec<usize> = (0..network.actions.len()).collect();
-        order.sort_by(|&a, &b| {
-            network.actions[a]
-                .priority
-                .total_cmp(&network.actions[b].priority)
-        });
-        for i in order {
+        let graph = Graph::new(network)?;
+        let first_action = 1 + network.subnetworks.len();
+        let first_reset = first_action + network.actions.len();
+        let restarts = network
+            .resets
+            .iter()
+            .map(|r| match node_index(network, &r.restart) {
+                Ok(i) if i < first_action => Ok(i),
+                _ => Err(NetworkError::BadRestart {
+                    reset: r.name.clone(),
+                    restart: r.restart.clone(),
+                }),
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut keyed = Vec::with_capacity(network.actions.len());
+        for (i, a) in network.actions.iter().enumerate() {
+            let mut key = subnetwork_path(network, &a.name, a.subnetwork.as_deref())?;
+            key.push((a.priority, first_action + i));
+            keyed.push((key, i));
+        }
+        keyed.sort_by(|a, b| path_order(&a.0, &b.0));
+        let mut runs = Vec::with_capacity(network.actions.len());
+        for (_, i) in keyed {
             let a = &network.actions[i];
             let sensor = |name: &str| {
                 sensors
@@ -242,79 +449,189 @@ impl Executor {
                         .collect::<Vec<_>>()
                         .join(", "),
                 })?;
-            let law = match &a.kind {
+            let (law, kind) = match &a.kind {
                 ActionKind::Strategy {
                     input,
                     input_norm,
                     function,
                     scale,
-                } => Law::Strategy {
-                    input: sensor(input)?,
-                    norm: *input_norm,
-                    function: *function,
-                    gain: scale * network.force_scale,
-                },
+                } => (
+                    Law::Strategy {
+                        input: sensor(input)?,
+                        norm: *input_norm,
+                        function: *function,
+                        gain: scale * network.force_scale,
+                    },
+                    "strategy",
+                ),
                 ActionKind::Pid {
                     input,
                     setpoint,
                     kp,
                     ki,
                     kd,
-                } => Law::Pid {
-                    input: sensor(input)?,
-                    setpoint: *setpoint,
-                    kp: *kp,
-                    ki: *ki,
-                    kd: *kd,
-                    integral: 0.0,
-                    previous: None,
-                },
-                ActionKind::Boxes { force, right, .. } => Law::Boxes {
-                    state: [
-                        sensor("x")?,
-                        sensor("x_dot")?,
-                        sensor("theta")?,
-                        sensor("theta_dot")?,
-                    ],
-                    force: *force,
-                    right: right.clone(),
-                },
+                } => (
+                    Law::Pid {
+                        input: sensor(input)?,
+                        setpoint: *setpoint,
+                        kp: *kp,
+                        ki: *ki,
+                        kd: *kd,
+                        integral: 0.0,
+                        previous: None,
+                    },
+                    "pid",
+                ),
+                ActionKind::Boxes { force, right, .. } => (
+                    Law::Boxes {
+                        state: [
+                            sensor("x")?,
+                            sensor("x_dot")?,
+                            sensor("theta")?,
+                            sensor("theta_dot")?,
+                        ],
+                        force: *force,
+                        right: right.clone(),
+                    },
+                    "boxes",
+                ),
+                ActionKind::Hold {
+                    target,
+                    max_torque,
+                    urgency,
+                } => (
+                    Law::Hold {
+                        angle: *target,
+                        max_torque: *max_torque,
+                        urgency: urgency.max(0.0),
+                    },
+                    "hold",
+                ),
+                ActionKind::Free { .. } => (Law::Free, "free"),
             };
-            let start = starts[i];
-            let end = match (start, a.duration) {
-                (Some(s), Some(d)) => s + d.max(0.0),
-                _ => f64::INFINITY,
+            let needs = match law {
+                Law::Hold { .. } | Law::Free => ChannelKind::Target,
+                _ => ChannelKind::Effort,
             };
-            nodes.push(Node {
-                start,
-                end,
+            let takes = channels[channel].1;
+            if takes != needs {
+                let name = |k| match k {
+                    ChannelKind::Effort => "an effort",
+                    ChannelKind::Target => "a target",
+                };
+                return Err(NetworkError::WrongChannel {
+                    action: a.name.clone(),
+                    channel: a.channel.clone(),
+                    kind,
+                    takes: name(takes),
+                    needs: name(needs),
+                });
+            }
+            runs.push(Run {
+                node: first_action + i,
+                time: a.time(),
                 channel,
                 law,
+                applied: false,
             });
         }
         let kinds: Vec<ChannelKind> = channels.iter().map(|(_, k)| *k).collect();
-        Ok(Self {
-            nodes,
-            out: vec![0.0; kinds.len()],
+        let mut executor = Self {
+            graph,
+            first_reset,
+            restarts,
+            starts: Vec::new(),
+            reset_due: None,
+            previous_step: None,
+            runs,
+            out: kinds.iter().map(|_| Output::Effort(0.0)).collect(),
+            standing: vec![Standing::Free; kinds.len()],
+            effort: vec![0.0; kinds.len()],
             kinds,
-        })
+        };
+        executor.begin(0, 0.0);
+        Ok(executor)
+    }
+
+    /// Starts an epoch: every trigger state cleared, `entry` triggered at `t`.
+    fn begin(&mut self, entry: usize, t: f64) {
+        self.starts = self.graph.epoch(entry, t);
+        self.reset_due = None;
+        for (r, start) in self.starts[self.first_reset..].iter().enumerate() {
+            if let Some(s) = *start {
+                if self.reset_due.is_none_or(|(due, _)| s < due) {
+                    self.reset_due = Some((s, self.first_reset + r));
+                }
+            }
+        }
+        for run in &mut self.runs {
+            run.applied = false;
+            run.law.restart();
+        }
+    }
+
+    /// Start time of every action in the current epoch (`None`: not triggered), in network order.
+    pub fn action_starts(&self) -> Vec<Option<f64>> {
+        let first = self.first_reset - self.runs.len();
+        self.starts[first..self.first_reset].to_vec()
     }
 
     /// The outputs on every channel (in the scene's channel order) at time `t`, from the
-    /// sensors (in the scene's sensor order); `dt` is the control step. A channel no running
-    /// action writes reads 0.
-    pub fn step(&mut self, t: f64, dt: f64, sensors: &[f64]) -> &[f64] {
-        self.out.fill(0.0);
-        for node in &mut self.nodes {
-            let Some(start) = node.start else { continue };
-            if t + TIME_EPS < start || t + TIME_EPS >= node.end {
+    /// sensors (in the scene's sensor order); `dt` is the control step. Steps must come in
+    /// increasing time.
+    pub fn step(&mut self, t: f64, dt: f64, sensors: &[f64]) -> &[Output] {
+        if let Some((due, reset)) = self.reset_due.filter(|(due, _)| *due <= t + TIME_EPS) {
+            let deferred = self.previous_step.is_some_and(|p| due <= p + TIME_EPS);
+            let entry = self.restarts[reset - self.first_reset];
+            self.begin(entry, if deferred { t } else { due });
+        }
+        self.previous_step = Some(t);
+        self.effort.fill(0.0);
+        for run in &mut self.runs {
+            let Some(start) = self.starts[run.node] else {
+                continue;
+            };
+            if t + TIME_EPS < start {
                 continue;
             }
-            let u = node.law.output(sensors, dt);
-            match self.kinds[node.channel] {
-                ChannelKind::Effort => self.out[node.channel] += u,
-                ChannelKind::Target => self.out[node.channel] = u,
+            let ended = run.time.is_some_and(|d| t + TIME_EPS >= start + d);
+            if ended && run.applied {
+                continue;
             }
+            run.applied = true;
+            match run.law {
+                Law::Hold {
+                    angle,
+                    max_torque,
+                    urgency,
+                } => {
+                    self.standing[run.channel] = Standing::Hold {
+                        angle,
+                        max_torque,
+                        deadline: start + urgency,
+                    }
+                }
+                Law::Free => self.standing[run.channel] = Standing::Free,
+                _ => self.effort[run.channel] += run.law.output(sensors, dt),
+            }
+        }
+        for (c, out) in self.out.iter_mut().enumerate() {
+            *out = match (self.kinds[c], self.standing[c]) {
+                (ChannelKind::Effort, _) => Output::Effort(self.effort[c]),
+                (ChannelKind::Target, Standing::Free) => Output::Target(Command::Free),
+                (
+                    ChannelKind::Target,
+                    Standing::Hold {
+                        angle,
+                        max_torque,
+                        deadline,
+                    },
+                ) => Output::Target(Command::Hold {
+                    angle,
+                    max_torque,
+                    remaining: (deadline - t).max(0.0),
+                }),
+            };
         }
         &self.out
     }

@@ -218,3 +218,19 @@ fn simulator_names_the_locked_rapier_version() {
     );
     assert!(SIMULATOR.contains("enhanced-determinism"));
 }
+
+#[test]
+fn a_scene_without_dynamics_is_refused_with_a_clear_error() {
+    let job = Job::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/jobs/quadruped-guided.toml"),
+    )
+    .unwrap();
+    let genome: Vec<f64> = job.layout.genes().iter().map(|g| g.init.lo).collect();
+    let e = evaluate(&job, &genome, 1).unwrap_err();
+    assert_eq!(e, EvalError::NoDynamics("channels"));
+    assert!(
+        e.to_string()
+            .contains("scene kind `channels` has no dynamics"),
+        "{e}"
+    );
+}

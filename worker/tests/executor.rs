@@ -1,27 +1,50 @@
-//! Trigger timing, concurrency and action laws of the executor (§4.3, §4.4).
+//! The trigger-network rules of SPEC §1 on small networks, with a fake actuator and no physics:
+//! trigger timing, signs and activations, fluent EX, cycles, pruning, resets, priority and
+//! concurrency, and the action laws (§4.3, §4.4).
 
-use protocol::network::{Action, ActionKind, Network, StrategyFn, Vector, ROOT};
+use protocol::network::{Action, ActionKind, Network, Reset, StrategyFn, Subnetwork, Vector, ROOT};
 use protocol::scene::ChannelKind;
-use worker::executor::{start_times, Executor, NetworkError};
+use protocol::Job;
+use worker::executor::{start_times, Command, Executor, NetworkError, Output};
 
 const SENSORS: &[&str] = &["x", "x_dot", "theta", "theta_dot"];
 const CHANNELS: &[(&str, ChannelKind)] = &[
     ("cart.force", ChannelKind::Effort),
-    ("arm.target", ChannelKind::Target),
+    ("j1", ChannelKind::Target),
+    ("j2", ChannelKind::Target),
 ];
+/// The sensors every step reads: x = 1, so a strategy `g = x` outputs `scale · F`.
+const X1: [f64; 4] = [1.0, 0.0, 0.0, 0.0];
 
+/// An effort action outputting `value` each step (a strategy on x = 1 with g = x, F = 1).
 fn constant(name: &str, value: f64, priority: f64, duration: Option<f64>) -> Action {
-    // A strategy on x with g = x reads x = 1 as 1: output = scale · F.
     Action {
         name: name.into(),
         channel: "cart.force".into(),
         priority,
         duration,
+        subnetwork: None,
         kind: ActionKind::Strategy {
             input: "x".into(),
             input_norm: 1.0,
             function: StrategyFn::X,
             scale: value,
+        },
+    }
+}
+
+/// A direct `hold` on `channel` with urgency `urgency` s (its duration t_a).
+fn hold(name: &str, channel: &str, target: f64, urgency: f64) -> Action {
+    Action {
+        name: name.into(),
+        channel: channel.into(),
+        priority: 0.0,
+        duration: None,
+        subnetwork: None,
+        kind: ActionKind::Hold {
+            target,
+            max_torque: 10.0,
+            urgency,
         },
     }
 }
@@ -34,17 +57,411 @@ fn vector(source: &str, target: &str, magnitude: f64) -> Vector {
     }
 }
 
+fn subnetwork(name: &str, priority: f64) -> Subnetwork {
+    Subnetwork {
+        name: name.into(),
+        priority,
+        parent: None,
+    }
+}
+
 fn network(actions: Vec<Action>, vectors: Vec<Vector>) -> Network {
     Network {
         force_scale: 1.0,
         time_unit: 1.0,
+        subnetworks: Vec::new(),
         actions,
+        resets: Vec::new(),
         vectors,
     }
 }
 
+/// A fake actuator: one joint angle per target channel that moves linearly to the commanded
+/// angle so as to arrive when the urgency runs out, and a log of every step's outputs.
+struct FakeActuator {
+    angles: Vec<f64>,
+    log: Vec<Vec<Output>>,
+}
+
+impl FakeActuator {
+    /// Runs `steps` control steps of `dt` from t = 0.
+    fn run(network: &Network, dt: f64, steps: u32) -> Self {
+        let mut ex = Executor::new(network, SENSORS, CHANNELS).unwrap();
+        let mut fake = FakeActuator {
+            angles: vec![0.0; CHANNELS.len()],
+            log: Vec::new(),
+        };
+        for k in 0..steps {
+            let out = ex.step(f64::from(k) * dt, dt, &X1).to_vec();
+            for (c, o) in out.iter().enumerate() {
+                if let Output::Target(Command::Hold {
+                    angle, remaining, ..
+                }) = *o
+                {
+                    let share = if remaining <= dt { 1.0 } else { dt / remaining };
+                    fake.angles[c] += (angle - fake.angles[c]) * share;
+                }
+            }
+            fake.log.push(out);
+        }
+        fake
+    }
+
+    fn effort(&self, step: usize) -> f64 {
+        self.log[step][0].effort()
+    }
+
+    /// The angle commanded on channel `c` at `step` (`None`: free).
+    fn target(&self, step: usize, c: usize) -> Option<f64> {
+        match self.log[step][c] {
+            Output::Target(Command::Hold { angle, .. }) => Some(angle),
+            Output::Target(Command::Free) => None,
+            Output::Effort(_) => panic!("channel {c} is an effort channel"),
+        }
+    }
+}
+
+/// A source `a` (hold, urgency t_a = 2 s, started at t0 = 0.5 s by the root) and a target `b`
+/// behind a vector of magnitude `m`: when `b` starts.
+fn start_after(m: f64) -> Option<f64> {
+    let net = network(
+        vec![hold("a", "j1", 1.0, 2.0), hold("b", "j2", 1.0, 2.0)],
+        vec![vector(ROOT, "a", 0.5), vector("a", "b", m)],
+    );
+    let starts = start_times(&net).unwrap();
+    assert_eq!(starts[0], Some(0.5), "root vectors delay by |v| time units");
+    starts[1]
+}
+
 #[test]
-fn trigger_times_follow_magnitudes_and_durations() {
+fn half_magnitude_fires_half_way_through_the_source() {
+    // §4.3.2: |v| = 0.5, t_a = 2 s: b at t0 + 1 s.
+    assert_eq!(start_after(0.5), Some(0.5 + 1.0));
+    // Zero: together.
+    assert_eq!(start_after(0.0), Some(0.5));
+}
+
+#[test]
+fn unit_magnitude_fires_when_the_source_ends() {
+    assert_eq!(start_after(1.0), Some(0.5 + 2.0));
+}
+
+#[test]
+fn magnitude_above_one_waits_after_the_source_ends() {
+    // |v| = 1.5: a delay of t_a·(|v| − 1) = 1 s = t_a/2 after the end.
+    assert_eq!(start_after(1.5), Some(0.5 + 2.0 + 1.0));
+}
+
+#[test]
+fn the_fake_actuator_sees_the_trigger_point_on_the_step_it_falls_on() {
+    // b (on j2) starts at 1.5 s: not commanded on the step before, commanded from 1.5 s.
+    let net = network(
+        vec![hold("a", "j1", 0.6, 2.0), hold("b", "j2", -0.3, 2.0)],
+        vec![vector(ROOT, "a", 0.5), vector("a", "b", 0.5)],
+    );
+    let fake = FakeActuator::run(&net, 0.1, 60);
+    assert_eq!(fake.target(4, 1), None);
+    assert_eq!(fake.target(5, 1), Some(0.6));
+    assert_eq!(fake.target(5, 2), None);
+    assert_eq!(fake.target(14, 2), None);
+    assert_eq!(fake.target(15, 2), Some(-0.3));
+    // a reached its target when its urgency ran out (0.5 + 2 s) and holds it after.
+    assert!((fake.angles[1] - 0.6).abs() < 1e-12);
+    assert!((fake.angles[2] + 0.3).abs() < 1e-12);
+    assert_eq!(fake.target(59, 1), Some(0.6));
+}
+
+/// A job with the `channels` scene (no dynamics) and two hold actions `a`, `b`, the root
+/// triggering `a`, and one vector written `a -> b` with the given value and activation genes.
+fn two_action_job(value: &str, active: &str) -> Job {
+    let text = format!(
+        r#"
+name = "t"
+seed = 1
+[scene]
+kind = "channels"
+targets = ["j1", "j2"]
+[network]
+[[network.actions]]
+name = "a"
+type = "direct"
+channel = "j1"
+target = {{ fixed = 0.5 }}
+max_torque = {{ fixed = 10.0 }}
+urgency = {{ fixed = 2.0 }}
+[[network.actions]]
+name = "b"
+type = "direct"
+channel = "j2"
+target = {{ fixed = 0.5 }}
+max_torque = {{ fixed = 10.0 }}
+urgency = {{ fixed = 2.0 }}
+[[network.vectors]]
+from = "root"
+to = "a"
+value = {{ fixed = 0.0 }}
+[[network.vectors]]
+from = "a"
+to = "b"
+value = {value}
+active = {active}
+[fitness]
+formula = "1"
+[ga]
+population = 2
+generations = 1
+crossover = {{ p = 0.0, alpha = 0.0 }}
+mutation = {{ p = 0.0 }}
+"#
+    );
+    Job::parse(&text, "t.toml").unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn a_negative_value_reverses_the_dependency() {
+    let job = two_action_job("{ init = [-2.0, 2.0] }", "{ fixed = 1.0 }");
+    // v = +0.5: a triggers b half-way through a.
+    let net = job.layout.decode(&[0.5]).unwrap();
+    assert_eq!(net.vectors[1], vector("a", "b", 0.5));
+    assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), Some(1.0)]);
+    // v = −0.5: b would trigger a; b has no other input, so neither runs (the root's
+    // vector alone no longer suffices: a waits for b too).
+    let net = job.layout.decode(&[-0.5]).unwrap();
+    assert_eq!(net.vectors[1], vector("b", "a", 0.5));
+    assert_eq!(start_times(&net).unwrap(), vec![None, None]);
+}
+
+#[test]
+fn activation_below_one_half_removes_the_vector() {
+    let job = two_action_job("{ fixed = 1.0 }", "{ init = [0.0, 1.0] }");
+    let net = job.layout.decode(&[0.49]).unwrap();
+    assert_eq!(net.vectors.len(), 1, "only root -> a is left");
+    // b has no active input: it is pruned and never runs.
+    assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), None]);
+    let net = job.layout.decode(&[0.5]).unwrap();
+    assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), Some(2.0)]);
+}
+
+#[test]
+fn a_node_with_two_inputs_waits_for_both() {
+    let net = network(
+        vec![
+            hold("a", "j1", 0.1, 1.0),
+            hold("b", "j1", 0.2, 3.0),
+            constant("c", 1.0, 0.0, Some(1.0)),
+            constant("only_a", 1.0, 0.0, Some(1.0)),
+        ],
+        vec![
+            vector(ROOT, "a", 0.0),
+            vector(ROOT, "b", 0.0),
+            vector("a", "c", 1.0),      // fires at 1
+            vector("b", "c", 1.0),      // fires at 3
+            vector("a", "only_a", 1.0), // fires at 1
+        ],
+    );
+    assert_eq!(
+        start_times(&net).unwrap(),
+        vec![Some(0.0), Some(0.0), Some(3.0), Some(1.0)]
+    );
+    let fake = FakeActuator::run(&net, 0.5, 10);
+    assert_eq!(fake.effort(2), 1.0, "only_a runs [1, 2)");
+    assert_eq!(fake.effort(4), 0.0);
+    assert_eq!(fake.effort(6), 1.0, "c runs [3, 4)");
+}
+
+#[test]
+fn a_cycle_never_fires_and_the_episode_still_ends() {
+    // Fig. 4.11: a1 is triggered by the root and by a3; a3 by a2; a2 by a1.
+    let net = network(
+        vec![
+            constant("a1", 1.0, 0.0, Some(1.0)),
+            constant("a2", 1.0, 0.0, Some(1.0)),
+            constant("a3", 1.0, 0.0, Some(1.0)),
+        ],
+        vec![
+            vector(ROOT, "a1", 0.0),
+            vector("a3", "a1", 1.0),
+            vector("a1", "a2", 1.0),
+            vector("a2", "a3", 1.0),
+        ],
+    );
+    assert_eq!(start_times(&net).unwrap(), vec![None, None, None]);
+    let fake = FakeActuator::run(&net, 1.0 / 30.0, 3000);
+    assert_eq!(fake.log.len(), 3000);
+    assert!((0..3000).all(|k| fake.effort(k) == 0.0));
+}
+
+#[test]
+fn a_node_whose_inputs_are_all_inactive_never_runs() {
+    // Inactive vectors are not in a decoded network: an action with none never runs.
+    let net = network(
+        vec![
+            constant("a", 1.0, 0.0, None),
+            constant("orphan", 5.0, 0.0, None),
+        ],
+        vec![vector(ROOT, "a", 0.0)],
+    );
+    assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), None]);
+    let fake = FakeActuator::run(&net, 0.1, 20);
+    assert!((0..20).all(|k| fake.effort(k) == 1.0));
+}
+
+/// Two behaviours b1 → b2 → reset → b1: b1 holds j1 at +0.3 for 1 s, then b2 holds it at −0.3
+/// for 1 s, then the reset restarts b1.
+fn two_behaviour_cycle(restart: &str) -> Network {
+    let mut a1 = hold("a1", "j1", 0.3, 1.0);
+    a1.subnetwork = Some("b1".into());
+    let mut a2 = hold("a2", "j1", -0.3, 1.0);
+    a2.subnetwork = Some("b2".into());
+    let mut pid = constant("p", 0.0, 0.0, None);
+    pid.subnetwork = Some("b1".into());
+    pid.kind = ActionKind::Pid {
+        input: "x".into(),
+        setpoint: 0.0,
+        kp: 0.0,
+        ki: 1.0,
+        kd: 0.0,
+    };
+    Network {
+        force_scale: 1.0,
+        time_unit: 1.0,
+        subnetworks: vec![subnetwork("b1", 0.0), subnetwork("b2", 0.0)],
+        actions: vec![a1, a2, pid],
+        resets: vec![Reset {
+            name: "reset".into(),
+            restart: restart.into(),
+        }],
+        vectors: vec![
+            vector(ROOT, "b1", 0.0),
+            vector("b1", "a1", 0.0),
+            vector("b1", "p", 0.0),
+            vector("a1", "b2", 1.0),
+            vector("b2", "a2", 0.0),
+            vector("a2", "reset", 1.0),
+        ],
+    }
+}
+
+#[test]
+fn a_reset_restarts_a_two_behaviour_cycle() {
+    let net = two_behaviour_cycle("b1");
+    let fake = FakeActuator::run(&net, 0.1, 100);
+    for k in 0..100 {
+        let expected = if (k / 10) % 2 == 0 { 0.3 } else { -0.3 };
+        assert_eq!(fake.target(k, 1), Some(expected), "step {k}");
+    }
+    // The PID (ki = 1 on x = 1) is part of b1: its integral restarts with each cycle.
+    assert!((fake.effort(9) - 1.0).abs() < 1e-12);
+    assert!(
+        (fake.effort(19) - 2.0).abs() < 1e-12,
+        "b1's PID keeps running into b2"
+    );
+    assert!(
+        (fake.effort(20) - 0.1).abs() < 1e-12,
+        "the reset cleared it"
+    );
+    // Restarting the root gives the same cycle.
+    let again = FakeActuator::run(&two_behaviour_cycle(ROOT), 0.1, 100);
+    assert_eq!(again.log, fake.log);
+}
+
+#[test]
+fn a_zero_time_reset_loop_does_not_hang() {
+    let mut net = network(
+        vec![constant("a", 1.0, 0.0, None)],
+        vec![vector(ROOT, "a", 0.0), vector(ROOT, "reset", 0.0)],
+    );
+    net.resets.push(Reset {
+        name: "reset".into(),
+        restart: ROOT.into(),
+    });
+    let fake = FakeActuator::run(&net, 0.1, 50);
+    assert!((0..50).all(|k| fake.effort(k) == 1.0));
+}
+
+#[test]
+fn the_higher_priority_target_wins_on_one_axis_while_efforts_add() {
+    // Subnetwork priority orders first: `lo` (p 0) is applied before `hi` (p 1), whatever
+    // the actions' own priorities; inside a subnetwork, action priority orders.
+    let mut lo_hold = hold("lo_hold", "j1", -0.5, 1.0);
+    lo_hold.subnetwork = Some("lo".into());
+    lo_hold.priority = 100.0;
+    let mut hi_hold = hold("hi_hold", "j1", 0.5, 1.0);
+    hi_hold.subnetwork = Some("hi".into());
+    hi_hold.priority = -100.0;
+    let mut hi_hold2 = hold("hi_hold2", "j2", 0.2, 1.0);
+    hi_hold2.subnetwork = Some("hi".into());
+    hi_hold2.priority = 2.0;
+    let mut hi_hold1 = hold("hi_hold1", "j2", 0.1, 1.0);
+    hi_hold1.subnetwork = Some("hi".into());
+    hi_hold1.priority = 1.0;
+    let mut lo_push = constant("lo_push", 2.0, 0.0, None);
+    lo_push.subnetwork = Some("lo".into());
+    let mut hi_push = constant("hi_push", 3.0, 0.0, None);
+    hi_push.subnetwork = Some("hi".into());
+    let net = Network {
+        force_scale: 1.0,
+        time_unit: 1.0,
+        subnetworks: vec![subnetwork("hi", 1.0), subnetwork("lo", 0.0)],
+        actions: vec![hi_hold, hi_hold2, hi_hold1, lo_hold, hi_push, lo_push],
+        resets: Vec::new(),
+        vectors: ["hi", "lo"]
+            .iter()
+            .map(|s| vector(ROOT, s, 0.0))
+            .chain(
+                [
+                    ("hi", "hi_hold"),
+                    ("hi", "hi_hold2"),
+                    ("hi", "hi_hold1"),
+                    ("lo", "lo_hold"),
+                    ("hi", "hi_push"),
+                    ("lo", "lo_push"),
+                ]
+                .iter()
+                .map(|(s, t)| vector(s, t, 0.0)),
+            )
+            .collect(),
+    };
+    let fake = FakeActuator::run(&net, 0.1, 20);
+    for k in 0..20 {
+        assert_eq!(fake.target(k, 1), Some(0.5), "hi's hold corrects lo's");
+        assert_eq!(fake.target(k, 2), Some(0.2), "priority 2 after priority 1");
+        assert_eq!(fake.effort(k), 5.0, "efforts add up");
+    }
+}
+
+#[test]
+fn a_hold_stands_until_another_action_commands_the_axis() {
+    let mut free = hold("free", "j1", 0.0, 0.0);
+    free.kind = ActionKind::Free { urgency: 0.0 };
+    let net = network(
+        vec![hold("up", "j1", 0.4, 1.0), free],
+        vec![vector(ROOT, "up", 0.0), vector("up", "free", 3.0)],
+    );
+    let mut ex = Executor::new(&net, SENSORS, CHANNELS).unwrap();
+    let at = |ex: &mut Executor, t: f64| ex.step(t, 0.5, &X1)[1];
+    let hold_at = |remaining| {
+        Output::Target(Command::Hold {
+            angle: 0.4,
+            max_torque: 10.0,
+            remaining,
+        })
+    };
+    assert_eq!(at(&mut ex, 0.0), hold_at(1.0));
+    assert_eq!(at(&mut ex, 0.5), hold_at(0.5));
+    assert_eq!(
+        at(&mut ex, 1.0),
+        hold_at(0.0),
+        "the action ended; its hold stands"
+    );
+    assert_eq!(at(&mut ex, 2.5), hold_at(0.0));
+    // free has urgency 0, so no step falls inside it: it still commands once, at 3 s.
+    assert_eq!(at(&mut ex, 3.0), Output::Target(Command::Free));
+    assert_eq!(at(&mut ex, 3.5), Output::Target(Command::Free));
+}
+
+#[test]
+fn continuous_sources_and_root_delays() {
     let net = network(
         vec![
             constant("a", 1.0, 0.0, Some(2.0)),
@@ -52,7 +469,6 @@ fn trigger_times_follow_magnitudes_and_durations() {
             constant("c", 1.0, 0.0, None),
             constant("d", 1.0, 0.0, None),
             constant("e", 1.0, 0.0, None),
-            constant("orphan", 1.0, 0.0, None),
         ],
         vec![
             vector(ROOT, "a", 0.5), // a at 0.5 (root: magnitude in time units)
@@ -63,40 +479,22 @@ fn trigger_times_follow_magnitudes_and_durations() {
             vector("a", "d", 1.0),  // d also waits for a's end: max(3.75, 2.5)
         ],
     );
-    let starts = start_times(&net).unwrap();
     assert_eq!(
-        starts,
-        vec![Some(0.5), Some(3.5), Some(3.5), Some(3.75), None, None]
+        start_times(&net).unwrap(),
+        vec![Some(0.5), Some(3.5), Some(3.5), Some(3.75), None]
     );
+    // Relays delay in time units too, and a relay with time_unit 2 doubles it.
+    let mut net = network(
+        vec![constant("a", 1.0, 0.0, None)],
+        vec![vector(ROOT, "r", 0.5), vector("r", "a", 1.5)],
+    );
+    net.subnetworks.push(subnetwork("r", 0.0));
+    net.time_unit = 2.0;
+    assert_eq!(start_times(&net).unwrap(), vec![Some(4.0)]);
 }
 
 #[test]
-fn a_node_waits_for_every_input_and_cycles_never_fire() {
-    let net = network(
-        vec![
-            constant("a", 1.0, 0.0, Some(1.0)),
-            constant("b", 1.0, 0.0, Some(1.0)),
-            constant("c", 1.0, 0.0, Some(1.0)),
-        ],
-        vec![
-            vector(ROOT, "a", 0.0),
-            vector("b", "a", 1.0),
-            vector("a", "b", 1.0),
-            vector("b", "c", 0.0),
-        ],
-    );
-    assert_eq!(start_times(&net).unwrap(), vec![None, None, None]);
-    let mut ex = Executor::new(&net, SENSORS, CHANNELS).unwrap();
-    for k in 0..100 {
-        assert_eq!(
-            ex.step(f64::from(k) * 0.1, 0.1, &[1.0, 0.0, 0.0, 0.0])[0],
-            0.0
-        );
-    }
-}
-
-#[test]
-fn unknown_nodes_sensors_and_channels_are_errors() {
+fn unknown_nodes_wrong_channels_and_bad_restarts_are_errors() {
     let net = network(
         vec![constant("a", 1.0, 0.0, None)],
         vec![vector(ROOT, "zz", 0.0)],
@@ -109,40 +507,31 @@ fn unknown_nodes_sensors_and_channels_are_errors() {
     a.channel = "wing.flap".into();
     let e = Executor::new(&network(vec![a], vec![]), SENSORS, CHANNELS).unwrap_err();
     assert!(e.to_string().contains("`wing.flap`"), "{e}");
-}
-
-#[test]
-fn running_actions_sum_on_effort_and_last_priority_wins_on_target() {
-    let mut a = constant("a", 2.0, 5.0, Some(1.0));
-    let b = constant("b", 3.0, 1.0, None);
-    let mut hi = constant("hi", 7.0, 9.0, None);
-    let mut lo = constant("lo", -7.0, -9.0, None);
-    hi.channel = "arm.target".into();
-    lo.channel = "arm.target".into();
-    a.duration = Some(1.0);
-    let net = network(
-        vec![hi, a, b, lo],
-        vec![
-            vector(ROOT, "a", 0.0),
-            vector(ROOT, "b", 0.5),
-            vector(ROOT, "hi", 0.0),
-            vector(ROOT, "lo", 0.0),
-        ],
+    let mut a = constant("a", 1.0, 0.0, None);
+    a.channel = "j1".into();
+    let e = Executor::new(&network(vec![a], vec![]), SENSORS, CHANNELS).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("`j1`, which takes a target; a strategy action needs an effort channel"),
+        "{e}"
     );
-    let mut ex = Executor::new(&net, SENSORS, CHANNELS).unwrap();
-    let x1 = [1.0, 0.0, 0.0, 0.0];
-    let dt = 0.1;
-    let out: Vec<[f64; 2]> = (0..15)
-        .map(|k| {
-            let o = ex.step(f64::from(k) * dt, dt, &x1);
-            [o[0], o[1]]
-        })
-        .collect();
-    assert_eq!(out[0], [2.0, 7.0]); // a alone; hi (priority 9) writes after lo (-9)
-    assert_eq!(out[4], [2.0, 7.0]);
-    assert_eq!(out[5], [5.0, 7.0]); // b from 0.5 s (5·0.1 is 0.5 within 1e-9)
-    assert_eq!(out[9], [5.0, 7.0]);
-    assert_eq!(out[10], [3.0, 7.0]); // a ran [0, 1)
+    let e = Executor::new(
+        &network(vec![hold("h", "cart.force", 0.0, 1.0)], vec![]),
+        SENSORS,
+        CHANNELS,
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("a hold action needs a target"),
+        "{e}"
+    );
+    let mut net = network(vec![constant("a", 1.0, 0.0, None)], vec![]);
+    net.resets.push(Reset {
+        name: "reset".into(),
+        restart: "a".into(),
+    });
+    let e = Executor::new(&net, SENSORS, CHANNELS).unwrap_err();
+    assert!(e.to_string().contains("restarts `a`"), "{e}");
 }
 
 #[test]
@@ -152,6 +541,7 @@ fn strategy_pid_and_boxes_laws() {
         channel: "cart.force".into(),
         priority: 0.0,
         duration: None,
+        subnetwork: None,
         kind: ActionKind::Strategy {
             input: "theta".into(),
             input_norm: 0.5,
@@ -163,13 +553,17 @@ fn strategy_pid_and_boxes_laws() {
     net.force_scale = 20.0;
     let mut ex = Executor::new(&net, SENSORS, CHANNELS).unwrap();
     // 0.5 · 20 · (−0.25/0.5)³ = −1.25
-    assert_eq!(ex.step(0.0, 0.02, &[0.0, 0.0, -0.25, 0.0])[0], -1.25);
+    assert_eq!(
+        ex.step(0.0, 0.02, &[0.0, 0.0, -0.25, 0.0])[0].effort(),
+        -1.25
+    );
 
     let pid = Action {
         name: "p".into(),
         channel: "cart.force".into(),
         priority: 0.0,
         duration: None,
+        subnetwork: None,
         kind: ActionKind::Pid {
             input: "x".into(),
             setpoint: 1.0,
@@ -186,9 +580,9 @@ fn strategy_pid_and_boxes_laws() {
     .unwrap();
     let dt = 0.1;
     // e = 2: 2·2 + 10·(2·0.1) + 0.5·0 (no derivative on the first step)
-    assert!((ex.step(0.0, dt, &[3.0, 0.0, 0.0, 0.0])[0] - 6.0).abs() < 1e-12);
+    assert!((ex.step(0.0, dt, &[3.0, 0.0, 0.0, 0.0])[0].effort() - 6.0).abs() < 1e-12);
     // e = 1: 2·1 + 10·(0.2 + 0.1) + 0.5·(1 − 2)/0.1
-    assert!((ex.step(dt, dt, &[2.0, 0.0, 0.0, 0.0])[0] - 0.0).abs() < 1e-12);
+    assert!((ex.step(dt, dt, &[2.0, 0.0, 0.0, 0.0])[0].effort() - 0.0).abs() < 1e-12);
 
     let mut right = vec![false; 162];
     right[1 + 3 + 27 + 54] = true; // the upright, centred, still box
@@ -197,6 +591,7 @@ fn strategy_pid_and_boxes_laws() {
         channel: "cart.force".into(),
         priority: 0.0,
         duration: None,
+        subnetwork: None,
         kind: ActionKind::Boxes {
             partition: Default::default(),
             force: 10.0,
@@ -209,6 +604,6 @@ fn strategy_pid_and_boxes_laws() {
         CHANNELS,
     )
     .unwrap();
-    assert_eq!(ex.step(0.0, dt, &[0.0, 0.0, 0.0, 0.0])[0], 10.0);
-    assert_eq!(ex.step(dt, dt, &[0.0, 0.0, -0.001, 0.0])[0], -10.0);
+    assert_eq!(ex.step(0.0, dt, &[0.0, 0.0, 0.0, 0.0])[0].effort(), 10.0);
+    assert_eq!(ex.step(dt, dt, &[0.0, 0.0, -0.001, 0.0])[0].effort(), -10.0);
 }

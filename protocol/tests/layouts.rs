@@ -1,0 +1,307 @@
+//! Trigger-network layouts: the unguided generator (Table 4.4), the guided quadruped (Table 4.5),
+//! relays, resets and direct joint control in job files, and their gene counts.
+
+use protocol::network::{ActionKind, NodeKind, ROOT};
+use protocol::{Job, Network};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+fn test_job(name: &str) -> Job {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../tests/jobs")
+        .join(name);
+    Job::load(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn every_test_job_loads() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/jobs");
+    let mut n = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            Job::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            n += 1;
+        }
+    }
+    assert!(n >= 3);
+}
+
+#[test]
+fn unguided_generator_gives_the_structure_of_table_4_4() {
+    let job = test_job("quadruped-unguided.toml");
+    let spec = job.layout.spec();
+    assert_eq!(spec.subnetworks.len(), 4);
+    let relays: Vec<&str> = spec.subnetworks.iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(relays, ["b1", "b2", "b3", "b4"]);
+    let home = |node: &str| -> Option<String> {
+        if relays.contains(&node) {
+            return Some(node.to_string());
+        }
+        spec.actions
+            .iter()
+            .find(|a| a.name == node)
+            .and_then(|a| a.subnetwork.clone())
+    };
+    let mut actions: BTreeMap<String, usize> = BTreeMap::new();
+    for a in &spec.actions {
+        *actions.entry(a.subnetwork.clone().unwrap()).or_default() += 1;
+    }
+    let mut inside: BTreeMap<String, usize> = BTreeMap::new();
+    let mut connections = Vec::new();
+    let mut from_root = 0;
+    for v in &spec.vectors {
+        match (v.from.as_str(), home(&v.from), home(&v.to)) {
+            (ROOT, _, _) => from_root += 1,
+            (_, Some(a), Some(b)) if a == b => *inside.entry(a).or_default() += 1,
+            (from, _, _) => {
+                assert!(relays.contains(&from) && relays.contains(&v.to.as_str()));
+                connections.push((v.from.clone(), v.to.clone()));
+            }
+        }
+    }
+    for b in &relays {
+        assert_eq!(actions[*b], 8, "8 actions in {b}");
+        assert_eq!(
+            inside[*b], 36,
+            "36 vectors in {b}: the 9·8/2 pairs of relay + 8 actions"
+        );
+    }
+    assert_eq!(
+        connections.len(),
+        6,
+        "every pair of the 4 subnetworks: {connections:?}"
+    );
+    assert_eq!(from_root, 4);
+    // One signed vector per pair: no pair appears twice, in either direction.
+    let mut pairs: Vec<(String, String)> = spec
+        .vectors
+        .iter()
+        .map(|v| {
+            let (a, b) = (v.from.clone(), v.to.clone());
+            if a < b {
+                (a, b)
+            } else {
+                (b, a)
+            }
+        })
+        .collect();
+    let n = pairs.len();
+    pairs.sort();
+    pairs.dedup();
+    assert_eq!(pairs.len(), n);
+    // 4 × (8 actions × 2 + 36 vectors × 2) + 6 connections × 2 = 364 (thesis: 358).
+    assert_eq!(job.layout.genes().len(), 364);
+    assert!(job.layout.describe().ends_with("genes: 364"));
+}
+
+#[test]
+fn guided_quadruped_has_the_layout_of_table_4_5() {
+    let job = test_job("quadruped-guided.toml");
+    let genes: Vec<&str> = job.layout.genes().iter().map(|g| g.name.as_str()).collect();
+    assert_eq!(
+        genes.len(),
+        32,
+        "16 actions × (angle, urgency); every vector fixed"
+    );
+    assert_eq!(
+        &genes[..4],
+        ["a11.target", "a11.urgency", "a12.target", "a12.urgency"]
+    );
+    assert!(job.layout.describe().ends_with("genes: 32"));
+    let genome: Vec<f64> = job.layout.genes().iter().map(|g| g.init.hi).collect();
+    let net = job.layout.decode(&genome).unwrap();
+    assert_eq!(net.kind_of("b2"), Some(NodeKind::Relay));
+    assert_eq!(net.kind_of("reset"), Some(NodeKind::Reset));
+    assert_eq!(net.resets[0].restart, "b1");
+    let a11 = net.actions.iter().find(|a| a.name == "a11").unwrap();
+    assert_eq!(a11.subnetwork.as_deref(), Some("b1"));
+    assert_eq!(a11.time(), Some(2.0), "a hold's duration is its urgency");
+    assert!(
+        matches!(a11.kind, ActionKind::Hold { target, max_torque, .. }
+        if target == 0.785 && max_torque == 20.0)
+    );
+    // The decoded network survives best.toml.
+    let text = toml::to_string(&net).unwrap();
+    let back: Network = toml::from_str(&text).unwrap();
+    assert_eq!(back, net);
+}
+
+fn refused(text: &str) -> String {
+    Job::parse(text, "bad.toml")
+        .expect_err("should be refused")
+        .to_string()
+}
+
+/// A small job on the `channels` scene with the given `[network]` body.
+fn channels_job(network: &str) -> String {
+    format!(
+        r#"name = "t"
+seed = 1
+[scene]
+kind = "channels"
+targets = ["j1", "j2"]
+efforts = ["f"]
+sensors = ["x"]
+[network]
+{network}
+[fitness]
+formula = "1"
+[ga]
+population = 2
+generations = 1
+crossover = {{ p = 0.0, alpha = 0.0 }}
+mutation = {{ p = 0.0 }}
+"#
+    )
+}
+
+const HOLD: &str = r#"[[network.actions]]
+name = "a"
+type = "direct"
+channel = "j1"
+target = { init = [-1.0, 1.0], feasible = [-1.5, 1.5] }
+max_torque = { init = [1.0, 5.0] }
+urgency = { fixed = 2.0 }
+priority = { init = [0.0, 1.0] }
+"#;
+
+#[test]
+fn every_parameter_may_be_evolved_or_fixed() {
+    let text = channels_job(&format!(
+        r#"[[network.subnetworks]]
+name = "outer"
+priority = {{ init = [0.0, 2.0] }}
+[[network.subnetworks]]
+name = "inner"
+parent = "outer"
+{HOLD}subnetwork = "inner"
+[[network.actions]]
+name = "off"
+type = "direct"
+command = "free"
+channel = "j2"
+urgency = {{ init = [0.0, 1.0] }}
+[[network.vectors]]
+from = "root"
+to = "outer"
+value = {{ init = [0.0, 1.0] }}
+active = {{ init = [0.0, 1.0] }}
+[[network.vectors]]
+from = "outer"
+to = "inner"
+value = {{ fixed = 0.0 }}
+[[network.vectors]]
+from = "inner"
+to = "a"
+value = {{ fixed = 0.0 }}
+"#
+    ));
+    let job = Job::parse(&text, "t.toml").unwrap_or_else(|e| panic!("{e}"));
+    let genes: Vec<&str> = job.layout.genes().iter().map(|g| g.name.as_str()).collect();
+    assert_eq!(
+        genes,
+        [
+            "outer.priority",
+            "a.target",
+            "a.max_torque",
+            "a.priority",
+            "off.urgency",
+            "root->outer.value",
+            "root->outer.active",
+        ]
+    );
+    assert_eq!(job.layout.genes()[1].feasible.hi, 1.5);
+    let net = job
+        .layout
+        .decode(&[1.5, 0.25, 3.0, 0.5, 0.75, 0.5, 0.2])
+        .unwrap();
+    assert_eq!(net.subnetworks[0].priority, 1.5);
+    assert_eq!(net.subnetworks[1].parent.as_deref(), Some("outer"));
+    assert_eq!(net.vectors.len(), 2, "root -> outer is inactive at 0.2");
+    assert_eq!(
+        net.actions[0].kind,
+        ActionKind::Hold {
+            target: 0.25,
+            max_torque: 3.0,
+            urgency: 2.0
+        }
+    );
+    assert_eq!(net.actions[1].kind, ActionKind::Free { urgency: 0.75 });
+}
+
+#[test]
+fn bad_layouts_are_refused_with_reasons() {
+    let on_effort = channels_job(&HOLD.replace("channel = \"j1\"", "channel = \"f\""));
+    let e = refused(&on_effort);
+    assert!(
+        e.contains(
+            "action `a`: channel `f` takes an effort; a direct action needs a target channel"
+        ),
+        "{e}"
+    );
+    let e = refused(&channels_job(
+        &HOLD.replace("urgency = { fixed = 2.0 }\n", ""),
+    ));
+    assert!(e.contains("a direct hold action needs `urgency`"), "{e}");
+    let e = refused(&channels_job(&format!(
+        "{HOLD}duration = {{ fixed = 1.0 }}\n"
+    )));
+    assert!(
+        e.contains("`duration` does not apply to a direct hold action"),
+        "{e}"
+    );
+    let e = refused(&channels_job(&format!("{HOLD}subnetwork = \"b9\"\n")));
+    assert!(
+        e.contains("subnetwork `b9`") && e.starts_with("bad.toml:"),
+        "{e}"
+    );
+    let e = refused(&channels_job(&format!(
+        "[[network.subnetworks]]\nname = \"p\"\nparent = \"q\"\n[[network.subnetworks]]\nname = \"q\"\nparent = \"p\"\n{HOLD}"
+    )));
+    assert!(e.contains("nested in itself"), "{e}");
+    let e = refused(&channels_job(&format!(
+        "[[network.resets]]\nname = \"r\"\nrestart = \"a\"\n{HOLD}"
+    )));
+    assert!(
+        e.contains("restarts `a`, which is neither the root nor a subnetwork"),
+        "{e}"
+    );
+    let e = refused(&channels_job(&format!(
+        "{HOLD}[[network.vectors]]\nfrom = \"a\"\nto = \"root\"\nvalue = {{ fixed = 0.0 }}\n"
+    )));
+    assert!(e.contains("the root has no input vectors"), "{e}");
+    let e = refused(&channels_job(&format!(
+        "[[network.resets]]\nname = \"r\"\n{HOLD}[[network.vectors]]\nfrom = \"r\"\nto = \"a\"\nvalue = {{ fixed = 0.0 }}\n"
+    )));
+    assert!(e.contains("a reset has no output vectors"), "{e}");
+    let e = refused(&channels_job(&format!(
+        "unguided = {{ subnetworks = 2 }}\n[[network.subnetworks]]\nname = \"s\"\n{HOLD}"
+    )));
+    assert!(
+        e.contains("network.unguided") && e.contains("remove subnetwork `s`"),
+        "{e}"
+    );
+    let e = refused(&channels_job(&format!(
+        "unguided = {{ subnetworks = 0 }}\n{HOLD}"
+    )));
+    assert!(e.contains("at least 1 subnetwork"), "{e}");
+}
+
+#[test]
+fn a_scene_without_the_channel_refuses_a_direct_action() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/pendulum-strategy.toml"),
+    )
+    .unwrap();
+    let text = text.replacen(
+        "[[network.actions]]",
+        "[[network.actions]]\nname = \"h\"\ntype = \"direct\"\nchannel = \"hip.axis1\"\ntarget = { fixed = 0.0 }\nmax_torque = { fixed = 1.0 }\nurgency = { fixed = 1.0 }\n\n[[network.actions]]",
+        1,
+    );
+    let e = refused(&text);
+    assert!(
+        e.contains("channel `hip.axis1`, which this scene does not have (channels: cart.force)"),
+        "{e}"
+    );
+}
