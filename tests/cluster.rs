@@ -3,133 +3,10 @@
 //! Workers are started as `coordinator worker --connect …`, the serving loop the `worker`
 //! binary runs, from the same build.
 
-use std::io::{BufRead, BufReader};
-use std::net::TcpListener;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+mod support;
 
-const COORDINATOR: &str = env!("CARGO_BIN_EXE_coordinator");
-/// No test waits longer than this for a run.
-const RUN_LIMIT: Duration = Duration::from_secs(240);
-
-fn job(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../tests/jobs")
-        .join(name)
-}
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// A child process killed when dropped, so a failing test leaves nothing running.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn worker(port: u16, id: &str) -> Proc {
-    let child = Command::new(COORDINATOR)
-        .args([
-            "worker",
-            "--connect",
-            &format!("tcp/127.0.0.1:{port}"),
-            "--slots",
-            "1",
-            "--id",
-            id,
-        ])
-        .env("RUST_LOG", "warn")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("worker starts");
-    Proc(child)
-}
-
-fn coordinator(port: u16, job: &Path, out: &Path, min_workers: usize) -> Proc {
-    let child = Command::new(COORDINATOR)
-        .args(["--job"])
-        .arg(job)
-        .args([
-            "--local-workers",
-            "0",
-            "--listen",
-            &format!("tcp/127.0.0.1:{port}"),
-        ])
-        .args([
-            "--min-workers",
-            &min_workers.to_string(),
-            "--no-progress",
-            "--out",
-        ])
-        .arg(out)
-        .env("RUST_LOG", "warn")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("coordinator starts");
-    Proc(child)
-}
-
-/// Reads the coordinator's stdout until it exits (within [`RUN_LIMIT`]); `on_line` sees each line.
-fn finish(mut c: Proc, mut on_line: impl FnMut(&str)) -> Vec<String> {
-    let stdout = c.0.stdout.take().expect("piped stdout");
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
-    let deadline = Instant::now() + RUN_LIMIT;
-    let mut lines = Vec::new();
-    loop {
-        match rx.recv_timeout(Duration::from_millis(100)) {
-            Ok(line) => {
-                on_line(&line);
-                lines.push(line);
-            }
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-        }
-        assert!(
-            Instant::now() < deadline,
-            "the run did not finish within {RUN_LIMIT:?}; output so far: {lines:#?}"
-        );
-    }
-    let status = loop {
-        if let Some(status) = c.0.try_wait().unwrap() {
-            break status;
-        }
-        assert!(Instant::now() < deadline, "the coordinator did not exit");
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    assert!(
-        status.success(),
-        "coordinator failed ({status}); output: {lines:#?}"
-    );
-    lines
-}
-
-/// Runs the short job with `workers` workers; returns the run directory's `generations.csv`.
-fn run_with_workers(workers: usize, dir: &Path) -> String {
-    let port = free_port();
-    let c = coordinator(port, &job("pendulum-short.toml"), dir, workers);
-    let _ws: Vec<Proc> = (0..workers)
-        .map(|i| worker(port, &format!("w{i}-{port}")))
-        .collect();
-    finish(c, |_| {});
-    std::fs::read_to_string(dir.join("generations.csv")).unwrap()
-}
+use std::process::Command;
+use support::*;
 
 #[test]
 fn two_workers_run_a_short_job_to_the_end() {
@@ -208,15 +85,15 @@ fn two_workers_run_a_short_job_to_the_end() {
 #[test]
 fn one_and_two_workers_give_identical_generations() {
     let tmp = tempfile::tempdir().unwrap();
-    let one = run_with_workers(1, &tmp.path().join("one"));
-    let two = run_with_workers(2, &tmp.path().join("two"));
+    let one = run_with_workers("pendulum-short.toml", 1, &tmp.path().join("one"));
+    let two = run_with_workers("pendulum-short.toml", 2, &tmp.path().join("two"));
     assert_eq!(one, two);
 }
 
 #[test]
 fn a_worker_killed_mid_run_changes_nothing() {
     let tmp = tempfile::tempdir().unwrap();
-    let undisturbed = run_with_workers(2, &tmp.path().join("quiet"));
+    let undisturbed = run_with_workers("pendulum-short.toml", 2, &tmp.path().join("quiet"));
 
     let dir = tmp.path().join("killed");
     let port = free_port();

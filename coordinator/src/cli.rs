@@ -1,5 +1,6 @@
 //! The coordinator's command line, turned into a [`RunConfig`].
 
+use crate::checkpoint::Checkpoint;
 use crate::run::{Evaluators, RunConfig};
 use clap::{Args, Parser, Subcommand};
 use protocol::Job;
@@ -43,6 +44,9 @@ pub struct RunArgs {
     /// The job file, e.g. `scenarios/pendulum-strategy.toml`.
     #[arg(long)]
     pub job: Option<PathBuf>,
+    /// Continue the run in this run directory from its last checkpoint (after a crash or a kill).
+    #[arg(long, conflicts_with_all = ["job", "seed", "out", "run_id"])]
+    pub resume: Option<PathBuf>,
     /// Print the trigger-network layout and its genes, then exit.
     #[arg(long)]
     pub describe: bool,
@@ -79,8 +83,10 @@ pub struct RunArgs {
 
 #[derive(Debug, thiserror::Error)]
 pub enum CliError {
-    #[error("--job is required")]
+    #[error("--job (or --resume) is required")]
     NoJob,
+    #[error(transparent)]
+    Checkpoint(#[from] crate::checkpoint::CheckpointError),
     #[error(transparent)]
     Job(#[from] protocol::JobError),
     #[error(transparent)]
@@ -99,19 +105,35 @@ fn default_run_id() -> String {
 }
 
 impl RunArgs {
-    pub fn load_job(&self) -> Result<Job, CliError> {
-        Ok(Job::load(self.job.as_ref().ok_or(CliError::NoJob)?)?)
+    /// The job to run, and the checkpoint to continue from with `--resume`.
+    pub fn load_job(&self) -> Result<(Job, Option<Box<Checkpoint>>), CliError> {
+        if let Some(dir) = &self.resume {
+            let checkpoint = Checkpoint::load(dir)?;
+            let job = Job::parse(&checkpoint.job_source, &checkpoint.job_origin)?;
+            return Ok((job, Some(Box::new(checkpoint))));
+        }
+        Ok((Job::load(self.job.as_ref().ok_or(CliError::NoJob)?)?, None))
     }
 
-    pub fn into_config(mut self, job: Job) -> Result<RunConfig, CliError> {
+    pub fn into_config(
+        mut self,
+        job: Job,
+        resume: Option<Box<Checkpoint>>,
+    ) -> Result<RunConfig, CliError> {
         if !(self.eval_timeout.is_finite() && self.eval_timeout > 0.0) {
             return Err(CliError::Timeout(self.eval_timeout));
         }
-        let run_id = self.run_id.take().unwrap_or_else(default_run_id);
-        let run_dir = self
-            .out
-            .take()
-            .unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{run_id}", job.file.name)));
+        let run_id = match &resume {
+            Some(c) => c.run_id.clone(),
+            None => self.run_id.take().unwrap_or_else(default_run_id),
+        };
+        let run_dir = match (self.resume.take(), self.out.take()) {
+            (Some(dir), _) | (None, Some(dir)) => dir,
+            (None, None) => PathBuf::from("runs").join(format!("{}-{run_id}", job.file.name)),
+        };
+        let seed = resume
+            .as_ref()
+            .map_or(self.seed.unwrap_or(job.file.seed), |c| c.seed);
         let evaluators = if self.in_process {
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
             Evaluators::InProcess {
@@ -140,12 +162,13 @@ impl RunArgs {
             }
         };
         Ok(RunConfig {
-            seed: self.seed.unwrap_or(job.file.seed),
+            seed,
             job,
             run_id,
             run_dir,
             evaluators,
             progress: !self.no_progress,
+            resume,
         })
     }
 }

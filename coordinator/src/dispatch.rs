@@ -9,9 +9,9 @@ use tokio::sync::mpsc;
 use tokio_util::sync::CancellationToken;
 use tracing::{debug, info, instrument, warn};
 use zenoh::handlers::FifoChannelHandler;
-use zenoh::query::ConsolidationMode;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Subscriber;
+use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
@@ -91,7 +91,8 @@ impl LeaseClock {
 
     /// The mean of the recent evaluation times, once there are enough of them.
     pub fn typical(&self) -> Option<Duration> {
-        (self.recent.len() >= Self::MIN_SAMPLES).then(|| self.recent.iter().sum::<Duration>() / self.recent.len() as u32)
+        (self.recent.len() >= Self::MIN_SAMPLES)
+            .then(|| self.recent.iter().sum::<Duration>() / self.recent.len() as u32)
     }
 
     pub fn lease(&self) -> Duration {
@@ -151,6 +152,8 @@ enum Event {
         /// Replies that came for this query but were not valid answers to it.
         rejected: Vec<String>,
     },
+    /// Replies that came after a query's valid one, none of them valid.
+    Rejected(Vec<String>),
 }
 
 enum Failure {
@@ -283,6 +286,7 @@ impl Dispatcher {
                 }
                 e = self.events_rx.recv() => match e.expect("the dispatcher holds a sender") {
                     Event::Hello { worker, hello } => self.on_hello(worker, hello),
+                    Event::Rejected(reasons) => self.count_rejected(&reasons),
                     Event::Done { attempt, result, rejected } => {
                         if let Some((index, evaluation)) = self.on_done(&mut round, attempt, result, rejected)? {
                             on_done(&tasks[index], &evaluation, self.workers.len());
@@ -299,7 +303,18 @@ impl Dispatcher {
                 }
             }
         }
-        Ok(round.results.into_iter().map(|r| r.expect("every task has a result")).collect())
+        Ok(round
+            .results
+            .into_iter()
+            .map(|r| r.expect("every task has a result"))
+            .collect())
+    }
+
+    fn count_rejected(&mut self, reasons: &[String]) {
+        for reason in reasons {
+            self.counters.malformed_replies += 1;
+            warn!(%reason, "reply rejected");
+        }
     }
 
     /// Settles one answered (or failed) lease: returns the evaluation if it is the first valid
@@ -311,10 +326,7 @@ impl Dispatcher {
         result: Result<EvalReply, Failure>,
         rejected: Vec<String>,
     ) -> Result<Option<(usize, Evaluation)>, DispatchError> {
-        for reason in &rejected {
-            self.counters.malformed_replies += 1;
-            warn!(%reason, "reply rejected");
-        }
+        self.count_rejected(&rejected);
         let Some(lease) = self.leases.remove(&attempt) else {
             self.counters.stale_replies += 1;
             return Ok(None);
@@ -328,7 +340,10 @@ impl Dispatcher {
         }
         let index = lease.index;
         let reason = match result {
-            Ok(EvalReply { outcome: Ok(evaluation), .. }) if evaluation.fitness.is_finite() => {
+            Ok(EvalReply {
+                outcome: Ok(evaluation),
+                ..
+            }) if evaluation.fitness.is_finite() => {
                 if let Some(w) = self.workers.get_mut(&lease.worker) {
                     w.suspect = false;
                 }
@@ -340,11 +355,17 @@ impl Dispatcher {
                 return Ok(Some((index, evaluation)));
             }
             _ if round.results[index].is_some() => return Ok(None),
-            Ok(EvalReply { outcome: Ok(evaluation), .. }) => {
+            Ok(EvalReply {
+                outcome: Ok(evaluation),
+                ..
+            }) => {
                 self.counters.malformed_replies += 1;
                 format!("fitness {} is not a finite number", evaluation.fitness)
             }
-            Ok(EvalReply { outcome: Err(reason), .. }) => {
+            Ok(EvalReply {
+                outcome: Err(reason),
+                ..
+            }) => {
                 self.counters.failed_evaluations += 1;
                 reason
             }
@@ -378,7 +399,11 @@ impl Dispatcher {
                 });
             }
         }
-        if !self.leases.values().any(|l| l.generation == round.generation && l.index == index) {
+        if !self
+            .leases
+            .values()
+            .any(|l| l.generation == round.generation && l.index == index)
+        {
             round.queue.push_front(index);
             self.counters.redispatched += 1;
         }
@@ -389,10 +414,16 @@ impl Dispatcher {
     /// empty, an idle worker takes a duplicate of the oldest straggler (first valid reply wins).
     fn assign(&mut self, tasks: &[Task], round: &mut Round) {
         loop {
-            while round.queue.front().is_some_and(|&i| round.results[i].is_some()) {
+            while round
+                .queue
+                .front()
+                .is_some_and(|&i| round.results[i].is_some())
+            {
                 round.queue.pop_front();
             }
-            let Some((worker, idle)) = self.pick_worker() else { return };
+            let Some((worker, idle)) = self.pick_worker() else {
+                return;
+            };
             let index = match round.queue.pop_front() {
                 Some(index) => index,
                 None if idle => match self.straggler(round) {
@@ -414,7 +445,9 @@ impl Dispatcher {
             .iter()
             .filter(|(_, w)| w.in_flight < w.capacity())
             .min_by(|(a_id, a), (b_id, b)| {
-                (a.in_flight * b.capacity()).cmp(&(b.in_flight * a.capacity())).then(a_id.cmp(b_id))
+                (a.in_flight * b.capacity())
+                    .cmp(&(b.in_flight * a.capacity()))
+                    .then(a_id.cmp(b_id))
             })
             .map(|(id, w)| (id.clone(), w.in_flight == 0 && !w.suspect))
     }
@@ -423,14 +456,20 @@ impl Dispatcher {
     fn straggler(&self, round: &Round) -> Option<usize> {
         let typical = self.clock.typical()?;
         let mut count: HashMap<usize, (usize, Instant)> = HashMap::new();
-        for l in self.leases.values().filter(|l| l.generation == round.generation) {
+        for l in self
+            .leases
+            .values()
+            .filter(|l| l.generation == round.generation)
+        {
             let e = count.entry(l.index).or_insert((0, l.started));
             e.0 += 1;
             e.1 = e.1.min(l.started);
         }
         count
             .into_iter()
-            .filter(|(i, (n, started))| *n == 1 && round.results[*i].is_none() && started.elapsed() > typical)
+            .filter(|(i, (n, started))| {
+                *n == 1 && round.results[*i].is_none() && started.elapsed() > typical
+            })
             .min_by_key(|(i, (_, started))| (*started, *i))
             .map(|(i, _)| i)
     }
@@ -451,13 +490,26 @@ impl Dispatcher {
             seed: task.seed,
         });
         let frame = Envelope::encode(&request).expect("an evaluation request encodes");
-        self.leases.insert(attempt, Lease { generation, index, worker: worker.clone(), started: Instant::now() });
+        self.leases.insert(
+            attempt,
+            Lease {
+                generation,
+                index,
+                worker: worker.clone(),
+                started: Instant::now(),
+            },
+        );
         let session = self.session.clone();
         let tx = self.events_tx.clone();
         let lease = self.clock.lease();
         tokio::spawn(async move {
-            let (result, rejected) = request_evaluation(&session, &worker, id, frame, lease).await;
-            let _ = tx.send(Event::Done { attempt, result, rejected });
+            let (result, rejected) =
+                request_evaluation(&session, &worker, id, frame, lease, tx.clone()).await;
+            let _ = tx.send(Event::Done {
+                attempt,
+                result,
+                rejected,
+            });
         });
     }
 
@@ -513,12 +565,14 @@ pub fn eval_id(generation: u32, index: usize) -> u64 {
 
 /// Sends one query and reads its replies until a valid one. Anyone on the bus can answer on a
 /// worker's key, so a reply that does not decode or does not answer this query is rejected
-/// (and reported in the second value), not taken.
+/// (and reported in the second value), not taken. With `late`, replies still arriving after the
+/// valid one are read to the end of the stream and reported there as [`Event::Rejected`].
 async fn query<T>(
     session: &Session,
     key: String,
     frame: Vec<u8>,
     timeout: Duration,
+    late: Option<mpsc::UnboundedSender<Event>>,
     mut accept: impl FnMut(Message) -> Result<T, String>,
 ) -> (Result<T, Failure>, Vec<String>) {
     let mut rejected = Vec::new();
@@ -526,32 +580,42 @@ async fn query<T>(
         .get(key)
         .payload(frame)
         .consolidation(ConsolidationMode::None)
+        .target(QueryTarget::All)
         .timeout(timeout)
         .await
     {
         Ok(replies) => replies,
-        Err(e) => return (Err(Failure::Rejected(format!("query failed: {e}"))), rejected),
+        Err(e) => {
+            return (
+                Err(Failure::Rejected(format!("query failed: {e}"))),
+                rejected,
+            )
+        }
     };
     let mut timed_out = false;
     while let Ok(reply) = replies.recv_async().await {
-        let reason = match reply.into_result() {
-            Ok(sample) => match Envelope::decode(&sample.payload().to_bytes()) {
-                Ok(message) => match accept(message) {
-                    Ok(value) => return (Ok(value), rejected),
-                    Err(reason) => reason,
-                },
-                Err(e) => e.to_string(),
-            },
-            Err(e) => {
-                let text = String::from_utf8_lossy(&e.payload().to_bytes()).into_owned();
-                if text.contains("Timeout") {
-                    timed_out = true;
-                    continue;
+        match judge(reply, &mut accept) {
+            Judged::Valid(value) => {
+                if let Some(tx) = late {
+                    tokio::spawn(async move {
+                        let mut after = Vec::new();
+                        while let Ok(reply) = replies.recv_async().await {
+                            if let Judged::Rejected(reason) =
+                                judge(reply, &mut |_| Err::<(), _>("a second reply".into()))
+                            {
+                                after.push(reason);
+                            }
+                        }
+                        if !after.is_empty() {
+                            let _ = tx.send(Event::Rejected(after));
+                        }
+                    });
                 }
-                text
+                return (Ok(value), rejected);
             }
-        };
-        rejected.push(reason);
+            Judged::Rejected(reason) => rejected.push(reason),
+            Judged::TimedOut => timed_out = true,
+        }
     }
     let failure = match rejected.last() {
         Some(reason) => Failure::Rejected(reason.clone()),
@@ -561,19 +625,72 @@ async fn query<T>(
     (Err(failure), rejected)
 }
 
+enum Judged<T> {
+    Valid(T),
+    Rejected(String),
+    TimedOut,
+}
+
+fn judge<T>(
+    reply: zenoh::query::Reply,
+    accept: &mut impl FnMut(Message) -> Result<T, String>,
+) -> Judged<T> {
+    match reply.into_result() {
+        Ok(sample) => match Envelope::decode(&sample.payload().to_bytes()) {
+            Ok(message) => match accept(message) {
+                Ok(value) => Judged::Valid(value),
+                Err(reason) => Judged::Rejected(reason),
+            },
+            Err(e) => Judged::Rejected(e.to_string()),
+        },
+        Err(e) => {
+            let text = String::from_utf8_lossy(&e.payload().to_bytes()).into_owned();
+            if text.contains("Timeout") {
+                Judged::TimedOut
+            } else {
+                Judged::Rejected(text)
+            }
+        }
+    }
+}
+
 async fn request_evaluation(
     session: &Session,
     worker: &str,
     eval_id: u64,
     frame: Vec<u8>,
     lease: Duration,
+    late: mpsc::UnboundedSender<Event>,
 ) -> (Result<EvalReply, Failure>, Vec<String>) {
-    query(session, keys::worker_eval(worker), frame, lease, |m| match m {
-        Message::Reply(r) if r.eval_id == eval_id => Ok(r),
-        Message::Reply(r) => Err(format!("a reply for evaluation {} to a request for {eval_id}", r.eval_id)),
-        Message::Refused(reason) => Err(format!("refused: {reason}")),
-        other => Err(format!("{} instead of an evaluation reply", protocol::message::kind(&other))),
-    })
+    // Only a finite evaluation of this very request is taken: anything else (another peer's
+    // answer on the same key included) is set aside, and reported if no valid reply comes.
+    query(
+        session,
+        keys::worker_eval(worker),
+        frame,
+        lease,
+        Some(late),
+        |m| match m {
+            Message::Reply(r) if r.eval_id != eval_id => Err(format!(
+                "a reply for evaluation {} to a request for {eval_id}",
+                r.eval_id
+            )),
+            Message::Reply(EvalReply { outcome: Ok(e), .. }) if !e.fitness.is_finite() => {
+                Err(format!("fitness {} is not a finite number", e.fitness))
+            }
+            Message::Reply(EvalReply {
+                outcome: Err(reason),
+                worker_id,
+                ..
+            }) => Err(format!("worker {worker_id} could not evaluate: {reason}")),
+            Message::Reply(r) => Ok(r),
+            Message::Refused(reason) => Err(format!("refused: {reason}")),
+            other => Err(format!(
+                "{} instead of an evaluation reply",
+                protocol::message::kind(&other)
+            )),
+        },
+    )
     .await
 }
 
@@ -582,14 +699,26 @@ async fn request_evaluation(
 async fn request_hello(session: &Session, worker: &str) -> Result<WorkerHello, String> {
     const TRIES: u32 = 5;
     for attempt in 1..=TRIES {
-        let (hello, _) = query(session, keys::worker_hello(worker), Vec::new(), Duration::from_secs(5), |m| match m {
-            Message::Hello(h) => Ok(h),
-            other => Err(format!("{} instead of a hello", protocol::message::kind(&other))),
-        })
+        let (hello, _) = query(
+            session,
+            keys::worker_hello(worker),
+            Vec::new(),
+            Duration::from_secs(5),
+            None,
+            |m| match m {
+                Message::Hello(h) => Ok(h),
+                other => Err(format!(
+                    "{} instead of a hello",
+                    protocol::message::kind(&other)
+                )),
+            },
+        )
         .await;
         match hello {
             Ok(h) => return Ok(h),
-            Err(Failure::NoReply) if attempt < TRIES => tokio::time::sleep(Duration::from_millis(200)).await,
+            Err(Failure::NoReply) if attempt < TRIES => {
+                tokio::time::sleep(Duration::from_millis(200)).await
+            }
             Err(Failure::NoReply) => return Err("never answered its hello".into()),
             Err(Failure::TimedOut) => return Err("did not answer its hello in time".into()),
             Err(Failure::Rejected(reason)) => return Err(reason),

@@ -1,6 +1,7 @@
 //! GGE cluster coordinator: owns the population and the GA, dispatches evaluations to workers
 //! over Zenoh, and writes the run directory.
 
+pub mod checkpoint;
 pub mod cli;
 pub mod dispatch;
 pub mod ga;

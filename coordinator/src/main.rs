@@ -32,13 +32,13 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             );
         }
         None => {
-            let job = cli.run.load_job()?;
+            let (job, resume) = cli.run.load_job()?;
             if cli.run.describe {
                 println!("job {} ({})", job.file.name, job.digest);
                 println!("{}", job.layout.describe());
                 return Ok(());
             }
-            let config = cli.run.into_config(job)?;
+            let config = cli.run.into_config(job, resume)?;
             println!("run directory: {}", config.run_dir.display());
             let summary = coordinator::run(config, shutdown).await?;
             println!(

@@ -1,5 +1,6 @@
 //! The run directory: `generations.csv`, `best.toml`, `summary.toml`, and the per-generation line.
 
+use crate::checkpoint::Champion;
 use crate::ga::GenerationStats;
 use protocol::{Job, Network};
 use serde::{Deserialize, Serialize};
@@ -46,14 +47,15 @@ pub struct Best {
 }
 
 impl Best {
-    pub fn new(
-        job: &Job,
-        generation: u32,
-        index: usize,
-        seed: u64,
-        fitness: f64,
-        genome: Vec<f64>,
-    ) -> Self {
+    pub fn new(job: &Job, champion: &Champion) -> Self {
+        let Champion {
+            generation,
+            index,
+            seed,
+            fitness,
+            ref genome,
+        } = *champion;
+        let genome = genome.clone();
         let genes = job
             .layout
             .genes()
@@ -112,6 +114,29 @@ impl RunDir {
         })
     }
 
+    /// Reopens a run directory, keeping the header and the first `rows` rows of `generations.csv`
+    /// (a row written after the last checkpoint is dropped: its generation runs again).
+    pub fn resume(path: &Path, rows: u32) -> Result<Self, OutputError> {
+        let csv_path = path.join("generations.csv");
+        let text = std::fs::read_to_string(&csv_path).map_err(io(&csv_path))?;
+        let kept: Vec<&str> = text.lines().take(rows as usize + 1).collect();
+        if kept.first() != Some(&CSV_HEADER) || kept.len() != rows as usize + 1 {
+            return Err(OutputError::Format {
+                path: csv_path,
+                reason: format!("expected the header and at least {rows} rows to resume from"),
+            });
+        }
+        write_atomic(&csv_path, format!("{}\n", kept.join("\n")).as_bytes())?;
+        let csv = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&csv_path)
+            .map_err(io(&csv_path))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            csv,
+        })
+    }
+
     pub fn record(&mut self, s: &GenerationStats) -> Result<(), OutputError> {
         let path = self.path.join("generations.csv");
         writeln!(
@@ -151,7 +176,8 @@ pub fn generation_line(
     s: &GenerationStats,
     evals_per_s: f64,
     workers: usize,
-    exploded: usize,
+    exploded: u64,
+    not_finite: u64,
 ) -> String {
     let mut line = format!(
         "gen {}  best {:.4}  mean {:.4}  min {:.4}  std {:.4}  evals/s {:.1}  workers {}",
@@ -159,6 +185,9 @@ pub fn generation_line(
     );
     if exploded > 0 {
         line.push_str(&format!("  exploded {exploded}"));
+    }
+    if not_finite > 0 {
+        line.push_str(&format!("  non-finite fitness {not_finite}"));
     }
     line
 }

@@ -1,6 +1,7 @@
 //! One evolution run end to end: serve the job, start or find workers, evaluate each generation,
 //! advance the GA, write the run directory.
 
+use crate::checkpoint::{Champion, Checkpoint};
 use crate::dispatch::{Counters, DispatchError, Dispatcher, Task};
 use crate::ga::{Evolution, GaError};
 use crate::local::LocalWorkers;
@@ -38,6 +39,8 @@ pub struct RunConfig {
     pub run_dir: PathBuf,
     pub evaluators: Evaluators,
     pub progress: bool,
+    /// Continue from this state (`--resume`) instead of starting afresh.
+    pub resume: Option<Box<Checkpoint>>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -68,22 +71,65 @@ pub struct Summary {
     pub generations: u32,
     pub evaluations: u64,
     pub best_fitness: f64,
+    /// Evaluations whose simulation blew up.
     pub exploded: u64,
+    /// Evaluations whose fitness formula was not finite (a division by zero).
+    pub not_finite: u64,
     pub wall_seconds: f64,
     pub evaluations_per_second: f64,
     pub dispatch: Counters,
 }
 
+/// Evaluations of one generation that the worker flagged.
+#[derive(Debug, Default)]
+struct Flags {
+    exploded: u64,
+    not_finite: u64,
+}
+
+impl Flags {
+    fn count(&mut self, e: &Evaluation) {
+        self.exploded += u64::from(e.exploded);
+        self.not_finite += u64::from(e.not_finite);
+    }
+}
+
+/// A checkpoint is also written while a generation runs, at most this often.
+const CHECKPOINT_EVERY: Duration = Duration::from_secs(2);
+
 /// Runs the job to its end (or until `shutdown`).
 #[instrument(skip_all, fields(job = %config.job.file.name, run = %config.run_id, seed = config.seed))]
 pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summary, RunError> {
     let job = &config.job;
-    let mut dir = RunDir::create(&config.run_dir)?;
-    let mut evolution = Evolution::new(
-        job.file.ga.clone(),
-        job.layout.genes().to_vec(),
-        config.seed,
-    );
+    let (mut state, mut dir) = match config.resume {
+        Some(checkpoint) => {
+            let dir = RunDir::resume(&config.run_dir, checkpoint.rows)?;
+            info!(
+                generation = checkpoint.evolution.generation(),
+                rows = checkpoint.rows,
+                "resuming"
+            );
+            (*checkpoint, dir)
+        }
+        None => {
+            let evolution = Evolution::new(
+                job.file.ga.clone(),
+                job.layout.genes().to_vec(),
+                config.seed,
+            );
+            let origin = job.file.name.clone();
+            (
+                Checkpoint::new(
+                    config.run_id.clone(),
+                    config.seed,
+                    origin,
+                    job.source.clone(),
+                    evolution,
+                ),
+                RunDir::create(&config.run_dir)?,
+            )
+        }
+    };
     let mut bus = match &config.evaluators {
         Evaluators::InProcess { .. } => None,
         Evaluators::Bus {
@@ -115,68 +161,95 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         }
     };
     let started = Instant::now();
-    let mut best: Option<Best> = None;
-    let mut exploded_total = 0u64;
+    let evaluations_before = state.evolution.evaluations();
     let last = loop {
-        let generation = evolution.generation();
-        // Elites carried over keep their fitness; only the rest is evaluated.
-        let tasks: Vec<Task> = evolution
+        let generation = state.evolution.generation();
+        // Elites carried over, and evaluations finished before a resume, keep their fitness.
+        let tasks: Vec<Task> = state
+            .evolution
             .missing()
             .into_iter()
             .map(|index| Task {
                 index,
-                genome: evolution.population()[index].clone(),
-                seed: evolution.eval_seed(index),
+                genome: state.evolution.population()[index].clone(),
+                seed: state.evolution.eval_seed(index),
             })
             .collect();
         let bar = progress_bar(config.progress, generation, tasks.len());
         let gen_started = Instant::now();
-        let (evaluations, workers) = match (&config.evaluators, bus.as_mut()) {
+        let mut flags = Flags::default();
+        let workers = match (&config.evaluators, bus.as_mut()) {
             (_, Some((_, dispatcher, _))) => {
-                let evals = dispatcher
-                    .evaluate(generation, &tasks, &shutdown, |_, _, workers| {
+                let mut saved = Instant::now();
+                let mut failure = None;
+                dispatcher
+                    .evaluate(generation, &tasks, &shutdown, |task, e, workers| {
+                        flags.count(e);
+                        if let Err(err) = state.evolution.record(task.index, e.fitness) {
+                            failure.get_or_insert(err);
+                        }
+                        if saved.elapsed() >= CHECKPOINT_EVERY {
+                            if let Err(err) = state.save(&dir.path) {
+                                warn!(error = %err, "checkpoint not written");
+                            }
+                            saved = Instant::now();
+                        }
                         bar.inc(1);
                         let rate =
                             bar.position() as f64 / gen_started.elapsed().as_secs_f64().max(1e-9);
                         bar.set_message(format!("workers {workers}  {rate:.0} evals/s"));
                     })
                     .await?;
-                (evals, dispatcher.worker_count())
+                if let Some(err) = failure {
+                    return Err(err.into());
+                }
+                dispatcher.worker_count()
             }
             (Evaluators::InProcess { threads }, None) => {
-                (evaluate_in_process(job, &tasks, *threads, &bar)?, *threads)
+                for (task, e) in tasks
+                    .iter()
+                    .zip(evaluate_in_process(job, &tasks, *threads, &bar)?)
+                {
+                    flags.count(&e);
+                    state.evolution.record(task.index, e.fitness)?;
+                }
+                *threads
             }
             (Evaluators::Bus { .. }, None) => unreachable!("a bus run has a dispatcher"),
         };
         bar.finish_and_clear();
         let rate = tasks.len() as f64 / gen_started.elapsed().as_secs_f64().max(1e-9);
-        let exploded = evaluations.iter().filter(|e| e.exploded).count();
-        exploded_total += exploded as u64;
-        for (task, e) in tasks.iter().zip(&evaluations) {
-            evolution.record(task.index, e.fitness)?;
-        }
-        update_best(&mut best, job, &evolution, &tasks, &evaluations);
-        let stats = evolution.advance()?;
+        state.exploded += flags.exploded;
+        state.not_finite += flags.not_finite;
+        update_champion(&mut state, job.minimises());
+        let stats = state.evolution.advance()?;
         dir.record(&stats)?;
-        if let Some(b) = &best {
-            dir.write_best(b)?;
+        state.rows = stats.generation + 1;
+        state.save(&dir.path)?;
+        if let Some(c) = &state.champion {
+            dir.write_best(&Best::new(job, c))?;
         }
-        println!("{}", generation_line(&stats, rate, workers, exploded));
-        if evolution.finished() || shutdown.is_cancelled() {
+        println!(
+            "{}",
+            generation_line(&stats, rate, workers, flags.exploded, flags.not_finite)
+        );
+        if state.evolution.finished() || shutdown.is_cancelled() {
             break stats;
         }
     };
     let wall = started.elapsed().as_secs_f64();
+    let evaluated = last.evaluations - evaluations_before;
     let summary = Summary {
         job: job.file.name.clone(),
         run_id: config.run_id.clone(),
         seed: config.seed,
         generations: last.generation + 1,
         evaluations: last.evaluations,
-        best_fitness: best.as_ref().map_or(f64::NAN, |b| b.fitness),
-        exploded: exploded_total,
+        best_fitness: state.champion.as_ref().map_or(f64::NAN, |c| c.fitness),
+        exploded: state.exploded,
+        not_finite: state.not_finite,
         wall_seconds: wall,
-        evaluations_per_second: last.evaluations as f64 / wall.max(1e-9),
+        evaluations_per_second: evaluated as f64 / wall.max(1e-9),
         dispatch: bus
             .as_ref()
             .map(|(_, d, _)| d.counters.clone())
@@ -229,35 +302,29 @@ fn better(minimise: bool, a: f64, b: f64) -> bool {
     }
 }
 
-fn update_best(
-    best: &mut Option<Best>,
-    job: &Job,
-    evolution: &Evolution,
-    tasks: &[Task],
-    evals: &[Evaluation],
-) {
-    let minimise = job.minimises();
-    let Some((t, e)) = tasks.iter().zip(evals).reduce(|a, b| {
-        if better(minimise, b.1.fitness, a.1.fitness) {
-            b
-        } else {
-            a
-        }
-    }) else {
-        return;
-    };
-    if best
+/// Takes this generation's best into the champion if it is strictly better. Elites carry the
+/// fitness they had, so they can never beat the champion they were compared with before.
+fn update_champion(state: &mut Checkpoint, minimise: bool) {
+    let evo = &state.evolution;
+    let best = evo
+        .fitness()
+        .iter()
+        .enumerate()
+        .filter_map(|(i, f)| f.map(|f| (i, f)))
+        .reduce(|a, b| if better(minimise, b.1, a.1) { b } else { a });
+    let Some((index, fitness)) = best else { return };
+    if state
+        .champion
         .as_ref()
-        .is_none_or(|b| better(minimise, e.fitness, b.fitness))
+        .is_none_or(|c| better(minimise, fitness, c.fitness))
     {
-        *best = Some(Best::new(
-            job,
-            evolution.generation(),
-            t.index,
-            t.seed,
-            e.fitness,
-            t.genome.clone(),
-        ));
+        state.champion = Some(Champion {
+            generation: evo.generation(),
+            index,
+            seed: evo.eval_seed(index),
+            fitness,
+            genome: evo.population()[index].clone(),
+        });
     }
 }
 

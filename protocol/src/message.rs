@@ -56,6 +56,9 @@ pub struct Evaluation {
     pub measurements: Vec<(String, f64)>,
     /// The simulation blew up (NaN state, bodies flying off); `fitness` is the job's worst value.
     pub exploded: bool,
+    /// The fitness formula gave a value that is not a finite number (a division by zero);
+    /// `fitness` is the job's worst value.
+    pub not_finite: bool,
     /// Simulation steps taken.
     pub steps: u32,
 }

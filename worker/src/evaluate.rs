@@ -137,7 +137,8 @@ fn run(
     .map(|(n, v)| (n.to_string(), v))
     .collect();
     let fitness = job.formula.eval(&measurements)?;
-    let fitness = if exploded || !fitness.is_finite() {
+    let not_finite = !exploded && !fitness.is_finite();
+    let fitness = if exploded || not_finite {
         job.file.fitness.worst
     } else {
         fitness
@@ -146,6 +147,7 @@ fn run(
         fitness,
         measurements,
         exploded,
+        not_finite,
         steps: taken,
     })
 }

@@ -216,7 +216,12 @@ impl Worker {
                     info!(job = %job.file.name, "job fetched");
                     return Ok(Arc::new(job));
                 }
-                Ok(other) => last = format!("job {digest}: expected the job, got {}", protocol::message::kind(&other)),
+                Ok(other) => {
+                    last = format!(
+                        "job {digest}: expected the job, got {}",
+                        protocol::message::kind(&other)
+                    )
+                }
                 Err(e) => last = format!("job {digest}: {e}"),
             }
         }

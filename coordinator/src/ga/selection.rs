@@ -129,7 +129,10 @@ mod tests {
     #[test]
     fn roulette_frequencies_follow_eq_4_1_with_the_phi_shift() {
         assert_frequencies(&spin_counts(&[1.0, 2.0, 3.0, 4.0], false, 1), &PHI_1234);
-        assert_frequencies(&spin_counts(&[-3.0, -2.0, -1.0, 0.0], false, 2), &PHI_SHIFTED);
+        assert_frequencies(
+            &spin_counts(&[-3.0, -2.0, -1.0, 0.0], false, 2),
+            &PHI_SHIFTED,
+        );
         // Shifting and scaling non-positive fitness changes nothing.
         assert_frequencies(
             &spin_counts(&[-1e6, -0.7e6, -0.4e6, -0.1e6], false, 2),

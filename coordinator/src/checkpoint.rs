@@ -1,0 +1,109 @@
+//! The coordinator's complete state on disk (`checkpoint.bin`), written atomically during and
+//! after every generation, and read back by `--resume`.
+
+use crate::ga::Evolution;
+use crate::output::{write_atomic, OutputError};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Bumped whenever [`Checkpoint`] changes shape.
+const FORMAT: u32 = 1;
+pub const FILE: &str = "checkpoint.bin";
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("{path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path} is not a checkpoint this build can read: {reason}")]
+    Format { path: PathBuf, reason: String },
+}
+
+/// The best individual seen so far, with the seed its fitness was measured with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Champion {
+    pub generation: u32,
+    pub index: usize,
+    pub seed: u64,
+    pub fitness: f64,
+    pub genome: Vec<f64>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Checkpoint {
+    pub format: u32,
+    pub run_id: String,
+    pub seed: u64,
+    /// The job file's text and where it came from: a resumed run needs nothing else.
+    pub job_origin: String,
+    pub job_source: String,
+    /// Population, generation, RNG, and the fitness of every evaluation of this generation
+    /// already finished.
+    pub evolution: Evolution,
+    pub champion: Option<Champion>,
+    pub exploded: u64,
+    pub not_finite: u64,
+    /// Rows of `generations.csv` this state accounts for.
+    pub rows: u32,
+}
+
+fn config() -> impl bincode::config::Config {
+    bincode::config::standard()
+}
+
+impl Checkpoint {
+    pub fn new(
+        run_id: String,
+        seed: u64,
+        job_origin: String,
+        job_source: String,
+        evolution: Evolution,
+    ) -> Self {
+        Checkpoint {
+            format: FORMAT,
+            run_id,
+            seed,
+            job_origin,
+            job_source,
+            evolution,
+            champion: None,
+            exploded: 0,
+            not_finite: 0,
+            rows: 0,
+        }
+    }
+
+    pub fn save(&self, dir: &Path) -> Result<(), OutputError> {
+        let path = dir.join(FILE);
+        let bytes =
+            bincode::serde::encode_to_vec(self, config()).map_err(|e| OutputError::Format {
+                path: path.clone(),
+                reason: e.to_string(),
+            })?;
+        write_atomic(&path, &bytes)
+    }
+
+    pub fn load(dir: &Path) -> Result<Self, CheckpointError> {
+        let path = dir.join(FILE);
+        let bytes = std::fs::read(&path).map_err(|source| CheckpointError::Read {
+            path: path.clone(),
+            source,
+        })?;
+        let format = |reason: String| CheckpointError::Format {
+            path: path.clone(),
+            reason,
+        };
+        let (checkpoint, _): (Checkpoint, usize) =
+            bincode::serde::decode_from_slice(&bytes, config())
+                .map_err(|e| format(e.to_string()))?;
+        if checkpoint.format != FORMAT {
+            return Err(format(format!(
+                "format {}, this build writes {FORMAT}",
+                checkpoint.format
+            )));
+        }
+        Ok(checkpoint)
+    }
+}

@@ -1,0 +1,313 @@
+//! A run that survives the real world: stopped, late and killed workers, a killed coordinator,
+//! a flood of bad messages, non-finite fitness and exploding simulations. Each test compares
+//! the disturbed run's `generations.csv` with an undisturbed one.
+
+mod support;
+
+use protocol::message::{EvalReply, Evaluation, WorkerHello};
+use protocol::{Envelope, Message};
+use rand::{Rng, SeedableRng};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+use support::*;
+
+const JOB: &str = "pendulum-short.toml";
+
+#[test]
+fn a_stopped_worker_is_worked_around_and_its_return_changes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
+    let dir = tmp.path().join("stopped");
+    let port = free_port();
+    let c = coordinator(port, &job(JOB), &dir, 2);
+    let hung = worker(port, "hung");
+    let _other = worker(port, "other");
+    let mut stopped_at = None;
+    finish(c, |line| {
+        if line.starts_with("gen 1 ") && stopped_at.is_none() {
+            hung.signal("STOP");
+            stopped_at = Some(std::time::Instant::now());
+        }
+        // Let it come back a few generations later.
+        if line.starts_with("gen 4 ") {
+            hung.signal("CONT");
+        }
+    });
+    assert!(stopped_at.is_some());
+    assert_eq!(
+        std::fs::read_to_string(dir.join("generations.csv")).unwrap(),
+        undisturbed
+    );
+    // Its evaluations were taken over: duplicated by the idle worker, or sent again after their lease.
+    assert!(counter(&dir, "straggler_duplicates") + counter(&dir, "timeouts") >= 1);
+}
+
+#[test]
+fn a_worker_joining_half_way_takes_work_and_changes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
+    let dir = tmp.path().join("joined");
+    let port = free_port();
+    let c = coordinator(port, &job(JOB), &dir, 2);
+    let _w = [worker(port, "first"), worker(port, "second")];
+    let mut third = None;
+    let lines = finish(c, |line| {
+        if line.starts_with("gen 2 ") && third.is_none() {
+            third = Some(worker(port, "third"));
+        }
+    });
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.starts_with("gen ") && l.ends_with("workers 3")),
+        "{lines:#?}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join("generations.csv")).unwrap(),
+        undisturbed
+    );
+}
+
+#[test]
+fn a_killed_coordinator_resumes_to_the_same_result() {
+    let tmp = tempfile::tempdir().unwrap();
+    let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
+    let dir = tmp.path().join("resumed");
+    let port = free_port();
+    let _w = [worker(port, "a"), worker(port, "b")];
+    let mut c = coordinator(port, &job(JOB), &dir, 2);
+    let seen = follow(&mut c, |line| !line.starts_with("gen 3 "));
+    assert!(
+        seen.last().is_some_and(|l| l.starts_with("gen 3 ")),
+        "{seen:#?}"
+    );
+    c.signal("KILL");
+    let _ = c.0.wait();
+    // The workers reconnect to the resumed coordinator on the same endpoint.
+    let resumed = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
+    let lines = finish(resumed, |_| {});
+    assert!(
+        !lines.iter().any(|l| l.starts_with("gen 0 ")),
+        "the resumed run started over: {lines:#?}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join("generations.csv")).unwrap(),
+        undisturbed
+    );
+}
+
+/// Frames a flood peer sends: garbage, truncated, oversized and old-version frames, and
+/// well-formed replies that answer nothing.
+fn bad_frames(rng: &mut rand_chacha::ChaCha8Rng, eval_id: Option<u64>) -> Vec<Vec<u8>> {
+    let garbage: Vec<u8> = (0..rng.random_range(0..512))
+        .map(|_| rng.random())
+        .collect();
+    let reply = |eval_id: u64, fitness: f64| {
+        Envelope::encode(&Message::Reply(EvalReply {
+            eval_id,
+            worker_id: "flood".into(),
+            outcome: Ok(Evaluation {
+                fitness,
+                measurements: vec![],
+                exploded: false,
+                not_finite: false,
+                steps: 1,
+            }),
+        }))
+        .unwrap()
+    };
+    let good = reply(u64::MAX, 1e9);
+    let mut old = good.clone();
+    old[0] = old[0].wrapping_add(1);
+    let mut frames = vec![
+        garbage,
+        good[..good.len() / 2].to_vec(),
+        vec![0; 5 << 20],
+        old,
+        good,
+    ];
+    if let Some(id) = eval_id {
+        // The right evaluation, but a fitness no evaluation can have; and a refusal.
+        frames.push(reply(id, f64::NAN));
+        frames.push(Envelope::encode(&Message::Refused("flood".into())).unwrap());
+    }
+    frames
+}
+
+/// A hostile peer on the run's network: fake workers, a queryable answering every evaluation
+/// request with bad frames, and bad queries and puts at every key our processes use.
+async fn flood(port: u16, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender<()>) {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", r#""peer""#).unwrap();
+    config
+        .insert_json5("connect/endpoints", &format!(r#"["tcp/127.0.0.1:{port}"]"#))
+        .unwrap();
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    let session = zenoh::open(config).await.unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
+    // Fake workers: one answers its hello with garbage, one with another protocol version, one
+    // with another simulator build.
+    let foreign = Envelope::encode(&Message::Hello(WorkerHello {
+        worker_id: "foreign".into(),
+        slots: 4,
+        simulator: "another-physics-build".into(),
+    }))
+    .unwrap();
+    let mut old = foreign.clone();
+    old[0] = old[0].wrapping_add(1);
+    let mut keep = Vec::new();
+    for (name, hello) in [
+        ("garbage", vec![0xde, 0xad, 0xbe, 0xef]),
+        ("old", old),
+        ("foreign", foreign),
+    ] {
+        let q = session
+            .declare_queryable(format!("gge/worker/fake-{name}/hello"))
+            .await
+            .unwrap();
+        keep.push(tokio::spawn(async move {
+            while let Ok(q) = q.recv_async().await {
+                let _ = q.reply(q.key_expr().clone(), hello.clone()).await;
+            }
+        }));
+    }
+    let mut tokens = Vec::new();
+    for name in ["garbage", "old", "foreign"] {
+        tokens.push(
+            session
+                .liveliness()
+                .declare_token(format!("gge/worker/fake-{name}"))
+                .await
+                .unwrap(),
+        );
+    }
+    tokens.push(
+        session
+            .liveliness()
+            .declare_token("gge/worker/bad/key/shape")
+            .await
+            .unwrap(),
+    );
+    // Answer every evaluation request of every worker with bad frames.
+    let evals = session
+        .declare_queryable("gge/worker/*/eval")
+        .await
+        .unwrap();
+    let answerer = tokio::spawn(async move {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        while let Ok(q) = evals.recv_async().await {
+            let id = q
+                .payload()
+                .and_then(|p| match Envelope::decode(&p.to_bytes()) {
+                    Ok(Message::Evaluate(r)) => Some(r.eval_id),
+                    _ => None,
+                });
+            for frame in bad_frames(&mut rng, id) {
+                let _ = q.reply(q.key_expr().clone(), frame).await;
+            }
+        }
+    });
+    // Ready once connected to the coordinator (bounded: the test's own wait gives up after 30 s).
+    while session.info().peers_zid().await.next().is_none() {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let _ = ready.send(());
+    // Bad queries and puts at the workers' and the run's keys, until the run is over.
+    while !stop.load(Ordering::Relaxed) {
+        for frame in bad_frames(&mut rng, Some(0)) {
+            for key in ["gge/worker/*/eval", "gge/worker/*/hello", "gge/run/*/job/*"] {
+                let _ = session
+                    .get(key)
+                    .payload(frame.clone())
+                    .timeout(Duration::from_millis(200))
+                    .await;
+            }
+            let _ = session.put("gge/worker/flood", frame.clone()).await;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    answerer.abort();
+    keep.iter().for_each(|k| k.abort());
+    drop(tokens);
+    let _ = session.close().await;
+}
+
+#[test]
+fn a_flood_of_bad_messages_changes_nothing_and_is_counted() {
+    let tmp = tempfile::tempdir().unwrap();
+    let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
+    let dir = tmp.path().join("flooded");
+    let port = free_port();
+    let c = coordinator(port, &job(JOB), &dir, 2);
+    let stop = Arc::new(AtomicBool::new(false));
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let (ready_tx, ready) = std::sync::mpsc::channel();
+    let flooder = runtime.spawn(flood(port, stop.clone(), ready_tx));
+    // The flood is on the network before the first real worker joins.
+    ready
+        .recv_timeout(Duration::from_secs(30))
+        .expect("the flood peer is up");
+    let _w = [worker(port, "a"), worker(port, "b")];
+    let lines = finish(c, |_| {});
+    stop.store(true, Ordering::Relaxed);
+    runtime
+        .block_on(async { tokio::time::timeout(Duration::from_secs(10), flooder).await })
+        .ok();
+    assert!(
+        lines
+            .iter()
+            .filter(|l| l.starts_with("gen "))
+            .all(|l| l.ends_with("workers 2")),
+        "{lines:#?}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join("generations.csv")).unwrap(),
+        undisturbed
+    );
+    let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
+    assert!(
+        counter(&dir, "refused_workers") >= 3,
+        "the three fake workers were refused: {summary}"
+    );
+    assert!(
+        counter(&dir, "malformed_replies") >= 6,
+        "bad replies were counted: {summary}"
+    );
+}
+
+#[test]
+fn non_finite_fitness_and_exploding_simulations_are_reported() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (job_file, flag, name) in [
+        ("pendulum-divzero.toml", "non-finite fitness", "not_finite"),
+        ("pendulum-explodes.toml", "exploded", "exploded"),
+    ] {
+        let dir = tmp.path().join(job_file);
+        let port = free_port();
+        let c = coordinator(port, &job(job_file), &dir, 2);
+        let _w = [worker(port, "a"), worker(port, "b")];
+        let lines = finish(c, |_| {});
+        assert!(
+            lines
+                .iter()
+                .any(|l| l.starts_with("gen ") && l.contains(flag)),
+            "{job_file}: {lines:#?}"
+        );
+        let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
+        let count: u64 = summary
+            .lines()
+            .find_map(|l| l.strip_prefix(&format!("{name} = ")))
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(count >= 1, "{job_file}: {summary}");
+        // The run went on: every generation is there, with finite statistics.
+        let csv = std::fs::read_to_string(dir.join("generations.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 9, "{csv}");
+        assert!(!csv.contains("NaN") && !csv.contains("inf"), "{csv}");
+    }
+}

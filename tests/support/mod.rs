@@ -1,0 +1,192 @@
+//! Shared by the cluster tests: start real coordinator and worker processes, wait for a run
+//! with a bound, read its run directory.
+
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+pub const COORDINATOR: &str = env!("CARGO_BIN_EXE_coordinator");
+/// No test waits longer than this for a run.
+pub const RUN_LIMIT: Duration = Duration::from_secs(240);
+
+pub fn job(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../tests/jobs")
+        .join(name)
+}
+
+pub fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A child process killed when dropped, so a failing test leaves nothing running.
+pub struct Proc(pub Child);
+
+impl Proc {
+    pub fn signal(&self, signal: &str) {
+        let ok = Command::new("kill")
+            .args([&format!("-{signal}"), &self.0.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(ok.success(), "kill -{signal} failed");
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.signal_quietly("CONT");
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Proc {
+    fn signal_quietly(&self, signal: &str) -> std::io::Result<std::process::ExitStatus> {
+        Command::new("kill")
+            .args([&format!("-{signal}"), &self.0.id().to_string()])
+            .stderr(Stdio::null())
+            .status()
+    }
+}
+
+pub fn worker(port: u16, id: &str) -> Proc {
+    let child = Command::new(COORDINATOR)
+        .args([
+            "worker",
+            "--connect",
+            &format!("tcp/127.0.0.1:{port}"),
+            "--slots",
+            "1",
+            "--id",
+            id,
+        ])
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("worker starts");
+    Proc(child)
+}
+
+/// A coordinator listening on `port` that waits for `min_workers` workers; `args` select the
+/// job (`--job FILE --out DIR`) or the run to resume (`--resume DIR`).
+pub fn coordinator_with(port: u16, args: &[&std::ffi::OsStr], min_workers: usize) -> Proc {
+    let child = Command::new(COORDINATOR)
+        .args(args)
+        .args([
+            "--local-workers",
+            "0",
+            "--listen",
+            &format!("tcp/127.0.0.1:{port}"),
+        ])
+        .args([
+            "--min-workers",
+            &min_workers.to_string(),
+            "--no-progress",
+            "--eval-timeout",
+            "10",
+        ])
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("coordinator starts");
+    Proc(child)
+}
+
+pub fn coordinator(port: u16, job: &Path, out: &Path, min_workers: usize) -> Proc {
+    coordinator_with(
+        port,
+        &[
+            "--job".as_ref(),
+            job.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ],
+        min_workers,
+    )
+}
+
+/// Reads the coordinator's stdout until it exits (within [`RUN_LIMIT`]); `on_line` sees each
+/// line and may return `false` to stop reading (the process is then left to the caller).
+pub fn follow(c: &mut Proc, mut on_line: impl FnMut(&str) -> bool) -> Vec<String> {
+    let stdout = c.0.stdout.take().expect("piped stdout");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let deadline = Instant::now() + RUN_LIMIT;
+    let mut lines = Vec::new();
+    loop {
+        match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(line) => {
+                let go_on = on_line(&line);
+                lines.push(line);
+                if !go_on {
+                    return lines;
+                }
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return lines,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the run did not finish within {RUN_LIMIT:?}; output so far: {lines:#?}"
+        );
+    }
+}
+
+/// Follows the coordinator to its end and checks that it succeeded.
+pub fn finish(mut c: Proc, mut on_line: impl FnMut(&str)) -> Vec<String> {
+    let lines = follow(&mut c, |l| {
+        on_line(l);
+        true
+    });
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let status = loop {
+        if let Some(status) = c.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "the coordinator did not exit");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(
+        status.success(),
+        "coordinator failed ({status}); output: {lines:#?}"
+    );
+    lines
+}
+
+/// Runs `job` with `workers` workers; returns the run directory's `generations.csv`.
+pub fn run_with_workers(job_file: &str, workers: usize, dir: &Path) -> String {
+    let port = free_port();
+    let c = coordinator(port, &job(job_file), dir, workers);
+    let _ws: Vec<Proc> = (0..workers)
+        .map(|i| worker(port, &format!("w{i}-{port}")))
+        .collect();
+    finish(c, |_| {});
+    std::fs::read_to_string(dir.join("generations.csv")).unwrap()
+}
+
+/// A counter of the run's `summary.toml`, e.g. `redispatched`.
+pub fn counter(dir: &Path, name: &str) -> u64 {
+    let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
+    summary
+        .lines()
+        .find_map(|l| l.strip_prefix(&format!("{name} = ")))
+        .unwrap_or_else(|| panic!("no {name} in {summary}"))
+        .parse()
+        .unwrap()
+}
