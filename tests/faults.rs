@@ -311,3 +311,43 @@ fn non_finite_fitness_and_exploding_simulations_are_reported() {
         assert!(!csv.contains("NaN") && !csv.contains("inf"), "{csv}");
     }
 }
+
+#[test]
+fn two_runs_share_one_network_and_its_workers_without_seeing_each_other() {
+    let tmp = tempfile::tempdir().unwrap();
+    let quiet_a = run_with_workers(JOB, 2, &tmp.path().join("quiet-a"));
+    let quiet_b = run_with_workers("pendulum-divzero.toml", 2, &tmp.path().join("quiet-b"));
+    assert_ne!(quiet_a, quiet_b);
+    // Run A listens; run B joins A's network; both use the same two workers.
+    let port = free_port();
+    let (dir_a, dir_b) = (tmp.path().join("a"), tmp.path().join("b"));
+    let a = coordinator(port, &job(JOB), &dir_a, 2);
+    let b = std::process::Command::new(COORDINATOR)
+        .arg("--job")
+        .arg(job("pendulum-divzero.toml"))
+        .arg("--out")
+        .arg(&dir_b)
+        .args([
+            "--local-workers",
+            "0",
+            "--connect",
+            &format!("tcp/127.0.0.1:{port}"),
+        ])
+        .args(["--min-workers", "2", "--no-progress"])
+        .env("RUST_LOG", "warn")
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let _w = [worker(port, "shared-1"), worker(port, "shared-2")];
+    let b = std::thread::spawn(move || finish(Proc(b), |_| {}));
+    finish(a, |_| {});
+    b.join().unwrap();
+    assert_eq!(
+        std::fs::read_to_string(dir_a.join("generations.csv")).unwrap(),
+        quiet_a
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir_b.join("generations.csv")).unwrap(),
+        quiet_b
+    );
+}

@@ -520,8 +520,15 @@ impl Dispatcher {
             SampleKind::Put => {
                 let session = self.session.clone();
                 let tx = self.events_tx.clone();
+                // The worker hears who asks, so it can say why it is refused.
+                let ours = Envelope::encode(&Message::Hello(WorkerHello {
+                    worker_id: format!("coordinator of run {}", self.run_id),
+                    slots: 0,
+                    simulator: self.simulator.clone(),
+                }))
+                .expect("a hello encodes");
                 tokio::spawn(async move {
-                    let hello = request_hello(&session, &id).await;
+                    let hello = request_hello(&session, &id, ours).await;
                     let _ = tx.send(Event::Hello { worker: id, hello });
                 });
                 None
@@ -696,13 +703,17 @@ async fn request_evaluation(
 
 /// Asks a new worker who it is. Its liveliness token may reach us before its queryables'
 /// declarations do, so an empty answer is tried again a few times.
-async fn request_hello(session: &Session, worker: &str) -> Result<WorkerHello, String> {
+async fn request_hello(
+    session: &Session,
+    worker: &str,
+    ours: Vec<u8>,
+) -> Result<WorkerHello, String> {
     const TRIES: u32 = 5;
     for attempt in 1..=TRIES {
         let (hello, _) = query(
             session,
             keys::worker_hello(worker),
-            Vec::new(),
+            ours.clone(),
             Duration::from_secs(5),
             None,
             |m| match m {

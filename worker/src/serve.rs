@@ -91,6 +91,7 @@ pub async fn run(config: WorkerConfig, shutdown: CancellationToken) -> Result<()
             _ = shutdown.cancelled() => break,
             q = hello.recv_async() => {
                 let Ok(q) = q else { break };
+                check_coordinator(&q);
                 if let Err(e) = q.reply(q.key_expr().clone(), hello_frame.clone()).await {
                     warn!(error = %e, "could not answer a hello");
                 }
@@ -240,4 +241,22 @@ async fn cancel_when_gone(pid: u32, shutdown: CancellationToken) {
     }
     info!(parent = pid, "parent process gone; stopping");
     shutdown.cancel();
+}
+
+/// Says so when the coordinator asking for our hello speaks another protocol version or runs
+/// another physics build: it will refuse this worker, and the reason belongs in this log too.
+fn check_coordinator(q: &Query) {
+    let Some(payload) = q.payload() else { return };
+    match Envelope::decode(&payload.to_bytes()) {
+        Ok(Message::Hello(theirs)) if theirs.simulator != crate::SIMULATOR => warn!(
+            coordinator = %theirs.worker_id,
+            theirs = %theirs.simulator,
+            ours = crate::SIMULATOR,
+            "a coordinator runs another simulator build and will not use this worker"
+        ),
+        Ok(_) => {}
+        Err(e) => {
+            warn!(error = %e, "a coordinator that this worker cannot understand asked for its hello")
+        }
+    }
 }
