@@ -18,9 +18,14 @@ fn quote(s: &str) -> String {
     format!("\"{escaped}\"")
 }
 
-/// A short number for labels.
+/// A short number for labels: 3 decimals at most.
 fn num(x: f64) -> String {
-    let s = format!("{x:.3}");
+    short(x, 3)
+}
+
+/// `x` with at most `decimals` decimals, trailing zeros dropped.
+fn short(x: f64, decimals: usize) -> String {
+    let s = format!("{x:.decimals$}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s == "-0" {
         "0".to_string()
@@ -29,13 +34,14 @@ fn num(x: f64) -> String {
     }
 }
 
-fn function(f: StrategyFn) -> &'static str {
+/// `g(arg)` written out (Table 4.1; even powers and roots keep the sign).
+fn apply(f: StrategyFn, arg: &str) -> String {
     match f {
-        StrategyFn::X => "x",
-        StrategyFn::X2 => "x²",
-        StrategyFn::X3 => "x³",
-        StrategyFn::Sqrt => "√x",
-        StrategyFn::Cbrt => "∛x",
+        StrategyFn::X => arg.to_string(),
+        StrategyFn::X2 => format!("{arg}²"),
+        StrategyFn::X3 => format!("{arg}³"),
+        StrategyFn::Sqrt => format!("√{arg}"),
+        StrategyFn::Cbrt => format!("∛{arg}"),
     }
 }
 
@@ -73,12 +79,14 @@ fn action_label(a: &Action) -> String {
             function: f,
             scale,
             input_norm,
-        } => format!(
-            "strategy {}·F·{}(x), x = {input}/{}",
-            num(*scale),
-            function(*f),
-            num(*input_norm)
-        ),
+        } => {
+            let arg = if *input_norm == 1.0 {
+                input.clone()
+            } else {
+                format!("({input}/{})", num(*input_norm))
+            };
+            format!("strategy {}·F·{}", num(*scale), apply(*f, &arg))
+        }
         ActionKind::Pid {
             input,
             setpoint,
@@ -104,7 +112,7 @@ fn action_label(a: &Action) -> String {
             urgency,
         } => format!(
             "hold {}° in {} s, ≤ {} N·m",
-            num(target.to_degrees()),
+            short(target.to_degrees(), 1),
             num(*urgency),
             num(*max_torque)
         ),

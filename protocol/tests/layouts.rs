@@ -127,6 +127,60 @@ fn guided_quadruped_has_the_layout_of_table_4_5() {
     assert_eq!(back, net);
 }
 
+#[test]
+fn unguided_layouts_keep_the_jobs_own_resets_and_vectors() {
+    let text = channels_job(&format!(
+        r#"unguided = {{ subnetworks = 2, priority = {{ init = [0.0, 1.0] }} }}
+[[network.resets]]
+name = "r"
+restart = "b1"
+{HOLD}[[network.vectors]]
+from = "b2.a"
+to = "r"
+value = {{ fixed = 1.0 }}
+"#
+    ));
+    let job = Job::parse(&text, "t.toml").unwrap_or_else(|e| panic!("{e}"));
+    let genes: Vec<&str> = job.layout.genes().iter().map(|g| g.name.as_str()).collect();
+    assert_eq!(
+        genes,
+        [
+            "b1.priority",
+            "b2.priority",
+            "b1.a.target",
+            "b1.a.max_torque",
+            "b1.a.priority",
+            "b2.a.target",
+            "b2.a.max_torque",
+            "b2.a.priority",
+            "b1->b1.a.value",
+            "b1->b1.a.active",
+            "b2->b2.a.value",
+            "b2->b2.a.active",
+            "b1->b2.value",
+            "b1->b2.active",
+        ]
+    );
+    let vectors: Vec<(&str, &str)> = job
+        .layout
+        .spec()
+        .vectors
+        .iter()
+        .map(|v| (v.from.as_str(), v.to.as_str()))
+        .collect();
+    assert_eq!(
+        vectors,
+        [
+            ("root", "b1"),
+            ("root", "b2"),
+            ("b1", "b1.a"),
+            ("b2", "b2.a"),
+            ("b1", "b2"),
+            ("b2.a", "r"),
+        ]
+    );
+}
+
 fn refused(text: &str) -> String {
     Job::parse(text, "bad.toml")
         .expect_err("should be refused")
