@@ -570,12 +570,6 @@ impl Executor {
         }
     }
 
-    /// Start time of every action in the current epoch (`None`: not triggered), in network order.
-    pub fn action_starts(&self) -> Vec<Option<f64>> {
-        let first = self.first_reset - self.runs.len();
-        self.starts[first..self.first_reset].to_vec()
-    }
-
     /// The outputs on every channel (in the scene's channel order) at time `t`, from the
     /// sensors (in the scene's sensor order); `dt` is the control step. Steps must come in
     /// increasing time.
