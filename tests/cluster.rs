@@ -45,6 +45,11 @@ fn two_workers_run_a_short_job_to_the_end() {
     );
     let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
     assert!(summary.contains("evaluations = 96"), "{summary}");
+    let dot = std::fs::read_to_string(dir.join("best.dot")).unwrap();
+    assert!(
+        dot.starts_with("digraph") && dot.contains("a_theta"),
+        "{dot}"
+    );
 
     // The best individual replays to the fitness the run recorded.
     let out = dir.join("episode.csv");

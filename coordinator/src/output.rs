@@ -91,7 +91,9 @@ impl Best {
 
 /// Writes a file atomically: a reader sees the old or the new content, never half of one.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
-    let tmp = path.with_extension("tmp");
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
     std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
     std::fs::rename(&tmp, path).map_err(io(path))
 }
@@ -158,7 +160,12 @@ impl RunDir {
             "# Best individual of job `{}`, generation {}, fitness {}\n",
             best.job, best.generation, best.fitness
         );
-        write_atomic(&path, (header + &text).as_bytes())
+        write_atomic(&path, (header + &text).as_bytes())?;
+        // The same network as a Graphviz drawing (Fig. 4.14 / 5.16): `dot -Tpng best.dot`.
+        write_atomic(
+            &self.path.join("best.dot"),
+            protocol::dot::to_dot(&best.network).as_bytes(),
+        )
     }
 
     pub fn write_summary<T: Serialize>(&self, summary: &T) -> Result<(), OutputError> {
