@@ -1,29 +1,12 @@
 //! The scenario jobs' hand-picked genomes balance the pole for the whole horizon (3000 steps)
 //! on many evaluation seeds, and what does not balance in our model, measured.
 
+mod common;
+
+use common::{job, job_with};
 use protocol::gene::GeneKind;
 use protocol::Job;
-use std::path::Path;
 use worker::evaluate;
-
-fn job(name: &str) -> Job {
-    Job::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../scenarios")
-            .join(name),
-    )
-    .unwrap()
-}
-
-fn job_with(name: &str, edit: impl Fn(String) -> String) -> Job {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../scenarios")
-            .join(name),
-    )
-    .unwrap();
-    Job::parse(&edit(text), name).unwrap()
-}
 
 /// The steps balanced on each of `seeds` evaluation seeds.
 fn steps(job: &Job, genome: &[f64], seeds: u64) -> Vec<f64> {

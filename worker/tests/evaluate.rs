@@ -1,28 +1,12 @@
 //! `evaluate` and `replay`: determinism, measurements, errors, and no panic on any finite genome.
 
+mod common;
+
+use common::{job, job_with};
 use protocol::scene::Scene;
 use protocol::{Job, LayoutError};
 use std::path::Path;
 use worker::{evaluate, replay, EvalError, SIMULATOR};
-
-fn job(name: &str) -> Job {
-    Job::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../scenarios")
-            .join(name),
-    )
-    .unwrap()
-}
-
-fn job_with(name: &str, edit: impl Fn(String) -> String) -> Job {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../scenarios")
-            .join(name),
-    )
-    .unwrap();
-    Job::parse(&edit(text), name).unwrap()
-}
 
 const GENOME: [f64; 4] = [0.5, 0.3, 0.5, 0.05];
 
