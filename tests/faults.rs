@@ -26,6 +26,8 @@ fn a_stopped_worker_is_worked_around_and_its_return_changes_nothing() {
     let mut stopped_at = None;
     finish(c, |line| {
         if line.starts_with("gen 1 ") && stopped_at.is_none() {
+            // While generation 2 is being evaluated.
+            std::thread::sleep(Duration::from_millis(20));
             hung.signal("STOP");
             stopped_at = Some(std::time::Instant::now());
         }
