@@ -40,18 +40,9 @@ const TIME_EPS: f64 = 1e-9;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum NetworkError {
-    #[error("action `{action}` reads sensor `{sensor}`, which this scene does not have (sensors: {known})")]
-    UnknownSensor {
-        action: String,
-        sensor: String,
-        known: String,
-    },
-    #[error("action `{action}` drives channel `{channel}`, which this scene does not have (channels: {known})")]
-    UnknownChannel {
-        action: String,
-        channel: String,
-        known: String,
-    },
+    /// An unknown sensor or channel: the layout's own checks, for networks built without one.
+    #[error(transparent)]
+    Layout(#[from] protocol::LayoutError),
     #[error("action `{action}` drives channel `{channel}`, which takes {takes}; a {kind} action needs {needs} channel")]
     WrongChannel {
         action: String,
@@ -428,19 +419,18 @@ impl Executor {
         for (_, i) in keyed {
             let a = &network.actions[i];
             let sensor = |name: &str| {
-                sensors
-                    .iter()
-                    .position(|s| *s == name)
-                    .ok_or_else(|| NetworkError::UnknownSensor {
+                sensors.iter().position(|s| *s == name).ok_or_else(|| {
+                    protocol::LayoutError::UnknownSensor {
                         action: a.name.clone(),
                         sensor: name.to_string(),
                         known: sensors.join(", "),
-                    })
+                    }
+                })
             };
             let channel = channels
                 .iter()
                 .position(|(c, _)| *c == a.channel)
-                .ok_or_else(|| NetworkError::UnknownChannel {
+                .ok_or_else(|| protocol::LayoutError::UnknownChannel {
                     action: a.name.clone(),
                     channel: a.channel.clone(),
                     known: channels
