@@ -45,6 +45,12 @@ fn two_workers_run_a_short_job_to_the_end() {
     );
     let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
     assert!(summary.contains("evaluations = 96"), "{summary}");
+    let svg = std::fs::read_to_string(dir.join("fitness.svg")).unwrap();
+    assert!(
+        svg.starts_with("<svg") && svg.contains("polyline"),
+        "{}",
+        &svg[..200.min(svg.len())]
+    );
     let dot = std::fs::read_to_string(dir.join("best.dot")).unwrap();
     assert!(
         dot.starts_with("digraph") && dot.contains("a_theta"),

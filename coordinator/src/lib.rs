@@ -7,6 +7,7 @@ pub mod dispatch;
 pub mod ga;
 pub mod local;
 pub mod output;
+pub mod plot;
 pub mod replay;
 pub mod run;
 

@@ -168,6 +168,20 @@ impl RunDir {
         )
     }
 
+    /// `fitness.svg`: best, mean and min fitness per generation, from `generations.csv`.
+    pub fn write_plot(&self, title: &str) -> Result<(), OutputError> {
+        let csv_path = self.path.join("generations.csv");
+        let text = std::fs::read_to_string(&csv_path).map_err(io(&csv_path))?;
+        let path = self.path.join("fitness.svg");
+        let svg = crate::plot::fitness_svg(title, &crate::plot::points_of_csv(&text)).map_err(
+            |reason| OutputError::Format {
+                path: path.clone(),
+                reason,
+            },
+        )?;
+        write_atomic(&path, svg.as_bytes())
+    }
+
     pub fn write_summary<T: Serialize>(&self, summary: &T) -> Result<(), OutputError> {
         let path = self.path.join("summary.toml");
         let text = toml::to_string(summary).map_err(|e| OutputError::Format {

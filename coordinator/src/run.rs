@@ -256,6 +256,7 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
             .unwrap_or_default(),
     };
     dir.write_summary(&summary)?;
+    dir.write_plot(&format!("{} (seed {})", job.file.name, config.seed))?;
     if let Some((session, dispatcher, workers)) = bus {
         drop(dispatcher);
         drop(workers);

@@ -1,0 +1,110 @@
+//! The fitness progression of a run (best, mean and min per generation) drawn as SVG with plotters.
+
+use plotters::prelude::*;
+
+/// One generation's statistics as plotted: (generation, best, mean, min).
+pub type Point = (u32, f64, f64, f64);
+
+/// Reads the points back from a `generations.csv` text.
+pub fn points_of_csv(text: &str) -> Vec<Point> {
+    text.lines()
+        .skip(1)
+        .filter_map(|line| {
+            let c: Vec<&str> = line.split(',').collect();
+            Some((
+                c.first()?.parse().ok()?,
+                c.get(2)?.parse().ok()?,
+                c.get(3)?.parse().ok()?,
+                c.get(4)?.parse().ok()?,
+            ))
+        })
+        .collect()
+}
+
+/// An SVG chart of best, mean and min fitness over the generations, like the thesis's figures.
+pub fn fitness_svg(title: &str, points: &[Point]) -> Result<String, String> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (800, 500)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let last = points.last().map_or(1, |p| p.0.max(1));
+        let (lo, hi) = points
+            .iter()
+            .flat_map(|p| [p.1, p.2, p.3])
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+        let (lo, hi) = if lo.is_finite() && hi > lo {
+            (lo, hi)
+        } else {
+            (lo.min(0.0) - 1.0, hi.max(0.0) + 1.0)
+        };
+        let pad = (hi - lo) * 0.05;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0u32..last, (lo - pad)..(hi + pad))
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("generation")
+            .y_desc("fitness")
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let series: [(&str, RGBColor, fn(&Point) -> f64); 3] = [
+            ("best", RED, |p| p.1),
+            ("mean", BLUE, |p| p.2),
+            ("min", RGBColor(120, 120, 120), |p| p.3),
+        ];
+        for (name, colour, value) in series {
+            chart
+                .draw_series(LineSeries::new(
+                    points.iter().map(|p| (p.0, value(p))),
+                    colour.stroke_width(2),
+                ))
+                .map_err(|e| e.to_string())?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(svg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn draws_the_three_series_of_a_csv() {
+        let csv =
+            "generation,evaluations,best,mean,min,std\n0,10,5,2,1,1\n1,20,9,4,2,2\n2,30,12,8,3,3\n";
+        let points = points_of_csv(csv);
+        assert_eq!(
+            points,
+            vec![(0, 5.0, 2.0, 1.0), (1, 9.0, 4.0, 2.0), (2, 12.0, 8.0, 3.0)]
+        );
+        let svg = fitness_svg("test", &points).unwrap();
+        assert!(
+            svg.starts_with("<svg")
+                && svg.contains("best")
+                && svg.contains("mean")
+                && svg.contains("polyline")
+        );
+        // A flat or empty run still draws.
+        assert!(fitness_svg(
+            "flat",
+            &points_of_csv("generation,evaluations,best,mean,min,std\n0,1,3,3,3,0\n")
+        )
+        .is_ok());
+        assert!(fitness_svg("empty", &[]).is_ok());
+    }
+}
