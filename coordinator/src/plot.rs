@@ -53,12 +53,13 @@ pub fn fitness_svg(title: &str, points: &[Point]) -> Result<String, String> {
             .y_desc("fitness")
             .draw()
             .map_err(|e| e.to_string())?;
-        let series: [(&str, RGBColor, fn(&Point) -> f64); 3] = [
-            ("best", RED, |p| p.1),
-            ("mean", BLUE, |p| p.2),
-            ("min", RGBColor(120, 120, 120), |p| p.3),
+        let series = [
+            ("best", RED),
+            ("mean", BLUE),
+            ("min", RGBColor(120, 120, 120)),
         ];
-        for (name, colour, value) in series {
+        for (k, (name, colour)) in series.into_iter().enumerate() {
+            let value = |p: &Point| [p.1, p.2, p.3][k];
             chart
                 .draw_series(LineSeries::new(
                     points.iter().map(|p| (p.0, value(p))),
