@@ -320,28 +320,24 @@ fn two_runs_share_one_network_and_its_workers_without_seeing_each_other() {
     let quiet_a = run_with_workers(JOB, 2, &tmp.path().join("quiet-a"));
     let quiet_b = run_with_workers("pendulum-divzero.toml", 2, &tmp.path().join("quiet-b"));
     assert_ne!(quiet_a, quiet_b);
-    // Run A listens; run B joins A's network; both use the same two workers.
-    let port = free_port();
+    // Two coordinators, each listening on its own port; both workers connect to both.
+    let (port_a, port_b) = (free_port(), free_port());
     let (dir_a, dir_b) = (tmp.path().join("a"), tmp.path().join("b"));
-    let a = coordinator(port, &job(JOB), &dir_a, 2);
-    let b = std::process::Command::new(COORDINATOR)
-        .arg("--job")
-        .arg(job("pendulum-divzero.toml"))
-        .arg("--out")
-        .arg(&dir_b)
-        .args([
-            "--local-workers",
-            "0",
-            "--connect",
-            &format!("tcp/127.0.0.1:{port}"),
-        ])
-        .args(["--min-workers", "2", "--no-progress"])
-        .env("RUST_LOG", "warn")
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let _w = [worker(port, "shared-1"), worker(port, "shared-2")];
-    let b = std::thread::spawn(move || finish(Proc(b), |_| {}));
+    let a = coordinator(port_a, &job(JOB), &dir_a, 2);
+    let b = coordinator(port_b, &job("pendulum-divzero.toml"), &dir_b, 2);
+    let shared = |id: &str| {
+        let child = std::process::Command::new(COORDINATOR)
+            .args(["worker", "--slots", "1", "--id", id])
+            .args(["--connect", &format!("tcp/127.0.0.1:{port_a}")])
+            .args(["--connect", &format!("tcp/127.0.0.1:{port_b}")])
+            .env("RUST_LOG", "warn")
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        Proc(child)
+    };
+    let _w = [shared("shared-1"), shared("shared-2")];
+    let b = std::thread::spawn(move || finish(b, |_| {}));
     finish(a, |_| {});
     b.join().unwrap();
     assert_eq!(

@@ -74,6 +74,18 @@ pub enum LayoutError {
     },
 }
 
+impl LayoutError {
+    /// `action` drives `channel`, which is none of the scene's `channels`.
+    pub fn unknown_channel(action: &str, channel: &str, channels: &[(&str, ChannelKind)]) -> Self {
+        let known: Vec<&str> = channels.iter().map(|(c, _)| *c).collect();
+        LayoutError::UnknownChannel {
+            action: action.to_string(),
+            channel: channel.to_string(),
+            known: known.join(", "),
+        }
+    }
+}
+
 pub(crate) fn default_priority() -> GeneSpec {
     GeneSpec::Fixed(0.0)
 }
@@ -609,15 +621,7 @@ impl Layout {
                 }
             }
             let Some(&(_, channel_kind)) = channels.iter().find(|(c, _)| *c == a.channel) else {
-                return Err(LayoutError::UnknownChannel {
-                    action: name.to_string(),
-                    channel: a.channel.clone(),
-                    known: channels
-                        .iter()
-                        .map(|(c, _)| *c)
-                        .collect::<Vec<_>>()
-                        .join(", "),
-                });
+                return Err(LayoutError::unknown_channel(name, &a.channel, channels));
             };
             let (needs, kind) = match p {
                 Params::Hold { .. } | Params::Free { .. } => (ChannelKind::Target, "direct"),

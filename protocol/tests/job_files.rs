@@ -10,17 +10,19 @@ fn scenario(name: &str) -> std::path::PathBuf {
 }
 
 #[test]
-fn every_scenario_loads() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
-    let mut n = 0;
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.extension().is_some_and(|e| e == "toml") {
-            Job::load(&path).unwrap_or_else(|e| panic!("{e}"));
-            n += 1;
+fn every_scenario_and_test_job_loads() {
+    for (folder, at_least) in [("../scenarios", 5), ("../tests/jobs", 3)] {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join(folder);
+        let mut n = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                Job::load(&path).unwrap_or_else(|e| panic!("{e}"));
+                n += 1;
+            }
         }
+        assert!(n >= at_least, "{folder}: {n} job files");
     }
-    assert!(n >= 1);
 }
 
 fn refused(text: &str) -> String {

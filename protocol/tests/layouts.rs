@@ -14,20 +14,6 @@ fn test_job(name: &str) -> Job {
 }
 
 #[test]
-fn every_test_job_loads() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/jobs");
-    let mut n = 0;
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.extension().is_some_and(|e| e == "toml") {
-            Job::load(&path).unwrap_or_else(|e| panic!("{e}"));
-            n += 1;
-        }
-    }
-    assert!(n >= 3);
-}
-
-#[test]
 fn unguided_generator_gives_the_structure_of_table_4_4() {
     let job = test_job("quadruped-unguided.toml");
     let spec = job.layout.spec();

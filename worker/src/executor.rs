@@ -430,14 +430,8 @@ impl Executor {
             let channel = channels
                 .iter()
                 .position(|(c, _)| *c == a.channel)
-                .ok_or_else(|| protocol::LayoutError::UnknownChannel {
-                    action: a.name.clone(),
-                    channel: a.channel.clone(),
-                    known: channels
-                        .iter()
-                        .map(|(c, _)| *c)
-                        .collect::<Vec<_>>()
-                        .join(", "),
+                .ok_or_else(|| {
+                    protocol::LayoutError::unknown_channel(&a.name, &a.channel, channels)
                 })?;
             let (law, kind) = match &a.kind {
                 ActionKind::Strategy {
