@@ -39,6 +39,8 @@ pub struct Checkpoint {
     /// The job file's text and where it came from: a resumed run needs nothing else.
     pub job_origin: String,
     pub job_source: String,
+    /// The files the job names (its robot description).
+    pub job_includes: protocol::Includes,
     /// Population, generation, RNG, and the fitness of every evaluation of this generation
     /// already finished.
     pub evolution: Evolution,
@@ -59,6 +61,7 @@ impl Checkpoint {
         seed: u64,
         job_origin: String,
         job_source: String,
+        job_includes: protocol::Includes,
         evolution: Evolution,
     ) -> Self {
         Checkpoint {
@@ -67,6 +70,7 @@ impl Checkpoint {
             seed,
             job_origin,
             job_source,
+            job_includes,
             evolution,
             champion: None,
             exploded: 0,

@@ -124,6 +124,7 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
                     config.seed,
                     origin,
                     job.source.clone(),
+                    job.includes.clone(),
                     evolution,
                 ),
                 RunDir::create(&config.run_dir)?,
@@ -276,6 +277,7 @@ async fn serve_job(
     let frame = Envelope::encode(&Message::Job(JobBundle {
         digest: job.digest.clone(),
         source: job.source.clone(),
+        includes: job.includes.clone(),
     }))
     .expect("a job file is far below the frame limit");
     let queryable = session.declare_queryable(&key).await?;

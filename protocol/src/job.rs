@@ -2,9 +2,14 @@
 
 use crate::fitness::{FitnessSpec, Formula};
 use crate::layout::{Layout, NetworkSpec};
+use crate::robot::Robot;
 use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::Path;
+
+/// Files a job names (robot descriptions): the path as the job writes it, and the file's text.
+pub type Includes = BTreeMap<String, String>;
 
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
@@ -274,12 +279,14 @@ pub struct Job {
     pub formula: Formula,
     /// The job file's text, as sent to workers.
     pub source: String,
-    /// BLAKE3 of `source`, hex: how workers name and cache the job.
+    /// The files the job names, sent to workers with it.
+    pub includes: Includes,
+    /// BLAKE3 of `source` and `includes`, hex: how workers name and cache the job.
     pub digest: String,
 }
 
 /// The 1-based line of the first occurrence of `needle` in `text` (1 if absent).
-fn line_of(text: &str, needle: &str) -> usize {
+pub(crate) fn line_of(text: &str, needle: &str) -> usize {
     text.find(needle)
         .map_or(1, |at| text[..at].matches('\n').count() + 1)
 }
@@ -291,12 +298,31 @@ impl Job {
             origin: origin.clone(),
             source,
         })?;
-        Self::parse(&text, &origin)
+        let mut includes = Includes::new();
+        if let Ok(JobFile {
+            scene: Scene::Robot(r),
+            ..
+        }) = toml::from_str::<JobFile>(&text)
+        {
+            let at = path.parent().unwrap_or(Path::new("")).join(&r.robot);
+            let robot = std::fs::read_to_string(&at).map_err(|source| JobError::Read {
+                origin: at.display().to_string(),
+                source,
+            })?;
+            includes.insert(r.robot, robot);
+        }
+        Self::parse_with(&text, &origin, includes)
     }
 
-    /// Parses and validates a job's text; `origin` names it in errors (a path, or `job <digest>`).
+    /// Parses and validates a job's text that names no other file; `origin` names it in errors
+    /// (a path, or `job <digest>`).
     pub fn parse(text: &str, origin: &str) -> Result<Self, JobError> {
-        let file: JobFile = toml::from_str(text).map_err(|e| JobError::Syntax {
+        Self::parse_with(text, origin, Includes::new())
+    }
+
+    /// Parses and validates a job's text with the files it names (its robot description).
+    pub fn parse_with(text: &str, origin: &str, includes: Includes) -> Result<Self, JobError> {
+        let mut file: JobFile = toml::from_str(text).map_err(|e| JobError::Syntax {
             origin: origin.to_string(),
             message: e.to_string(),
         })?;
@@ -306,6 +332,24 @@ impl Job {
             message,
         };
         file.scene.validate().map_err(|m| invalid("[scene]", m))?;
+        if let Scene::Robot(scene) = &mut file.scene {
+            let robot_origin = Path::new(origin)
+                .parent()
+                .unwrap_or(Path::new(""))
+                .join(&scene.robot)
+                .display()
+                .to_string();
+            let robot_text = includes.get(&scene.robot).ok_or_else(|| {
+                invalid(
+                    "robot =",
+                    format!("the robot description `{}` was not provided", scene.robot),
+                )
+            })?;
+            let robot = Robot::parse(robot_text, &robot_origin)?;
+            scene
+                .attach(robot)
+                .map_err(|m| invalid("[scene", m))?;
+        }
         file.ga.validate().map_err(|m| invalid("[ga]", m))?;
         let dt = file.simulation.dt.unwrap_or(file.scene.default_dt());
         if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
@@ -354,12 +398,24 @@ impl Job {
                 }
             })?;
         Ok(Job {
-            digest: blake3::hash(text.as_bytes()).to_hex().to_string(),
+            digest: Self::digest_of(text, &includes),
             source: text.to_string(),
+            includes,
             file,
             layout,
             formula,
         })
+    }
+
+    /// BLAKE3, hex, of a job's text and the files it names (of the text alone when it names none).
+    pub fn digest_of(text: &str, includes: &Includes) -> String {
+        let mut hasher = blake3::Hasher::new();
+        hasher.update(text.as_bytes());
+        for (name, body) in includes {
+            hasher.update(b"\0").update(name.as_bytes());
+            hasher.update(b"\0").update(body.as_bytes());
+        }
+        hasher.finalize().to_hex().to_string()
     }
 
     pub fn dt(&self) -> f64 {

@@ -352,6 +352,7 @@ pub struct NetworkSpec {
     pub unguided: Option<UnguidedSpec>,
     #[serde(default)]
     pub subnetworks: Vec<SubnetworkSpec>,
+    #[serde(default)]
     pub actions: Vec<ActionSpec>,
     #[serde(default)]
     pub resets: Vec<ResetSpec>,

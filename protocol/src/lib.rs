@@ -11,13 +11,14 @@ pub mod keys;
 pub mod layout;
 pub mod message;
 pub mod network;
+pub mod robot;
 pub mod scene;
 pub mod unguided;
 
 pub use dot::to_dot;
 pub use fitness::{Formula, FormulaError, Measurements};
 pub use gene::{GeneDef, GeneSpec, Interval};
-pub use job::{Job, JobError};
+pub use job::{Includes, Job, JobError};
 pub use layout::{Genome, Layout, LayoutError};
 pub use message::{Envelope, Message, MessageError, PROTOCOL_VERSION};
 pub use network::Network;

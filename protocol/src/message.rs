@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Bumped whenever a message type changes shape.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 /// No frame may be larger than this (a job with its robot files fits well inside).
 pub const MAX_FRAME_BYTES: usize = 4 << 20;
 
@@ -76,6 +76,8 @@ pub struct EvalReply {
 pub struct JobBundle {
     pub digest: String,
     pub source: String,
+    /// The files the job names (its robot description), by the path the job writes.
+    pub includes: crate::Includes,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

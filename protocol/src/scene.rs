@@ -1,6 +1,8 @@
 //! What a job simulates: the scene kinds, and the sensors, actuator channels and measurements each offers.
 
+use crate::robot::Robot;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 /// Which cart-pole equations a `cart-pole` scene integrates (SPEC §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -141,11 +143,159 @@ impl ChannelsOnly {
     }
 }
 
+/// How a measurement reduces a sensor's values over the control steps of an episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Reduce {
+    /// The value after the last step.
+    #[default]
+    End,
+    /// The value at t = 0.
+    Start,
+    /// End minus start (e.g. distance travelled, rotation since the start).
+    Delta,
+    /// Sum over the states after each step.
+    Sum,
+    /// Mean over the states after each step.
+    Mean,
+    Max,
+    Min,
+}
+
+/// A named measurement a fitness formula may use: a sensor reduced over the episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasurementSpec {
+    pub sensor: String,
+    #[serde(default)]
+    pub reduce: Reduce,
+}
+
+/// When the robot has fallen: `body`'s centre below `below` m, or its tilt above `tilt` rad.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fall {
+    pub body: String,
+    pub below: Option<f64>,
+    pub tilt: Option<f64>,
+    /// End the episode at the fall (default: keep simulating).
+    #[serde(default)]
+    pub stop: bool,
+}
+
+fn default_substeps() -> u32 {
+    1
+}
+fn default_iterations() -> usize {
+    4
+}
+
+/// An articulated robot from a description file (`robot.rs`), simulated in rapier3d.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotScene {
+    /// The description file, relative to the job file.
+    pub robot: String,
+    #[serde(default = "default_gravity")]
+    pub gravity: f64,
+    /// Physics steps per control step (each `dt / substeps`).
+    #[serde(default = "default_substeps")]
+    pub substeps: u32,
+    /// rapier's solver iterations per physics step.
+    #[serde(default = "default_iterations")]
+    pub solver_iterations: usize,
+    pub fall: Option<Fall>,
+    /// End the episode when a body touches one of these (ground, obstacles), e.g. a wall.
+    #[serde(default)]
+    pub stop_on_touch: Vec<String>,
+    /// Named measurements for the fitness formula, besides `time`, `steps`, `fallen`,
+    /// `fall_time` and `touched`.
+    #[serde(default)]
+    pub measurements: BTreeMap<String, MeasurementSpec>,
+    /// The loaded description (filled by `Job::load`, shipped to workers with the job).
+    #[serde(skip)]
+    pub model: Option<Robot>,
+    /// The description's sensor and channel names, computed once.
+    #[serde(skip)]
+    pub names: RobotNames,
+}
+
+/// A robot's sensor and channel names.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RobotNames {
+    pub sensors: Vec<String>,
+    pub channels: Vec<(String, ChannelKind)>,
+}
+
+/// Measurements every robot scene reports.
+pub const ROBOT_MEASUREMENTS: [&str; 5] = ["time", "steps", "fallen", "fall_time", "touched"];
+
+impl RobotScene {
+    /// Installs the loaded description and checks the scene against it.
+    pub fn attach(&mut self, model: Robot) -> Result<(), String> {
+        self.names = RobotNames {
+            sensors: model.sensors(),
+            channels: model.channels(),
+        };
+        let bodies: Vec<&str> = model.bodies.iter().map(|b| b.name.as_str()).collect();
+        if let Some(f) = &self.fall {
+            if !bodies.contains(&f.body.as_str()) {
+                return Err(format!(
+                    "scene.fall.body `{}` is not a body of robot `{}` (bodies: {})",
+                    f.body,
+                    model.name,
+                    bodies.join(", ")
+                ));
+            }
+        }
+        let around = model.surroundings();
+        if let Some(s) = self.stop_on_touch.iter().find(|s| !around.contains(&s.as_str())) {
+            return Err(format!(
+                "scene.stop_on_touch names `{s}`, which is neither the ground nor an obstacle (known: {})",
+                around.join(", ")
+            ));
+        }
+        for (name, m) in &self.measurements {
+            if ROBOT_MEASUREMENTS.contains(&name.as_str()) {
+                return Err(format!("measurement `{name}` is built in; choose another name"));
+            }
+            if !self.names.sensors.contains(&m.sensor) {
+                return Err(format!(
+                    "measurement `{name}` reads sensor `{}`, which robot `{}` does not have (sensors: {})",
+                    m.sensor,
+                    model.name,
+                    self.names.sensors.join(", ")
+                ));
+            }
+        }
+        self.model = Some(model);
+        Ok(())
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.gravity.is_finite() && self.gravity >= 0.0) {
+            return Err(format!(
+                "scene.gravity must be a number >= 0, found {}",
+                self.gravity
+            ));
+        }
+        if !(1..=100).contains(&self.substeps) || !(1..=100).contains(&self.solver_iterations) {
+            return Err(format!(
+                "scene.substeps and scene.solver_iterations must be in 1..=100, found {} and {}",
+                self.substeps, self.solver_iterations
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The `[scene]` table of a job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Scene {
     CartPole(CartPole),
+    /// `kind = "robot"`: an articulated robot from a description file.
+    Robot(RobotScene),
     /// `kind = "channels"`: names only, no dynamics (see [`ChannelsOnly`]).
     Channels(ChannelsOnly),
 }
@@ -166,6 +316,7 @@ impl Scene {
     pub fn sensors(&self) -> Vec<&str> {
         match self {
             Scene::CartPole(_) => vec!["x", "x_dot", "theta", "theta_dot"],
+            Scene::Robot(r) => r.names.sensors.iter().map(String::as_str).collect(),
             Scene::Channels(c) => c.sensors.iter().map(String::as_str).collect(),
         }
     }
@@ -174,6 +325,7 @@ impl Scene {
     pub fn channels(&self) -> Vec<(&str, ChannelKind)> {
         match self {
             Scene::CartPole(_) => vec![("cart.force", ChannelKind::Effort)],
+            Scene::Robot(r) => r.names.channels.iter().map(|(n, k)| (n.as_str(), *k)).collect(),
             Scene::Channels(c) => c
                 .targets
                 .iter()
@@ -195,6 +347,11 @@ impl Scene {
                 "mean_abs_x",
                 "mean_abs_theta",
             ],
+            Scene::Robot(r) => ROBOT_MEASUREMENTS
+                .iter()
+                .copied()
+                .chain(r.measurements.keys().map(String::as_str))
+                .collect(),
             Scene::Channels(c) => c.measurements.iter().map(String::as_str).collect(),
         }
     }
@@ -203,7 +360,7 @@ impl Scene {
     pub fn default_dt(&self) -> f64 {
         match self {
             Scene::CartPole(c) if c.dynamics == CartPoleDynamics::Classic => 0.02,
-            Scene::CartPole(_) | Scene::Channels(_) => 1.0 / 30.0,
+            Scene::CartPole(_) | Scene::Robot(_) | Scene::Channels(_) => 1.0 / 30.0,
         }
     }
 
@@ -211,6 +368,7 @@ impl Scene {
     pub fn kind(&self) -> &'static str {
         match self {
             Scene::CartPole(_) => "cart-pole",
+            Scene::Robot(_) => "robot",
             Scene::Channels(_) => "channels",
         }
     }
@@ -218,6 +376,7 @@ impl Scene {
     pub fn validate(&self) -> Result<(), String> {
         match self {
             Scene::CartPole(c) => c.validate(),
+            Scene::Robot(r) => r.validate(),
             Scene::Channels(c) => c.validate(),
         }
     }

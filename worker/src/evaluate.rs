@@ -3,8 +3,9 @@
 
 use crate::cartpole::{failed, CartPoleSim, State};
 use crate::executor::{Executor, NetworkError};
+use crate::robot::RobotSim;
 use protocol::message::Evaluation;
-use protocol::scene::{CartPole, Scene};
+use protocol::scene::{CartPole, Reduce, RobotScene, Scene};
 use protocol::{FormulaError, Job, LayoutError, Network};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -47,7 +48,9 @@ pub fn replay(job: &Job, network: &Network, seed: u64) -> Result<Episode, EvalEr
     let evaluation = run(job, network, seed, Some(&mut rows))?;
     let mut columns = vec!["time".to_string()];
     columns.extend(job.file.scene.sensors().iter().map(|s| s.to_string()));
-    columns.push("force".into());
+    if let Scene::CartPole(_) = job.file.scene {
+        columns.push("force".into());
+    }
     Ok(Episode {
         columns,
         rows,
@@ -84,6 +87,7 @@ fn run(
     let scene = &job.file.scene;
     let cp = match scene {
         Scene::CartPole(cp) => cp,
+        Scene::Robot(r) => return run_robot(job, r, network, record),
         Scene::Channels(_) => return Err(EvalError::NoDynamics(scene.kind())),
     };
     let dt = job.dt();
@@ -141,6 +145,17 @@ fn run(
     .into_iter()
     .map(|(n, v)| (n.to_string(), v))
     .collect();
+    fitness_of(job, measurements, exploded, taken)
+}
+
+/// The evaluation of an episode's measurements: the formula's value, or the job's worst when
+/// the simulation blew up or the formula is not finite.
+fn fitness_of(
+    job: &Job,
+    measurements: Vec<(String, f64)>,
+    exploded: bool,
+    taken: u32,
+) -> Result<Evaluation, EvalError> {
     let fitness = job.formula.eval(&measurements)?;
     let not_finite = !exploded && !fitness.is_finite();
     let fitness = if exploded || not_finite {
@@ -155,4 +170,138 @@ fn run(
         not_finite,
         steps: taken,
     })
+}
+
+/// A measurement's running reduction over the states after each step.
+struct Reduction {
+    sensor: usize,
+    reduce: Reduce,
+    start: f64,
+    sum: f64,
+    max: f64,
+    min: f64,
+}
+
+impl Reduction {
+    fn value(&self, end: &[f64], taken: u32) -> f64 {
+        let end = end[self.sensor];
+        match self.reduce {
+            Reduce::End => end,
+            Reduce::Start => self.start,
+            Reduce::Delta => end - self.start,
+            Reduce::Sum => self.sum,
+            Reduce::Mean if taken == 0 => self.start,
+            Reduce::Mean => self.sum / f64::from(taken),
+            Reduce::Max => self.max,
+            Reduce::Min => self.min,
+        }
+    }
+}
+
+/// A robot episode: `simulation.steps` control steps, or fewer when the robot falls with
+/// `fall.stop`, touches one of `stop_on_touch`, or the simulation blows up.
+///
+/// Measurements: `time` and `steps` simulated, `fallen` (0/1), `fall_time` (s until the fall;
+/// the episode's length if none), `touched` (1 if a `stop_on_touch` contact ended it), and the
+/// scene's named ones (max/min/sum/mean over the states after each step; the start state when
+/// no step was taken). The evaluation seed is not used: robot episodes have no noise yet.
+fn run_robot(
+    job: &Job,
+    scene: &RobotScene,
+    network: &Network,
+    mut record: Option<&mut Vec<Vec<f64>>>,
+) -> Result<Evaluation, EvalError> {
+    let model = scene
+        .model
+        .as_ref()
+        .expect("Job::parse_with attaches the robot description");
+    let names = job.file.scene.sensors();
+    let index = |name: &str| names.iter().position(|n| *n == name);
+    let dt = job.dt();
+    let max_steps = job.file.simulation.steps;
+    let mut executor = Executor::new(network, &names, &job.file.scene.channels())?;
+    let mut sim = RobotSim::new(model, scene, dt);
+    let mut values = Vec::with_capacity(names.len());
+    sim.sensors(&mut values);
+    let mut reductions: Vec<(&str, Reduction)> = scene
+        .measurements
+        .iter()
+        .map(|(name, m)| {
+            let sensor = index(&m.sensor).expect("validated: measurements name sensors");
+            let v = values[sensor];
+            let r = Reduction {
+                sensor,
+                reduce: m.reduce,
+                start: v,
+                sum: 0.0,
+                max: v,
+                min: v,
+            };
+            (name.as_str(), r)
+        })
+        .collect();
+    let fall = scene.fall.as_ref().map(|f| {
+        let z = index(&format!("{}.z", f.body)).expect("validated fall body");
+        let tilt = index(&format!("{}.tilt", f.body)).expect("validated fall body");
+        (f, z, tilt)
+    });
+    let surroundings = model.surroundings();
+    let stops: Vec<usize> = scene
+        .stop_on_touch
+        .iter()
+        .map(|s| surroundings.iter().position(|n| n == s).expect("validated"))
+        .collect();
+    let (mut taken, mut exploded, mut fallen, mut touched) = (0u32, false, false, false);
+    let mut fall_time = f64::from(max_steps) * dt;
+    while taken < max_steps {
+        let t = f64::from(taken) * dt;
+        let outputs = executor.step(t, dt, &values);
+        if let Some(rows) = record.as_deref_mut() {
+            rows.push([&[t][..], &values].concat());
+        }
+        if !sim.step(outputs) {
+            exploded = true;
+            break;
+        }
+        taken += 1;
+        sim.sensors(&mut values);
+        for (_, r) in &mut reductions {
+            let v = values[r.sensor];
+            r.sum += v;
+            r.max = r.max.max(v);
+            r.min = r.min.min(v);
+        }
+        if let Some((f, z, tilt)) = fall {
+            let down = f.below.is_some_and(|b| values[z] < b)
+                || f.tilt.is_some_and(|a| values[tilt] > a);
+            if down && !fallen {
+                fallen = true;
+                fall_time = f64::from(taken) * dt;
+                if f.stop {
+                    break;
+                }
+            }
+        }
+        if stops.iter().any(|s| sim.touched(*s)) {
+            touched = true;
+            break;
+        }
+    }
+    if let Some(rows) = record {
+        rows.push([&[f64::from(taken) * dt][..], &values].concat());
+    }
+    let flag = |b: bool| if b { 1.0 } else { 0.0 };
+    let mut measurements: Vec<(String, f64)> = vec![
+        ("time".into(), f64::from(taken) * dt),
+        ("steps".into(), f64::from(taken)),
+        ("fallen".into(), flag(fallen)),
+        ("fall_time".into(), fall_time.min(f64::from(taken) * dt)),
+        ("touched".into(), flag(touched)),
+    ];
+    measurements.extend(
+        reductions
+            .iter()
+            .map(|(name, r)| (name.to_string(), r.value(&values, taken))),
+    );
+    fitness_of(job, measurements, exploded, taken)
 }

@@ -1,9 +1,10 @@
-//! GGE cluster worker: the trigger-network executor, the cart-pole scenes, fitness; the Zenoh serving loop.
+//! GGE cluster worker: the trigger-network executor, the cart-pole and robot scenes, fitness; the Zenoh serving loop.
 
 pub mod boxes;
 pub mod cartpole;
 pub mod evaluate;
 pub mod executor;
+pub mod robot;
 
 pub use evaluate::{evaluate, replay, Episode, EvalError, SIMULATOR};
 // The Zenoh side.

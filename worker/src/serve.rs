@@ -206,14 +206,18 @@ impl Worker {
                 }
             };
             match Envelope::decode(&sample.payload().to_bytes()) {
-                Ok(Message::Job(JobBundle { digest: d, source })) if d == digest => {
-                    let actual = blake3::hash(source.as_bytes()).to_hex().to_string();
+                Ok(Message::Job(JobBundle {
+                    digest: d,
+                    source,
+                    includes,
+                })) if d == digest => {
+                    let actual = Job::digest_of(&source, &includes);
                     if actual != digest {
                         last = format!("job text has digest {actual}, asked for {digest}");
                         continue;
                     }
-                    let job =
-                        Job::parse(&source, &format!("job {digest}")).map_err(|e| e.to_string())?;
+                    let job = Job::parse_with(&source, &format!("job {digest}"), includes)
+                        .map_err(|e| e.to_string())?;
                     info!(job = %job.file.name, "job fetched");
                     return Ok(Arc::new(job));
                 }

@@ -1,0 +1,522 @@
+//! An articulated robot from its description in rapier3d: building the world, driving the joint
+//! axes from the executor's outputs, and reading the sensors.
+//!
+//! Every joint is a multibody (reduced-coordinate) joint, so chains never stretch or drift
+//! whatever the mass ratios (FACTS.md: impulse joints let a light-footed robot collapse). Each
+//! axis is its own one-degree-of-freedom link: a universal joint is two hinges through a small
+//! gimbal body at the anchor, a ball joint three (rapier's multibody joint with exactly two
+//! free angular axes is unimplemented). The bodies of one robot do not collide with each
+//! other; they collide with the ground and the obstacles.
+//!
+//! An axis's motor is rapier's force-based position motor (stiffness, damping, bounded by the
+//! maximum torque). `hold` moves the motor's set point linearly from where it stands to the
+//! target over the time left (the urgency), then keeps it there; `free` turns the motor off.
+//! Effort channels add a torque (`.torque`) or shift the set point (`.adjust`).
+
+use crate::executor::{Command, Output};
+use protocol::robot::{Body, JointType, Robot, Shape, StartMode, WORLD};
+use protocol::scene::RobotScene;
+use rapier3d::glamx::EulerRot;
+use rapier3d::prelude::*;
+use std::collections::HashMap;
+
+/// Mass of a gimbal body, as a fraction of the child's (small, but not so small that the
+/// solver sees an extreme mass ratio).
+const GIMBAL_MASS_FRACTION: f32 = 0.02;
+
+/// Speed (m/s, rad/s) above which a body is taken to have blown up.
+const EXPLODED_SPEED: f32 = 1.0e3;
+
+/// One driven axis: its multibody link and how it is commanded.
+struct Axis {
+    link: MultibodyJointHandle,
+    /// rapier's free axis of the link (AngX for rotation, LinX for sliding).
+    axis: JointAxis,
+    /// The axis direction's body pair, for `.torque`: (parent body, child body, axis in child's frame).
+    parent: RigidBodyHandle,
+    child: RigidBodyHandle,
+    local_axis: Vector,
+    angular: bool,
+    stiffness: f32,
+    damping: f32,
+    max_torque: f32,
+    /// The motor's current set point, and whether the motor is on.
+    setpoint: f32,
+    on: bool,
+    /// Whether an action has commanded the axis yet (before that, the joint's `start` applies).
+    commanded: bool,
+}
+
+/// What a collider belongs to, for contact sensors.
+#[derive(Clone, Copy)]
+enum Owner {
+    Body(usize),
+    Surrounding(usize),
+}
+
+/// A robot in its world.
+pub struct RobotSim {
+    world: PhysicsWorld,
+    bodies: Vec<RigidBodyHandle>,
+    masses: Vec<f32>,
+    axes: Vec<Axis>,
+    /// Target positions by name, for probes.
+    targets: HashMap<String, Vector>,
+    owners: HashMap<ColliderHandle, Owner>,
+    surroundings: usize,
+    /// Per body × surrounding, and per surrounding: touching this control step.
+    touching: Vec<bool>,
+    /// Unwrapped yaw per body (continuous across ±π).
+    yaw: Vec<f64>,
+    substeps: u32,
+    dt: f32,
+    model: Robot,
+}
+
+fn v3(a: [f64; 3]) -> Vector {
+    Vector::new(a[0] as f32, a[1] as f32, a[2] as f32)
+}
+
+/// Roll, pitch, yaw applied about the world's x, then y, then z.
+fn rotation(rpy: [f64; 3]) -> Rotation {
+    Rotation::from_euler(
+        EulerRot::ZYX,
+        rpy[2] as f32,
+        rpy[1] as f32,
+        rpy[0] as f32,
+    )
+}
+
+fn collider(body: &Body) -> ColliderBuilder {
+    let r = body.radius.unwrap_or(0.0) as f32;
+    let l = body.length.unwrap_or(0.0) as f32;
+    let shape = match body.shape {
+        Shape::Box => {
+            let s = body.size.unwrap_or([0.0; 3]);
+            ColliderBuilder::cuboid(s[0] as f32 / 2.0, s[1] as f32 / 2.0, s[2] as f32 / 2.0)
+        }
+        Shape::Sphere => ColliderBuilder::ball(r),
+        Shape::Capsule => ColliderBuilder::capsule_z(l / 2.0, r),
+        // parry's cylinders stand along y: turn it onto z.
+        Shape::Cylinder => ColliderBuilder::cylinder(l / 2.0, r)
+            .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0)),
+    };
+    shape
+        .mass(body.mass() as f32)
+        .friction(body.friction as f32)
+}
+
+/// A joint frame at `anchor` whose x axis is `axis` (world).
+fn frame(anchor: Vector, axis: Vector) -> Pose {
+    Pose::from_parts(anchor, Rotation::from_rotation_arc(Vector::X, axis.normalize()))
+}
+
+impl RobotSim {
+    pub fn new(model: &Robot, scene: &RobotScene, dt: f64) -> Self {
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::new(0.0, 0.0, -(scene.gravity as f32));
+        let substeps = scene.substeps;
+        world.integration_parameters.dt = (dt / f64::from(substeps)) as f32;
+        world.integration_parameters.num_solver_iterations = scene.solver_iterations;
+        let mut owners = HashMap::new();
+
+        let mut surroundings = 0;
+        if model.ground.enabled {
+            let h = model.ground.height as f32;
+            let c = world.insert_collider(
+                ColliderBuilder::cuboid(500.0, 500.0, 0.5)
+                    .translation(Vector::new(0.0, 0.0, h - 0.5))
+                    .friction(model.ground.friction as f32),
+                None,
+            );
+            owners.insert(c, Owner::Surrounding(surroundings));
+            surroundings += 1;
+        }
+        for o in &model.obstacles {
+            let c = world.insert_collider(
+                ColliderBuilder::cuboid(
+                    o.size[0] as f32 / 2.0,
+                    o.size[1] as f32 / 2.0,
+                    o.size[2] as f32 / 2.0,
+                )
+                .position(Pose::from_parts(v3(o.position), rotation(o.rotation)))
+                .friction(o.friction as f32),
+                None,
+            );
+            owners.insert(c, Owner::Surrounding(surroundings));
+            surroundings += 1;
+        }
+
+        let mut bodies = Vec::new();
+        let mut masses = Vec::new();
+        for (i, b) in model.bodies.iter().enumerate() {
+            let builder = if b.fixed {
+                RigidBodyBuilder::fixed()
+            } else {
+                RigidBodyBuilder::dynamic()
+            };
+            let h = world.insert_body(
+                builder
+                    .pose(Pose::from_parts(v3(b.position), rotation(b.rotation)))
+                    .can_sleep(false),
+            );
+            let mut c = collider(b);
+            if !b.collides {
+                c = c.collision_groups(InteractionGroups::none());
+            }
+            let c = world.insert_collider(c, Some(h));
+            owners.insert(c, Owner::Body(i));
+            bodies.push(h);
+            masses.push(b.mass() as f32);
+        }
+        let anchor_body = world.insert_body(RigidBodyBuilder::fixed());
+        let handle_of = |name: &str| -> RigidBodyHandle {
+            if name == WORLD {
+                anchor_body
+            } else {
+                let i = model.bodies.iter().position(|b| b.name == name);
+                bodies[i.expect("validated: joints name known bodies")]
+            }
+        };
+
+        let mut axes = Vec::new();
+        let mut passive = Vec::new();
+        for j in &model.joints {
+            let parent = handle_of(&j.parent);
+            let child = handle_of(&j.child);
+            let child_index = model.bodies.iter().position(|b| b.name == j.child);
+            let child_mass = masses[child_index.expect("validated")];
+            let anchor = v3(j.anchor);
+            let directions: Vec<Vector> = if j.kind == JointType::Ball && j.axes.is_empty() {
+                vec![Vector::X, Vector::Y, Vector::Z]
+            } else {
+                j.axes.iter().map(|a| v3(*a).normalize()).collect()
+            };
+            if j.kind == JointType::Fixed {
+                let pose1 = *world.bodies[parent].position();
+                let pose2 = *world.bodies[child].position();
+                let at = Pose::from_translation(anchor);
+                let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_FIXED_AXES)
+                    .local_frame1(pose1.inv_mul(&at))
+                    .local_frame2(pose2.inv_mul(&at))
+                    .contacts_enabled(false);
+                world
+                    .insert_multibody_joint(parent, child, joint)
+                    .expect("validated: the joints form a tree");
+                continue;
+            }
+            // One link per axis: parent -> gimbal -> ... -> child.
+            let mut from = parent;
+            for (k, dir) in directions.iter().enumerate() {
+                let last = k + 1 == directions.len();
+                let to = if last {
+                    child
+                } else {
+                    let m = (child_mass * GIMBAL_MASS_FRACTION).max(1.0e-3);
+                    let r = 0.01_f32;
+                    let inertia = 0.4 * m * r * r;
+                    world.insert_body(
+                        RigidBodyBuilder::dynamic()
+                            .translation(anchor)
+                            .can_sleep(false)
+                            .additional_mass_properties(MassProperties::new(
+                                Vector::ZERO,
+                                m,
+                                Vector::splat(inertia),
+                            )),
+                    )
+                };
+                let f = frame(anchor, *dir);
+                let pose1 = *world.bodies[from].position();
+                let pose2 = *world.bodies[to].position();
+                let (locked, axis) = if j.kind == JointType::Prismatic {
+                    (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX)
+                } else {
+                    (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX)
+                };
+                let mut joint = GenericJointBuilder::new(locked)
+                    .local_frame1(pose1.inv_mul(&f))
+                    .local_frame2(pose2.inv_mul(&f))
+                    .motor_model(axis, MotorModel::ForceBased)
+                    .contacts_enabled(false);
+                if let Some(l) = j.limits.get(k) {
+                    joint = joint.limits(axis, [l[0] as f32, l[1] as f32]);
+                }
+                let on = j.start == StartMode::Hold;
+                if on {
+                    joint = joint
+                        .motor_position(axis, 0.0, j.stiffness as f32, j.motor_damping as f32)
+                        .motor_max_force(axis, j.max_torque as f32);
+                }
+                let link = world
+                    .insert_multibody_joint(from, to, joint)
+                    .expect("validated: the joints form a tree");
+                passive.push((link, j.damping as f32, j.armature as f32));
+                axes.push(Axis {
+                    link,
+                    axis,
+                    parent: from,
+                    child: to,
+                    local_axis: pose2.rotation.inverse() * *dir,
+                    angular: j.kind != JointType::Prismatic,
+                    stiffness: j.stiffness as f32,
+                    damping: j.motor_damping as f32,
+                    max_torque: j.max_torque as f32,
+                    setpoint: 0.0,
+                    on,
+                    commanded: false,
+                });
+                from = to;
+            }
+        }
+        // Damping and armature once the trees are complete (rapier resets them as it links
+        // bodies): none on the free-floating roots' six degrees of freedom (rapier's default
+        // puts 0.1 on every angular one), the joint's own on each axis.
+        for h in &bodies {
+            let Some(id) = world.multibody_joints.rigid_body_link(*h).copied() else {
+                continue;
+            };
+            if id.id == 0 {
+                let mb = world
+                    .multibody_joints
+                    .get_multibody_mut(id.multibody)
+                    .expect("linked");
+                let n = mb.root().joint().ndofs();
+                mb.damping_mut().rows_mut(0, n).fill(0.0);
+            }
+        }
+        for (link, damping, armature) in passive {
+            let (mb, id) = world.multibody_joints.get_mut(link).expect("inserted");
+            let dof = mb.link(id).expect("inserted link").assembly_id();
+            mb.damping_mut()[dof] = damping;
+            mb.armature_mut()[dof] = armature;
+        }
+
+        let targets = model
+            .targets
+            .iter()
+            .map(|t| (t.name.clone(), v3(t.position)))
+            .collect();
+        let n = model.bodies.len();
+        let mut sim = RobotSim {
+            world,
+            bodies,
+            masses,
+            axes,
+            targets,
+            owners,
+            surroundings,
+            touching: vec![false; (n + 1) * surroundings],
+            yaw: vec![0.0; n],
+            substeps,
+            dt: dt as f32,
+            model: model.clone(),
+        };
+        sim.yaw = (0..n).map(|i| sim.euler(i).2).collect();
+        sim
+    }
+
+    /// Roll, pitch, yaw of body `i`.
+    fn euler(&self, i: usize) -> (f64, f64, f64) {
+        let (yaw, pitch, roll) = self.world.bodies[self.bodies[i]]
+            .rotation()
+            .to_euler(EulerRot::ZYX);
+        (f64::from(roll), f64::from(pitch), f64::from(yaw))
+    }
+
+    /// The joint coordinate and rate of axis `a`.
+    fn axis_state(&self, a: &Axis) -> (f32, f32) {
+        let (mb, id) = self.world.multibody_joints.get(a.link).expect("built");
+        let link = mb.link(id).expect("built");
+        let q = link.joint().coords()[a.axis as usize];
+        let v = mb.generalized_velocity()[link.assembly_id()];
+        (q, v)
+    }
+
+    /// Applies the channels' outputs (in the robot's channel order: per axis the target, the
+    /// torque and the adjustment) and advances one control step. `false` if the simulation blew up.
+    pub fn step(&mut self, outputs: &[Output]) -> bool {
+        let dt = self.dt;
+        for h in &self.bodies {
+            self.world.bodies[*h].reset_forces(false);
+        }
+        for i in 0..self.axes.len() {
+            let (target, torque, adjust) = (
+                outputs[3 * i],
+                outputs[3 * i + 1].effort() as f32,
+                outputs[3 * i + 2].effort() as f32,
+            );
+            let (q, _) = self.axis_state(&self.axes[i]);
+            let a = &mut self.axes[i];
+            if target != Output::Target(Command::Free) {
+                a.commanded = true;
+            }
+            let mut velocity = 0.0;
+            let mut max_torque = a.max_torque;
+            match target {
+                Output::Target(Command::Hold {
+                    angle,
+                    max_torque: m,
+                    remaining,
+                }) => {
+                    if !a.on {
+                        a.setpoint = q;
+                        a.on = true;
+                    }
+                    let angle = angle as f32;
+                    let remaining = remaining as f32;
+                    if remaining > dt {
+                        velocity = (angle - a.setpoint) / remaining;
+                        a.setpoint += velocity * dt;
+                    } else {
+                        a.setpoint = angle;
+                    }
+                    max_torque = m as f32;
+                }
+                _ if a.commanded => a.on = false,
+                _ => {}
+            }
+            let (stiffness, damping) = if a.on || adjust != 0.0 {
+                (a.stiffness, a.damping)
+            } else {
+                (0.0, 0.0)
+            };
+            let base = if a.on { a.setpoint } else { q };
+            let (axis, link, parent, child) = (a.axis, a.link, a.parent, a.child);
+            let local_axis = a.local_axis;
+            let angular = a.angular;
+            let (mb, id) = self.world.multibody_joints.get_mut(link).expect("built");
+            let data = &mut mb.link_mut(id).expect("built").joint.data;
+            data.set_motor(axis, base + adjust, velocity, stiffness, damping);
+            data.set_motor_max_force(axis, max_torque.max(0.0));
+            if torque != 0.0 {
+                let world_axis = *self.world.bodies[child].rotation() * local_axis;
+                let (on_child, on_parent) = (world_axis * torque, world_axis * -torque);
+                if angular {
+                    self.world.bodies[child].add_torque(on_child, true);
+                    self.world.bodies[parent].add_torque(on_parent, true);
+                } else {
+                    self.world.bodies[child].add_force(on_child, true);
+                    self.world.bodies[parent].add_force(on_parent, true);
+                }
+            }
+        }
+        self.touching.fill(false);
+        for _ in 0..self.substeps {
+            self.world.step();
+            self.record_contacts();
+        }
+        for i in 0..self.bodies.len() {
+            let (_, _, yaw) = self.euler(i);
+            let turn = std::f64::consts::TAU;
+            let d = (yaw - self.yaw[i]).rem_euclid(turn);
+            self.yaw[i] += if d > turn / 2.0 { d - turn } else { d };
+        }
+        self.world.quarantine().is_empty()
+            && self.bodies.iter().all(|h| {
+                let b = &self.world.bodies[*h];
+                b.translation().is_finite()
+                    && b.linvel().length() < EXPLODED_SPEED
+                    && b.angvel().length() < EXPLODED_SPEED
+            })
+    }
+
+    fn record_contacts(&mut self) {
+        let n = self.bodies.len();
+        for pair in self.world.narrow_phase.contact_pairs() {
+            if !pair.has_any_active_contact() {
+                continue;
+            }
+            let owners = (
+                self.owners.get(&pair.collider1),
+                self.owners.get(&pair.collider2),
+            );
+            let (b, s) = match owners {
+                (Some(Owner::Body(b)), Some(Owner::Surrounding(s)))
+                | (Some(Owner::Surrounding(s)), Some(Owner::Body(b))) => (*b, *s),
+                _ => continue,
+            };
+            self.touching[s * (n + 1) + b] = true;
+            self.touching[s * (n + 1) + n] = true;
+        }
+    }
+
+    /// Whether any body touched surrounding `s` during the last control step.
+    pub fn touched(&self, s: usize) -> bool {
+        self.touching[s * (self.bodies.len() + 1) + self.bodies.len()]
+    }
+
+    /// How many surroundings (the ground, then the obstacles) the robot can touch.
+    pub fn surroundings(&self) -> usize {
+        self.surroundings
+    }
+
+    /// Every sensor's value, in the order of [`Robot::sensors`].
+    pub fn sensors(&self, out: &mut Vec<f64>) {
+        out.clear();
+        for (i, h) in self.bodies.iter().enumerate() {
+            let b = &self.world.bodies[*h];
+            let (p, v, w) = (b.translation(), b.linvel(), b.angvel());
+            let (roll, pitch, _) = self.euler(i);
+            let up = *b.rotation() * Vector::Z;
+            let tilt = up.z.clamp(-1.0, 1.0).acos();
+            out.extend([p.x, p.y, p.z, v.x, v.y, v.z].map(f64::from));
+            out.extend([roll, pitch, self.yaw[i]]);
+            out.extend([w.x, w.y, w.z, tilt].map(f64::from));
+        }
+        for a in &self.axes {
+            let (q, v) = self.axis_state(a);
+            out.extend([f64::from(q), f64::from(v)]);
+        }
+        let total: f32 = self.masses.iter().sum();
+        let com = self
+            .bodies
+            .iter()
+            .zip(&self.masses)
+            .map(|(h, m)| self.world.bodies[*h].translation() * *m)
+            .fold(Vector::ZERO, |acc, x| acc + x)
+            / total;
+        out.extend([com.x, com.y, com.z].map(f64::from));
+        for p in &self.model.probes {
+            let body = self.body(&p.body);
+            let point = body.position().transform_point(v3(p.point));
+            let velocity = body.velocity_at_point(point);
+            let (origin, axes, ref_velocity) = match self.body_index(&p.relative_to) {
+                Some(i) => {
+                    let r = &self.world.bodies[self.bodies[i]];
+                    let origin = r.position().transform_point(v3(p.offset));
+                    (origin, *r.rotation(), r.velocity_at_point(origin))
+                }
+                None => {
+                    let at = self.targets.get(&p.relative_to).copied();
+                    (at.unwrap_or(Vector::ZERO) + v3(p.offset), Rotation::IDENTITY, Vector::ZERO)
+                }
+            };
+            let rel = axes.inverse() * (point - origin);
+            let vel = axes.inverse() * (velocity - ref_velocity);
+            out.extend([rel.x, rel.y, rel.z, rel.length()].map(f64::from));
+            out.extend([vel.x, vel.y, vel.z].map(f64::from));
+        }
+        let n = self.bodies.len();
+        for s in 0..self.surroundings {
+            for b in 0..=n {
+                out.push(if self.touching[s * (n + 1) + b] { 1.0 } else { 0.0 });
+            }
+        }
+    }
+
+    fn body_index(&self, name: &str) -> Option<usize> {
+        self.model.bodies.iter().position(|b| b.name == name)
+    }
+
+    fn body(&self, name: &str) -> &RigidBody {
+        &self.world.bodies[self.bodies[self.body_index(name).expect("validated probe body")]]
+    }
+
+    /// Body `i`'s pose: position and rotation quaternion (x, y, z, w), for replays.
+    pub fn pose(&self, i: usize) -> ([f32; 3], [f32; 4]) {
+        let b = &self.world.bodies[self.bodies[i]];
+        let (p, r) = (b.translation(), b.rotation());
+        ([p.x, p.y, p.z], [r.x, r.y, r.z, r.w])
+    }
+}
