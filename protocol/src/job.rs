@@ -13,7 +13,7 @@ pub type Includes = BTreeMap<String, String>;
 
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
-    #[error("{origin}: cannot read the job file: {source}")]
+    #[error("{origin}: cannot read the file: {source}")]
     Read {
         origin: String,
         source: std::io::Error,
@@ -346,9 +346,7 @@ impl Job {
                 )
             })?;
             let robot = Robot::parse(robot_text, &robot_origin)?;
-            scene
-                .attach(robot)
-                .map_err(|m| invalid("[scene", m))?;
+            scene.attach(robot).map_err(|m| invalid("[scene", m))?;
         }
         file.ga.validate().map_err(|m| invalid("[ga]", m))?;
         let dt = file.simulation.dt.unwrap_or(file.scene.default_dt());

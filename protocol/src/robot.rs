@@ -288,15 +288,23 @@ impl Body {
         let pi = std::f64::consts::PI;
         match self.shape {
             Shape::Box => {
-                unused(&[("radius", self.radius.is_some()), ("length", self.length.is_some())])?;
+                unused(&[
+                    ("radius", self.radius.is_some()),
+                    ("length", self.length.is_some()),
+                ])?;
                 let s = self.size.ok_or("a box needs `size` = [x, y, z]")?;
                 if !s.iter().all(|v| v.is_finite() && *v > 0.0) {
-                    return Err(format!("`size` must be three positive numbers, found {s:?}"));
+                    return Err(format!(
+                        "`size` must be three positive numbers, found {s:?}"
+                    ));
                 }
                 Ok(s[0] * s[1] * s[2])
             }
             Shape::Sphere => {
-                unused(&[("size", self.size.is_some()), ("length", self.length.is_some())])?;
+                unused(&[
+                    ("size", self.size.is_some()),
+                    ("length", self.length.is_some()),
+                ])?;
                 let r = positive("radius", self.radius)?;
                 Ok(4.0 / 3.0 * pi * r.powi(3))
             }
@@ -340,7 +348,10 @@ impl Robot {
     /// each joint's type, a joint tree.
     pub fn validate(&self) -> Result<(), RobotProblem> {
         if self.bodies.is_empty() {
-            return Err(problem("[[bodies]]", "a robot needs at least one body".into()));
+            return Err(problem(
+                "[[bodies]]",
+                "a robot needs at least one body".into(),
+            ));
         }
         let mut names: Vec<&str> = Vec::new();
         let reserved = [WORLD, GROUND, "com", "touches", "time"];
@@ -488,7 +499,10 @@ impl Robot {
                     Some(p) if p == i => {
                         return Err(problem(
                             format!("\"{}\"", b.name),
-                            format!("body `{}` is its own ancestor: the joints form a loop", b.name),
+                            format!(
+                                "body `{}` is its own ancestor: the joints form a loop",
+                                b.name
+                            ),
                         ))
                     }
                     Some(p) => at = p,
@@ -680,8 +694,16 @@ position = [1, 0, 0.5]
     #[test]
     fn refuses_what_a_joint_cannot_be() {
         let cases = [
-            (r#"child = "link""#, r#"child = "lnk""#, "child `lnk` is not a body"),
-            (r#"parent = "base""#, r#"parent = "bse""#, "parent `bse` is not a body"),
+            (
+                r#"child = "link""#,
+                r#"child = "lnk""#,
+                "child `lnk` is not a body",
+            ),
+            (
+                r#"parent = "base""#,
+                r#"parent = "bse""#,
+                "parent `bse` is not a body",
+            ),
             (
                 "axes = [[1, 0, 0], [0, 1, 0]]",
                 "axes = [[1, 0, 0]]",
@@ -697,9 +719,21 @@ position = [1, 0, 0.5]
                 "limits = [[1, -1], [-0.5, 0.5]]",
                 "low <= high",
             ),
-            (r#"body = "link""#, r#"body = "arm2""#, "probe `tip`: body `arm2`"),
-            ("length = 0.5", "length = -0.5", "`length` must be a positive"),
-            (r#"name = "wall""#, r#"name = "link""#, "two parts are named `link`"),
+            (
+                r#"body = "link""#,
+                r#"body = "arm2""#,
+                "probe `tip`: body `arm2`",
+            ),
+            (
+                "length = 0.5",
+                "length = -0.5",
+                "`length` must be a positive",
+            ),
+            (
+                r#"name = "wall""#,
+                r#"name = "link""#,
+                "two parts are named `link`",
+            ),
         ];
         for (from, to, expect) in cases {
             let text = ARM.replacen(from, to, 1);

@@ -249,7 +249,11 @@ impl RobotScene {
             }
         }
         let around = model.surroundings();
-        if let Some(s) = self.stop_on_touch.iter().find(|s| !around.contains(&s.as_str())) {
+        if let Some(s) = self
+            .stop_on_touch
+            .iter()
+            .find(|s| !around.contains(&s.as_str()))
+        {
             return Err(format!(
                 "scene.stop_on_touch names `{s}`, which is neither the ground nor an obstacle (known: {})",
                 around.join(", ")
@@ -257,7 +261,9 @@ impl RobotScene {
         }
         for (name, m) in &self.measurements {
             if ROBOT_MEASUREMENTS.contains(&name.as_str()) {
-                return Err(format!("measurement `{name}` is built in; choose another name"));
+                return Err(format!(
+                    "measurement `{name}` is built in; choose another name"
+                ));
             }
             if !self.names.sensors.contains(&m.sensor) {
                 return Err(format!(
@@ -295,7 +301,7 @@ impl RobotScene {
 pub enum Scene {
     CartPole(CartPole),
     /// `kind = "robot"`: an articulated robot from a description file.
-    Robot(RobotScene),
+    Robot(Box<RobotScene>),
     /// `kind = "channels"`: names only, no dynamics (see [`ChannelsOnly`]).
     Channels(ChannelsOnly),
 }
@@ -325,7 +331,12 @@ impl Scene {
     pub fn channels(&self) -> Vec<(&str, ChannelKind)> {
         match self {
             Scene::CartPole(_) => vec![("cart.force", ChannelKind::Effort)],
-            Scene::Robot(r) => r.names.channels.iter().map(|(n, k)| (n.as_str(), *k)).collect(),
+            Scene::Robot(r) => r
+                .names
+                .channels
+                .iter()
+                .map(|(n, k)| (n.as_str(), *k))
+                .collect(),
             Scene::Channels(c) => c
                 .targets
                 .iter()

@@ -272,8 +272,8 @@ fn run_robot(
             r.min = r.min.min(v);
         }
         if let Some((f, z, tilt)) = fall {
-            let down = f.below.is_some_and(|b| values[z] < b)
-                || f.tilt.is_some_and(|a| values[tilt] > a);
+            let down =
+                f.below.is_some_and(|b| values[z] < b) || f.tilt.is_some_and(|a| values[tilt] > a);
             if down && !fallen {
                 fallen = true;
                 fall_time = f64::from(taken) * dt;

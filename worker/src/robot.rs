@@ -79,12 +79,7 @@ fn v3(a: [f64; 3]) -> Vector {
 
 /// Roll, pitch, yaw applied about the world's x, then y, then z.
 fn rotation(rpy: [f64; 3]) -> Rotation {
-    Rotation::from_euler(
-        EulerRot::ZYX,
-        rpy[2] as f32,
-        rpy[1] as f32,
-        rpy[0] as f32,
-    )
+    Rotation::from_euler(EulerRot::ZYX, rpy[2] as f32, rpy[1] as f32, rpy[0] as f32)
 }
 
 fn collider(body: &Body) -> ColliderBuilder {
@@ -98,8 +93,11 @@ fn collider(body: &Body) -> ColliderBuilder {
         Shape::Sphere => ColliderBuilder::ball(r),
         Shape::Capsule => ColliderBuilder::capsule_z(l / 2.0, r),
         // parry's cylinders stand along y: turn it onto z.
-        Shape::Cylinder => ColliderBuilder::cylinder(l / 2.0, r)
-            .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0)),
+        Shape::Cylinder => ColliderBuilder::cylinder(l / 2.0, r).rotation(Vector::new(
+            std::f32::consts::FRAC_PI_2,
+            0.0,
+            0.0,
+        )),
     };
     shape
         .mass(body.mass() as f32)
@@ -108,7 +106,10 @@ fn collider(body: &Body) -> ColliderBuilder {
 
 /// A joint frame at `anchor` whose x axis is `axis` (world).
 fn frame(anchor: Vector, axis: Vector) -> Pose {
-    Pose::from_parts(anchor, Rotation::from_rotation_arc(Vector::X, axis.normalize()))
+    Pose::from_parts(
+        anchor,
+        Rotation::from_rotation_arc(Vector::X, axis.normalize()),
+    )
 }
 
 impl RobotSim {
@@ -376,11 +377,13 @@ impl RobotSim {
                 _ if a.commanded => a.on = false,
                 _ => {}
             }
-            let (stiffness, damping) = if a.on || adjust != 0.0 {
-                (a.stiffness, a.damping)
-            } else {
-                (0.0, 0.0)
-            };
+            // An off motor gets no force at all: rapier's force-based motor with zero gains
+            // is not off but rigid (its constraint softness divides by the gains).
+            let driven = a.on || adjust != 0.0;
+            let (stiffness, damping) = (a.stiffness, a.damping);
+            if !driven {
+                max_torque = 0.0;
+            }
             let base = if a.on { a.setpoint } else { q };
             let (axis, link, parent, child) = (a.axis, a.link, a.parent, a.child);
             let local_axis = a.local_axis;
@@ -489,7 +492,11 @@ impl RobotSim {
                 }
                 None => {
                     let at = self.targets.get(&p.relative_to).copied();
-                    (at.unwrap_or(Vector::ZERO) + v3(p.offset), Rotation::IDENTITY, Vector::ZERO)
+                    (
+                        at.unwrap_or(Vector::ZERO) + v3(p.offset),
+                        Rotation::IDENTITY,
+                        Vector::ZERO,
+                    )
                 }
             };
             let rel = axes.inverse() * (point - origin);
@@ -500,7 +507,11 @@ impl RobotSim {
         let n = self.bodies.len();
         for s in 0..self.surroundings {
             for b in 0..=n {
-                out.push(if self.touching[s * (n + 1) + b] { 1.0 } else { 0.0 });
+                out.push(if self.touching[s * (n + 1) + b] {
+                    1.0
+                } else {
+                    0.0
+                });
             }
         }
     }
