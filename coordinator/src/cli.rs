@@ -34,6 +34,8 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Run the jobs of a comparison file over its seeds and tabulate their final fitness.
+    Compare(crate::compare::CompareArgs),
     /// Serve evaluations as a worker (how the coordinator starts its local workers).
     #[command(hide = true)]
     Worker(WorkerArgs),

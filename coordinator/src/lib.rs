@@ -3,6 +3,7 @@
 
 pub mod checkpoint;
 pub mod cli;
+pub mod compare;
 pub mod dispatch;
 pub mod ga;
 pub mod local;

@@ -1,4 +1,4 @@
-//! `coordinator`: parse arguments, set up tracing, and run the job (or replay, or serve as a worker).
+//! `coordinator`: parse arguments, set up tracing, and run the job (or compare jobs, replay, or serve as a worker).
 
 use clap::Parser;
 use coordinator::cli::{Cli, Command};
@@ -22,6 +22,14 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     cancel_on_signal(shutdown.clone());
     match cli.command {
         Some(Command::Worker(args)) => worker::serve::run(args.into_config()?, shutdown).await?,
+        Some(Command::Compare(args)) => {
+            let report = coordinator::compare::compare(args, shutdown).await?;
+            println!(
+                "\n{}\ncomparison: {}",
+                report.markdown,
+                report.out.display()
+            );
+        }
         Some(Command::Replay { job, best, out }) => {
             let job = protocol::Job::load(&job)?;
             let out = out.unwrap_or_else(|| best.with_file_name("replay.csv"));

@@ -16,7 +16,9 @@ fn every_scenario_and_test_job_loads() {
         let mut n = 0;
         for entry in std::fs::read_dir(dir).unwrap() {
             let path = entry.unwrap().path();
-            if path.extension().is_some_and(|e| e == "toml") {
+            // `*.compare.toml` are comparisons of jobs (`coordinator compare`), not jobs.
+            let comparison = path.to_string_lossy().ends_with(".compare.toml");
+            if path.extension().is_some_and(|e| e == "toml") && !comparison {
                 Job::load(&path).unwrap_or_else(|e| panic!("{e}"));
                 n += 1;
             }

@@ -1,0 +1,148 @@
+//! `coordinator compare` end to end: two short jobs over two seeds through the cluster (two local
+//! workers on loopback, started once), the table and the per-run CSV, and a second invocation
+//! that finds every run finished.
+
+mod support;
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use support::*;
+
+fn compare(file: &Path, out: &Path) -> Vec<String> {
+    let child = Command::new(COORDINATOR)
+        .arg("compare")
+        .arg(file)
+        .arg("--out")
+        .arg(out)
+        .args([
+            "--local-workers",
+            "2",
+            "--no-progress",
+            "--eval-timeout",
+            "10",
+        ])
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("coordinator starts");
+    finish(Proc(child), |_| {})
+}
+
+/// The `mean` of the last row of a run's `generations.csv`.
+fn last_mean(run_dir: &Path) -> f64 {
+    let mut reader = csv::Reader::from_path(run_dir.join("generations.csv")).unwrap();
+    let mean = reader.headers().unwrap().iter().position(|h| h == "mean");
+    let last = reader.records().last().unwrap().unwrap();
+    last[mean.unwrap()].parse().unwrap()
+}
+
+#[test]
+fn two_jobs_over_two_seeds_make_one_table() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("comparison");
+    let file = job("pendulum-short.compare.toml");
+    let started = std::time::Instant::now();
+    let lines = compare(&file, &out);
+    eprintln!(
+        "comparison of 4 runs: {:.2} s",
+        started.elapsed().as_secs_f64()
+    );
+    assert_eq!(
+        lines.iter().filter(|l| l.starts_with("run ")).count(),
+        4,
+        "{lines:#?}"
+    );
+    assert!(
+        lines
+            .iter()
+            .filter(|l| l.starts_with("gen "))
+            .all(|l| l.contains("workers ")),
+        "{lines:#?}"
+    );
+
+    let csv_text = std::fs::read_to_string(out.join("comparison.csv")).unwrap();
+    let mut reader = csv::Reader::from_reader(csv_text.as_bytes());
+    assert_eq!(
+        reader.headers().unwrap(),
+        vec![
+            "job",
+            "seed",
+            "final_mean",
+            "final_best",
+            "best_ever",
+            "generations",
+            "evaluations",
+            "wall_s"
+        ]
+    );
+    let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    let runs: Vec<(&str, &str)> = rows.iter().map(|r| (&r[0], &r[1])).collect();
+    assert_eq!(
+        runs,
+        [
+            ("pendulum-short-wide", "1"),
+            ("pendulum-short-wide", "2"),
+            ("pendulum-short", "1"),
+            ("pendulum-short", "2")
+        ]
+    );
+    for row in &rows {
+        let dir = out.join(&row[0]).join(format!("seed-{}", &row[1]));
+        let final_mean: f64 = row[2].parse().unwrap();
+        assert_eq!(final_mean, last_mean(&dir), "{row:?}");
+        assert_eq!(&row[5], "8");
+        assert_eq!(&row[6], "96");
+        assert!(dir.join("summary.toml").is_file() && dir.join("best.toml").is_file());
+    }
+
+    let md = std::fs::read_to_string(out.join("comparison.md")).unwrap();
+    let row_of = |name: &str| {
+        md.lines()
+            .find(|l| l.starts_with(&format!("| {name} |")))
+            .unwrap_or_else(|| panic!("no row for {name} in\n{md}"))
+            .to_string()
+    };
+    let baseline: Vec<String> = row_of("pendulum-short-wide")
+        .split('|')
+        .map(|c| c.trim().to_string())
+        .collect();
+    // | job | seeds | final mean | final best | best ever | ratio | thesis | thesis ratio | wall |
+    assert_eq!(baseline[2], "2", "{md}");
+    assert_eq!(baseline[6], "1.00", "{md}");
+    assert_eq!(baseline[7], "—", "{md}");
+    assert!(
+        row_of("pendulum-short")
+            .split('|')
+            .nth(6)
+            .unwrap()
+            .trim()
+            .parse::<f64>()
+            .is_ok(),
+        "{md}"
+    );
+    assert!(
+        lines.iter().any(|l| l.starts_with("| pendulum-short |")),
+        "the table is printed too"
+    );
+
+    // Run again: every run is finished, nothing runs, the same table comes out.
+    let again = compare(&file, &out);
+    assert_eq!(
+        again
+            .iter()
+            .filter(|l| l.contains("finished already"))
+            .count(),
+        4,
+        "{again:#?}"
+    );
+    assert!(!again.iter().any(|l| l.starts_with("gen ")), "{again:#?}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("comparison.csv")).unwrap(),
+        csv_text
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("comparison.md")).unwrap(),
+        md
+    );
+}
