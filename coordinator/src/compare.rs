@@ -451,7 +451,6 @@ pub fn table(c: &Comparison, results: &[RunResult]) -> String {
 pub struct Report {
     pub out: PathBuf,
     pub markdown: String,
-    pub results: Vec<RunResult>,
 }
 
 fn default_out(file: &Path) -> PathBuf {
@@ -512,62 +511,61 @@ pub async fn compare(
                         "run {n}/{total}: {name} seed {seed} finished already ({})",
                         dir.display()
                     );
-                    None
+                    results.push(read_run(&dir, name, seed)?);
+                    continue;
                 }
-                Previous::Unfinished(checkpoint) => Some(Some(checkpoint)),
-                Previous::Nothing => Some(None),
+                Previous::Unfinished(checkpoint) => Some(checkpoint),
+                Previous::Nothing => None,
             };
-            if let Some(resume) = resume {
-                let args = RunArgs {
-                    job: None,
-                    resume: None,
-                    describe: false,
-                    seed: Some(seed),
-                    local_workers: args.local_workers,
-                    min_workers: args.min_workers,
-                    in_process: args.in_process,
-                    threads: args.threads,
-                    out: Some(dir.clone()),
-                    run_id: Some(format!("compare-{started}-{:x}-{n}", std::process::id())),
-                    eval_timeout: args.eval_timeout,
-                    no_progress: args.no_progress,
-                    bus: bus.clone(),
-                };
-                let continued = if resume.is_some() { " (continued)" } else { "" };
-                let mut config = args.into_config(job.clone(), resume)?;
-                if let Evaluators::Bus {
-                    local,
-                    exe,
-                    endpoint,
-                    ..
-                } = &mut config.evaluators
-                {
-                    if workers.is_none() && *local > 0 {
-                        info!(workers = *local, endpoint = %endpoint, "starting local workers for the comparison");
-                        workers =
-                            Some(LocalWorkers::spawn(exe, *local, endpoint).map_err(|error| {
-                                CompareError::Spawn {
-                                    exe: exe.clone(),
-                                    error,
-                                }
-                            })?);
-                    }
-                    *local = 0;
+            let run_args = RunArgs {
+                job: None,
+                resume: None,
+                describe: false,
+                seed: Some(seed),
+                local_workers: args.local_workers,
+                min_workers: args.min_workers,
+                in_process: args.in_process,
+                threads: args.threads,
+                out: Some(dir.clone()),
+                run_id: Some(format!("compare-{started}-{:x}-{n}", std::process::id())),
+                eval_timeout: args.eval_timeout,
+                no_progress: args.no_progress,
+                bus: bus.clone(),
+            };
+            let continued = if resume.is_some() { " (continued)" } else { "" };
+            let mut config = run_args.into_config(job.clone(), resume)?;
+            if let Evaluators::Bus {
+                local,
+                exe,
+                endpoint,
+                ..
+            } = &mut config.evaluators
+            {
+                if workers.is_none() && *local > 0 {
+                    info!(workers = *local, endpoint = %endpoint, "starting local workers for the comparison");
+                    workers =
+                        Some(LocalWorkers::spawn(exe, *local, endpoint).map_err(|error| {
+                            CompareError::Spawn {
+                                exe: exe.clone(),
+                                error,
+                            }
+                        })?);
                 }
-                println!(
-                    "run {n}/{total}: {name} seed {seed}{continued} → {}",
-                    dir.display()
-                );
-                let outcome = crate::run(config, shutdown.clone()).await;
-                if shutdown.is_cancelled() {
-                    return Err(CompareError::Interrupted { done: n - 1, total });
-                }
-                outcome.map_err(|error| CompareError::Run {
-                    job: name.clone(),
-                    seed,
-                    error,
-                })?;
+                *local = 0;
             }
+            println!(
+                "run {n}/{total}: {name} seed {seed}{continued} → {}",
+                dir.display()
+            );
+            let outcome = crate::run(config, shutdown.clone()).await;
+            if shutdown.is_cancelled() {
+                return Err(CompareError::Interrupted { done: n - 1, total });
+            }
+            outcome.map_err(|error| CompareError::Run {
+                job: name.clone(),
+                seed,
+                error,
+            })?;
             let result = read_run(&dir, name, seed)?;
             info!(job = %name, seed, final_mean = result.final_mean, best_ever = result.best_ever, wall_s = result.wall_s, "run finished");
             results.push(result);
@@ -585,11 +583,7 @@ pub async fn compare(
         error,
     })?;
     write_csv(&out.join("comparison.csv"), &results)?;
-    Ok(Report {
-        out,
-        markdown,
-        results,
-    })
+    Ok(Report { out, markdown })
 }
 
 #[cfg(test)]
