@@ -2,6 +2,7 @@
 
 use crate::fitness::{FitnessSpec, Formula};
 use crate::layout::{Layout, NetworkSpec};
+use crate::phase::{Phase, PhaseSpec};
 use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -257,6 +258,10 @@ pub struct JobFile {
     pub network: NetworkSpec,
     pub fitness: FitnessSpec,
     pub ga: GaConfig,
+    /// Evolution in phases (`[[phases]]`, see [`crate::phase`]); none: one phase of the whole
+    /// network and the `[fitness]` formula.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub phases: Vec<PhaseSpec>,
 }
 
 fn default_simulation() -> SimulationSpec {
@@ -272,6 +277,8 @@ pub struct Job {
     pub file: JobFile,
     pub layout: Layout,
     pub formula: Formula,
+    /// The `[[phases]]`, checked; empty: one phase of the whole network.
+    pub phases: Vec<Phase>,
     /// The job file's text, as sent to workers.
     pub source: String,
     /// BLAKE3 of `source`, hex: how workers name and cache the job.
@@ -353,12 +360,19 @@ impl Job {
                     message: e.to_string(),
                 }
             })?;
+        let phases =
+            crate::phase::compile(&file, &layout).map_err(|(at, e)| JobError::Invalid {
+                origin: origin.to_string(),
+                line: text[..at].matches('\n').count() + 1,
+                message: e.to_string(),
+            })?;
         Ok(Job {
             digest: blake3::hash(text.as_bytes()).to_hex().to_string(),
             source: text.to_string(),
             file,
             layout,
             formula,
+            phases,
         })
     }
 

@@ -66,6 +66,8 @@ pub enum LayoutError {
     BadUnguided(String),
     #[error("a genome of {found} genes does not fit this layout of {expected}")]
     GenomeLength { expected: usize, found: usize },
+    #[error("phase {phase} is not a phase of this job (it has {count})")]
+    UnknownPhase { phase: usize, count: usize },
     #[error("gene {index} (`{name}`) is {value}, which is not a finite number")]
     NotFinite {
         index: usize,
@@ -366,26 +368,45 @@ pub struct Layout {
     spec: NetworkSpec,
     params: Vec<Params>,
     genes: Vec<GeneDef>,
+    /// What each gene of `genes` belongs to.
+    owners: Vec<GeneOwner>,
+}
+
+/// What a gene belongs to: a node (a relay or an action), or a vector between two nodes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum GeneOwner {
+    Node(String),
+    Vector { from: String, to: String },
 }
 
 /// Walks the layout in a fixed order (subnetworks, actions, vectors), asking `value` for each
 /// parameter; the same walk builds the gene list and decodes a genome, so the two can never
 /// disagree.
-fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f64) -> Network {
+fn walk(
+    layout: &Layout,
+    value: &mut dyn FnMut(&GeneOwner, String, &GeneSpec, GeneKind) -> f64,
+) -> Network {
     let spec = &layout.spec;
     let subnetworks = spec
         .subnetworks
         .iter()
         .map(|s| Subnetwork {
             name: s.name.clone(),
-            priority: value(format!("{}.priority", s.name), &s.priority, GeneKind::Real),
+            priority: value(
+                &GeneOwner::Node(s.name.clone()),
+                format!("{}.priority", s.name),
+                &s.priority,
+                GeneKind::Real,
+            ),
             parent: s.parent.clone(),
         })
         .collect();
     let mut actions = Vec::with_capacity(spec.actions.len());
     for (a, params) in spec.actions.iter().zip(&layout.params) {
         let n = &a.name;
-        let mut real = |key: &str, g: &GeneSpec| value(format!("{n}.{key}"), g, GeneKind::Real);
+        let owner = GeneOwner::Node(n.clone());
+        let mut real =
+            |key: &str, g: &GeneSpec| value(&owner, format!("{n}.{key}"), g, GeneKind::Real);
         let kind = match params {
             Params::Strategy {
                 input,
@@ -399,6 +420,7 @@ fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f
                     GeneSpec::range(0.0, functions.len() as f64)
                 };
                 let f = value(
+                    &owner,
                     format!("{n}.function"),
                     &function_gene,
                     GeneKind::Discrete(functions.len()),
@@ -407,7 +429,7 @@ fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f
                     input: input.clone(),
                     input_norm: *input_norm,
                     function: functions[f as usize],
-                    scale: value(format!("{n}.scale"), scale, GeneKind::Real),
+                    scale: value(&owner, format!("{n}.scale"), scale, GeneKind::Real),
                 }
             }
             Params::Pid {
@@ -450,11 +472,11 @@ fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f
                 urgency: real("urgency", urgency),
             },
         };
-        let priority = value(format!("{n}.priority"), &a.priority, GeneKind::Real);
+        let priority = value(&owner, format!("{n}.priority"), &a.priority, GeneKind::Real);
         let duration = a
             .duration
             .as_ref()
-            .map(|d| value(format!("{n}.duration"), d, GeneKind::Real));
+            .map(|d| value(&owner, format!("{n}.duration"), d, GeneKind::Real));
         actions.push(Action {
             name: n.clone(),
             channel: a.channel.clone(),
@@ -475,8 +497,12 @@ fn walk(layout: &Layout, value: &mut dyn FnMut(String, &GeneSpec, GeneKind) -> f
     let mut vectors = Vec::new();
     for v in &spec.vectors {
         let label = format!("{}->{}", v.from, v.to);
-        let signed = value(format!("{label}.value"), &v.value, GeneKind::Real);
-        let active = value(format!("{label}.active"), &v.active, GeneKind::Real) >= 0.5;
+        let owner = GeneOwner::Vector {
+            from: v.from.clone(),
+            to: v.to.clone(),
+        };
+        let signed = value(&owner, format!("{label}.value"), &v.value, GeneKind::Real);
+        let active = value(&owner, format!("{label}.active"), &v.active, GeneKind::Real) >= 0.5;
         if !active {
             continue;
         }
@@ -646,9 +672,10 @@ impl Layout {
             spec,
             params,
             genes: Vec::new(),
+            owners: Vec::new(),
         };
-        let mut genes = Vec::new();
-        walk(&layout, &mut |name, g, kind| match *g {
+        let (mut genes, mut owners) = (Vec::new(), Vec::new());
+        walk(&layout, &mut |owner, name, g, kind| match *g {
             GeneSpec::Fixed(v) => v,
             GeneSpec::Evolved { init, feasible } => {
                 genes.push(GeneDef {
@@ -657,16 +684,23 @@ impl Layout {
                     feasible,
                     kind,
                 });
+                owners.push(owner.clone());
                 init.lo
             }
         });
         layout.genes = genes;
+        layout.owners = owners;
         Ok(layout)
     }
 
     /// The evolvable genes, in genome order.
     pub fn genes(&self) -> &[GeneDef] {
         &self.genes
+    }
+
+    /// What gene `index` (genome order) belongs to.
+    pub fn gene_owner(&self, index: usize) -> &GeneOwner {
+        &self.owners[index]
     }
 
     /// The explicit layout: an unguided one as generated.
@@ -696,7 +730,7 @@ impl Layout {
     pub fn decode(&self, genome: &[f64]) -> Result<Network, LayoutError> {
         self.check(genome)?;
         let mut next = 0;
-        Ok(walk(self, &mut |_, g, kind| match *g {
+        Ok(walk(self, &mut |_, _, g, kind| match *g {
             GeneSpec::Fixed(v) => v,
             GeneSpec::Evolved { .. } => {
                 let x = genome[next];

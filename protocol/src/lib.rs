@@ -11,6 +11,7 @@ pub mod keys;
 pub mod layout;
 pub mod message;
 pub mod network;
+pub mod phase;
 pub mod scene;
 pub mod unguided;
 
@@ -18,6 +19,7 @@ pub use dot::to_dot;
 pub use fitness::{Formula, FormulaError, Measurements};
 pub use gene::{GeneDef, GeneSpec, Interval};
 pub use job::{Job, JobError};
-pub use layout::{Genome, Layout, LayoutError};
+pub use layout::{GeneOwner, Genome, Layout, LayoutError};
 pub use message::{Envelope, Message, MessageError, PROTOCOL_VERSION};
 pub use network::Network;
+pub use phase::{Earlier, GenePhase, Phase, PhaseError};

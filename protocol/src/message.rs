@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Bumped whenever a message type changes shape.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 /// No frame may be larger than this (a job with its robot files fits well inside).
 pub const MAX_FRAME_BYTES: usize = 4 << 20;
 
@@ -47,6 +47,8 @@ pub struct EvalRequest {
     pub genome: Vec<f64>,
     /// The evaluation's own seed (initial-state noise, sensor noise), derived from the run seed.
     pub seed: u64,
+    /// The job's phase to evaluate in (its network and formula); 0 for a job without phases.
+    pub phase: u32,
 }
 
 /// What one evaluation measured.
@@ -158,6 +160,7 @@ mod tests {
             eval_id: 7,
             genome: vec![0.5, -1.25],
             seed: 42,
+            phase: 1,
         })
     }
 

@@ -1,0 +1,377 @@
+//! Evolution in phases (SPEC §3; §5.4.5, §6.5): the `[[phases]]` schema, which nodes and genes
+//! each phase runs and evolves, and the network a genome stands for in a phase.
+//!
+//! ```toml
+//! [[phases]]
+//! name = "b1"                # unique
+//! subnetworks = ["b1"]       # the relays active in this phase; the top level is always active
+//! generations = 50
+//! formula = "d_x^5 + d_y^5"  # optional; default: the job's [fitness] formula
+//! [[phases]]
+//! name = "b1+b2"
+//! subnetworks = ["b1", "b2"]
+//! generations = 50
+//! earlier = "freeze"         # or "evolve" (default): genes evolved in earlier phases
+//! ```
+//!
+//! - A relay is active in a phase when it and every relay enclosing it are listed; an action when
+//!   its subnetwork is (top-level actions always); the root always; a reset when it restarts the
+//!   root or an active relay; a vector when both its ends are. Inactive nodes and vectors are
+//!   pruned from the phase's network, as if they had no active input.
+//! - A gene belongs to its node or vector and is active with it. It *evolves* in a phase when it
+//!   is active and not frozen; the others are copied unchanged from parent to child, so a gene of
+//!   a later phase keeps the value it was initialised with until its phase starts, and then starts
+//!   from the population the previous phase left.
+//! - `earlier = "freeze"`: when the phase starts, every gene an earlier phase evolved (and not yet
+//!   frozen) is set in every individual to the previous phase's best individual's value, and never
+//!   changes again. `"evolve"`: they go on evolving while active. The first phase has no earlier
+//!   genes, so `freeze` is refused there.
+//! - `ga.generations` must equal the sum of the phases' generations.
+
+use crate::fitness::{Formula, FormulaError};
+use crate::job::{Job, JobFile};
+use crate::layout::{GeneOwner, Layout, LayoutError};
+use crate::network::{Network, ROOT};
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use toml::Spanned;
+
+/// What happens, when a phase starts, to the genes earlier phases evolved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Earlier {
+    /// They go on evolving (while their nodes are active).
+    #[default]
+    Evolve,
+    /// They are set to the previous phase's best individual's values in every individual and
+    /// never change again.
+    Freeze,
+}
+
+/// One `[[phases]]` table of a job file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseSpec {
+    /// Unique among the job's phases.
+    pub name: Spanned<String>,
+    /// The subnetworks (relay names) active in this phase; top-level nodes are always active.
+    pub subnetworks: Vec<Spanned<String>>,
+    /// How many generations the phase lasts (at least 1).
+    pub generations: Spanned<u32>,
+    /// The phase's fitness formula over the scene's measurements; absent: the job's `[fitness]`.
+    #[serde(default)]
+    pub formula: Option<Spanned<String>>,
+    /// What happens to genes earlier phases evolved: `evolve` (default) or `freeze`.
+    #[serde(default)]
+    pub earlier: Option<Spanned<Earlier>>,
+}
+
+/// A phase of a loaded job.
+#[derive(Debug, Clone)]
+pub struct Phase {
+    pub name: String,
+    pub subnetworks: Vec<String>,
+    /// Its first generation, 0-based over the run.
+    pub start: u32,
+    pub generations: u32,
+    /// The phase's own formula; `None`: the job's.
+    pub formula: Option<Formula>,
+    pub earlier: Earlier,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PhaseError {
+    #[error("two phases are named `{0}`; phase names must be unique")]
+    DuplicateName(String),
+    #[error(
+        "phase `{phase}` names subnetwork `{name}`, which the layout does not have (subnetworks: {known})"
+    )]
+    UnknownSubnetwork {
+        phase: String,
+        name: String,
+        known: String,
+    },
+    #[error("phase `{0}` needs at least 1 generation")]
+    NoGenerations(String),
+    #[error("the phases' generations add up to {sum} ({parts}), but ga.generations is {generations}; the two must be equal")]
+    GenerationSum {
+        sum: u64,
+        parts: String,
+        generations: u32,
+    },
+    #[error("phase `{0}` is the first phase: there are no earlier genes to freeze (`earlier` applies from the second phase on)")]
+    FreezeFirst(String),
+    #[error("phase `{phase}`: {source}")]
+    Formula { phase: String, source: FormulaError },
+}
+
+/// Checks the job's `[[phases]]` against its layout, scene and `ga.generations`. An error comes
+/// with the byte offset in the job text it is about.
+pub(crate) fn compile(file: &JobFile, layout: &Layout) -> Result<Vec<Phase>, (usize, PhaseError)> {
+    let known: Vec<&str> = layout
+        .spec()
+        .subnetworks
+        .iter()
+        .map(|s| s.name.as_str())
+        .collect();
+    let measurements = file.scene.measurements();
+    let mut phases: Vec<Phase> = Vec::with_capacity(file.phases.len());
+    let mut start = 0u32;
+    for (i, spec) in file.phases.iter().enumerate() {
+        let name = spec.name.get_ref();
+        let at = spec.name.span().start;
+        if phases.iter().any(|p| &p.name == name) {
+            return Err((at, PhaseError::DuplicateName(name.clone())));
+        }
+        if let Some(s) = spec
+            .subnetworks
+            .iter()
+            .find(|s| !known.contains(&s.get_ref().as_str()))
+        {
+            return Err((
+                s.span().start,
+                PhaseError::UnknownSubnetwork {
+                    phase: name.clone(),
+                    name: s.get_ref().clone(),
+                    known: known.join(", "),
+                },
+            ));
+        }
+        let generations = *spec.generations.get_ref();
+        if generations == 0 {
+            return Err((
+                spec.generations.span().start,
+                PhaseError::NoGenerations(name.clone()),
+            ));
+        }
+        let earlier = spec
+            .earlier
+            .as_ref()
+            .map_or(Earlier::Evolve, |e| *e.get_ref());
+        if i == 0 && earlier == Earlier::Freeze {
+            let at = spec.earlier.as_ref().map_or(at, |e| e.span().start);
+            return Err((at, PhaseError::FreezeFirst(name.clone())));
+        }
+        let formula = match &spec.formula {
+            None => None,
+            Some(f) => Some(
+                Formula::parse(f.get_ref(), &measurements).map_err(|source| {
+                    (
+                        f.span().start,
+                        PhaseError::Formula {
+                            phase: name.clone(),
+                            source,
+                        },
+                    )
+                })?,
+            ),
+        };
+        phases.push(Phase {
+            name: name.clone(),
+            subnetworks: spec
+                .subnetworks
+                .iter()
+                .map(|s| s.get_ref().clone())
+                .collect(),
+            start,
+            generations,
+            formula,
+            earlier,
+        });
+        start = start.saturating_add(generations);
+    }
+    let sum: u64 = phases.iter().map(|p| u64::from(p.generations)).sum();
+    if let Some(first) = file.phases.first() {
+        if sum != u64::from(file.ga.generations) {
+            let parts: Vec<String> = phases
+                .iter()
+                .map(|p| format!("{} {}", p.name, p.generations))
+                .collect();
+            return Err((
+                first.name.span().start,
+                PhaseError::GenerationSum {
+                    sum,
+                    parts: parts.join(" + "),
+                    generations: file.ga.generations,
+                },
+            ));
+        }
+    }
+    Ok(phases)
+}
+
+/// What the GA needs of a phase: its length, and which genes it evolves and freezes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GenePhase {
+    pub name: String,
+    pub generations: u32,
+    /// Genes crossover and mutation change in this phase; a child takes the others unchanged
+    /// from its parent.
+    pub evolving: Vec<bool>,
+    /// Genes set, when the phase starts, to the previous phase's best individual's values in
+    /// every individual (`earlier = "freeze"`); they are not evolving from then on.
+    pub freeze: Vec<bool>,
+}
+
+impl GenePhase {
+    /// The one phase of a job without `[[phases]]`: every gene evolves for the whole run.
+    pub fn whole_run(genes: usize, generations: u32) -> Self {
+        GenePhase {
+            name: String::new(),
+            generations,
+            evolving: vec![true; genes],
+            freeze: vec![false; genes],
+        }
+    }
+}
+
+impl Layout {
+    /// Whether relay `relay` runs when the subnetworks `listed` are active: it and every relay
+    /// enclosing it are listed.
+    fn relay_active(&self, relay: &str, listed: &[String]) -> bool {
+        let mut at = Some(relay);
+        while let Some(name) = at {
+            if !listed.iter().any(|l| l == name) {
+                return false;
+            }
+            at = self
+                .spec()
+                .subnetworks
+                .iter()
+                .find(|s| s.name == name)
+                .and_then(|s| s.parent.as_deref());
+        }
+        true
+    }
+
+    /// Whether `node` runs when the subnetworks `listed` are active (see the module doc).
+    pub fn node_active(&self, node: &str, listed: &[String]) -> bool {
+        let spec = self.spec();
+        if node == ROOT {
+            true
+        } else if spec.subnetworks.iter().any(|s| s.name == node) {
+            self.relay_active(node, listed)
+        } else if let Some(a) = spec.actions.iter().find(|a| a.name == node) {
+            a.subnetwork
+                .as_deref()
+                .is_none_or(|s| self.relay_active(s, listed))
+        } else if let Some(r) = spec.resets.iter().find(|r| r.name == node) {
+            r.restart == ROOT || self.relay_active(&r.restart, listed)
+        } else {
+            false
+        }
+    }
+
+    /// For each gene (genome order), whether its node or vector is active when the subnetworks
+    /// `listed` are.
+    pub fn active_genes(&self, listed: &[String]) -> Vec<bool> {
+        (0..self.genes().len())
+            .map(|i| match self.gene_owner(i) {
+                GeneOwner::Node(n) => self.node_active(n, listed),
+                GeneOwner::Vector { from, to } => {
+                    self.node_active(from, listed) && self.node_active(to, listed)
+                }
+            })
+            .collect()
+    }
+
+    /// `network` without the nodes that are inactive when the subnetworks `listed` are, and
+    /// without the vectors that touch them.
+    pub fn prune(&self, mut network: Network, listed: &[String]) -> Network {
+        let keep = |n: &str| self.node_active(n, listed);
+        network.subnetworks.retain(|s| keep(&s.name));
+        network.actions.retain(|a| keep(&a.name));
+        network.resets.retain(|r| keep(&r.name));
+        network
+            .vectors
+            .retain(|v| keep(&v.source) && keep(&v.target));
+        network
+    }
+}
+
+impl Job {
+    /// The phase that generation `generation` (0-based) belongs to: 0 for a job without phases,
+    /// the last phase past the end of the run.
+    pub fn phase_at(&self, generation: u32) -> usize {
+        self.phases
+            .iter()
+            .rposition(|p| p.start <= generation)
+            .unwrap_or(0)
+    }
+
+    /// The network `genome` stands for in phase `phase`: decoded, then pruned to the phase's
+    /// active nodes. A job without phases has one phase, 0, of the whole network.
+    pub fn network(&self, genome: &[f64], phase: usize) -> Result<Network, LayoutError> {
+        let count = self.phases.len().max(1);
+        if phase >= count {
+            return Err(LayoutError::UnknownPhase { phase, count });
+        }
+        let network = self.layout.decode(genome)?;
+        Ok(match self.phases.get(phase) {
+            Some(p) => self.layout.prune(network, &p.subnetworks),
+            None => network,
+        })
+    }
+
+    /// The fitness formula of phase `phase`: its own, or the job's `[fitness]` formula.
+    pub fn formula_of(&self, phase: usize) -> &Formula {
+        self.phases
+            .get(phase)
+            .and_then(|p| p.formula.as_ref())
+            .unwrap_or(&self.formula)
+    }
+
+    /// The phases as the GA sees them (see the module doc); one [`GenePhase::whole_run`] for a
+    /// job without phases.
+    pub fn gene_phases(&self) -> Vec<GenePhase> {
+        let n = self.layout.genes().len();
+        if self.phases.is_empty() {
+            return vec![GenePhase::whole_run(n, self.file.ga.generations)];
+        }
+        let (mut evolved, mut frozen) = (vec![false; n], vec![false; n]);
+        let mut out = Vec::with_capacity(self.phases.len());
+        for p in &self.phases {
+            let active = self.layout.active_genes(&p.subnetworks);
+            let freeze: Vec<bool> = (0..n)
+                .map(|i| p.earlier == Earlier::Freeze && evolved[i] && !frozen[i])
+                .collect();
+            for i in 0..n {
+                frozen[i] |= freeze[i];
+            }
+            let evolving: Vec<bool> = (0..n).map(|i| active[i] && !frozen[i]).collect();
+            for i in 0..n {
+                evolved[i] |= evolving[i];
+            }
+            out.push(GenePhase {
+                name: p.name.clone(),
+                generations: p.generations,
+                evolving,
+                freeze,
+            });
+        }
+        out
+    }
+
+    /// A listing of the phases for `--describe`; empty for a job without phases.
+    pub fn describe_phases(&self) -> String {
+        let mut out = String::new();
+        for (i, (p, g)) in self.phases.iter().zip(self.gene_phases()).enumerate() {
+            let count = |mask: &[bool]| mask.iter().filter(|&&b| b).count();
+            let active = count(&self.layout.active_genes(&p.subnetworks));
+            let _ = writeln!(
+                out,
+                "phase {}: generations {}-{} ({}), subnetworks [{}], formula `{}`, earlier {:?}; genes: {active} active, {} evolving, {} frozen at its start",
+                p.name,
+                p.start,
+                p.start + p.generations - 1,
+                p.generations,
+                p.subnetworks.join(", "),
+                self.formula_of(i).text(),
+                p.earlier,
+                count(&g.evolving),
+                count(&g.freeze),
+            );
+        }
+        out
+    }
+}
