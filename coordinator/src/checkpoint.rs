@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Bumped whenever [`Checkpoint`] changes shape.
-const FORMAT: u32 = 1;
+const FORMAT: u32 = 2;
 pub const FILE: &str = "checkpoint.bin";
 
 #[derive(Debug, thiserror::Error)]
@@ -21,9 +21,12 @@ pub enum CheckpointError {
     Format { path: PathBuf, reason: String },
 }
 
-/// The best individual seen so far, with the seed its fitness was measured with.
+/// The best individual seen so far in the current phase, with the seed and phase its fitness
+/// was measured with.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Champion {
+    /// The job's phase (0 without phases): its network and formula gave `fitness`.
+    pub phase: u32,
     pub generation: u32,
     pub index: usize,
     pub seed: u64,
@@ -39,8 +42,8 @@ pub struct Checkpoint {
     /// The job file's text and where it came from: a resumed run needs nothing else.
     pub job_origin: String,
     pub job_source: String,
-    /// Population, generation, RNG, and the fitness of every evaluation of this generation
-    /// already finished.
+    /// Population, generation, phases (gene masks), RNG, and the fitness of every evaluation of
+    /// this generation already finished.
     pub evolution: Evolution,
     pub champion: Option<Champion>,
     pub exploded: u64,

@@ -35,12 +35,14 @@ pub enum DispatchError {
     },
 }
 
-/// One evaluation to make: the individual's index in its generation, genome and evaluation seed.
+/// One evaluation to make: the individual's index in its generation, genome, evaluation seed
+/// and the job's phase to evaluate it in.
 #[derive(Debug, Clone)]
 pub struct Task {
     pub index: usize,
     pub genome: Vec<f64>,
     pub seed: u64,
+    pub phase: u32,
 }
 
 /// Counts of everything the dispatcher refused or repeated, reported at the end of a run.
@@ -488,6 +490,7 @@ impl Dispatcher {
             eval_id: id,
             genome: task.genome.clone(),
             seed: task.seed,
+            phase: task.phase,
         });
         let frame = Envelope::encode(&request).expect("an evaluation request encodes");
         self.leases.insert(

@@ -36,6 +36,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             if cli.run.describe {
                 println!("job {} ({})", job.file.name, job.digest);
                 println!("{}", job.layout.describe());
+                print!("{}", job.describe_phases());
                 return Ok(());
             }
             let config = cli.run.into_config(job, resume)?;

@@ -33,6 +33,10 @@ pub struct Best {
     pub job: String,
     /// Digest of the job text it was evolved on.
     pub digest: String,
+    /// The job's phase its fitness was measured in (0 without phases); `network` is that
+    /// phase's network, and replay uses it.
+    #[serde(default)]
+    pub phase: u32,
     pub generation: u32,
     pub index: usize,
     /// The evaluation seed its fitness was measured with.
@@ -49,6 +53,7 @@ pub struct Best {
 impl Best {
     pub fn new(job: &Job, champion: &Champion) -> Self {
         let Champion {
+            phase,
             generation,
             index,
             seed,
@@ -64,12 +69,12 @@ impl Best {
             .map(|(g, v)| (g.name.clone(), toml::Value::Float(g.kind.decode(*v))))
             .collect();
         let network = job
-            .layout
-            .decode(&genome)
-            .expect("a genome the GA made fits its layout");
+            .network(&genome, phase as usize)
+            .expect("a genome the GA made fits its layout and phases");
         Best {
             job: job.file.name.clone(),
             digest: job.digest.clone(),
+            phase,
             generation,
             index,
             seed,

@@ -20,8 +20,8 @@ pub enum ReplayError {
     Csv { path: String, source: csv::Error },
 }
 
-/// Replays `best` on `job` and writes one row per step to `out`; returns the replayed fitness
-/// and the number of rows.
+/// Replays `best` on `job`, in the phase it was evaluated in, and writes one row per step to
+/// `out`; returns the replayed fitness and the number of rows.
 pub fn replay_to_csv(job: &Job, best_path: &Path, out: &Path) -> Result<(f64, usize), ReplayError> {
     let best = Best::load(best_path)?;
     let mismatch = |reason: String| ReplayError::Mismatch {
@@ -32,11 +32,11 @@ pub fn replay_to_csv(job: &Job, best_path: &Path, out: &Path) -> Result<(f64, us
     if best.digest != job.digest {
         tracing::warn!(theirs = %best.digest, ours = %job.digest, "best.toml was evolved on another version of this job file");
     }
+    let phase = best.phase as usize;
     let network = job
-        .layout
-        .decode(&best.genome)
+        .network(&best.genome, phase)
         .map_err(|e| mismatch(e.to_string()))?;
-    let episode = worker::replay(job, &network, best.seed)
+    let episode = worker::replay_phase(job, &network, best.seed, phase)
         .map_err(|e| ReplayError::Evaluation(e.to_string()))?;
     let csv_err = |source| ReplayError::Csv {
         path: out.display().to_string(),

@@ -70,7 +70,12 @@ pub struct Summary {
     pub seed: u64,
     pub generations: u32,
     pub evaluations: u64,
+    /// Fitness of the best individual of the last phase (of the run, for a job without phases).
     pub best_fitness: f64,
+    /// The phase the run ended in, whose formula `best_fitness` is measured with; absent for a
+    /// job without phases.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub phase: Option<String>,
     /// Evaluations whose simulation blew up.
     pub exploded: u64,
     /// Evaluations whose fitness formula was not finite (a division by zero).
@@ -112,11 +117,12 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
             (*checkpoint, dir)
         }
         None => {
-            let evolution = Evolution::new(
+            let evolution = Evolution::try_with_phases(
                 job.file.ga.clone(),
                 job.layout.genes().to_vec(),
+                job.gene_phases(),
                 config.seed,
-            );
+            )?;
             let origin = job.file.name.clone();
             (
                 Checkpoint::new(
@@ -164,6 +170,11 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
     let evaluations_before = state.evolution.evaluations();
     let last = loop {
         let generation = state.evolution.generation();
+        let phase = state.evolution.phase();
+        let phase_name = job.phases.get(phase).map(|p| p.name.as_str());
+        if let Some(p) = job.phases.get(phase).filter(|p| p.start == generation) {
+            info!(phase = %p.name, generation, subnetworks = ?p.subnetworks, formula = job.formula_of(phase).text(), "phase starts");
+        }
         // Elites carried over, and evaluations finished before a resume, keep their fitness.
         let tasks: Vec<Task> = state
             .evolution
@@ -173,6 +184,7 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
                 index,
                 genome: state.evolution.population()[index].clone(),
                 seed: state.evolution.eval_seed(index),
+                phase: phase as u32,
             })
             .collect();
         let bar = progress_bar(config.progress, generation, tasks.len());
@@ -229,10 +241,11 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         if let Some(c) = &state.champion {
             dir.write_best(&Best::new(job, c))?;
         }
-        println!(
-            "{}",
-            generation_line(&stats, rate, workers, flags.exploded, flags.not_finite)
-        );
+        let mut line = generation_line(&stats, rate, workers, flags.exploded, flags.not_finite);
+        if let Some(name) = phase_name {
+            line.push_str(&format!("  phase {name}"));
+        }
+        println!("{line}");
         if state.evolution.finished() || shutdown.is_cancelled() {
             break stats;
         }
@@ -246,6 +259,10 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         generations: last.generation + 1,
         evaluations: last.evaluations,
         best_fitness: state.champion.as_ref().map_or(f64::NAN, |c| c.fitness),
+        phase: job
+            .phases
+            .get(job.phase_at(last.generation))
+            .map(|p| p.name.clone()),
         exploded: state.exploded,
         not_finite: state.not_finite,
         wall_seconds: wall,
@@ -303,10 +320,12 @@ fn better(minimise: bool, a: f64, b: f64) -> bool {
     }
 }
 
-/// Takes this generation's best into the champion if it is strictly better. Elites carry the
+/// Takes this generation's best into the champion if it is strictly better, or if the champion
+/// is of an earlier phase (another formula: its fitness is not comparable). Elites carry the
 /// fitness they had, so they can never beat the champion they were compared with before.
 fn update_champion(state: &mut Checkpoint, minimise: bool) {
     let evo = &state.evolution;
+    let phase = evo.phase() as u32;
     let best = evo
         .fitness()
         .iter()
@@ -317,9 +336,10 @@ fn update_champion(state: &mut Checkpoint, minimise: bool) {
     if state
         .champion
         .as_ref()
-        .is_none_or(|c| better(minimise, fitness, c.fitness))
+        .is_none_or(|c| c.phase != phase || better(minimise, fitness, c.fitness))
     {
         state.champion = Some(Champion {
+            phase,
             generation: evo.generation(),
             index,
             seed: evo.eval_seed(index),
@@ -359,12 +379,13 @@ fn evaluate_in_process(
                 s.spawn(move || {
                     part.iter()
                         .map(|t| {
-                            let r = worker::evaluate(job, &t.genome, t.seed).map_err(|e| {
-                                RunError::Evaluation {
+                            let phase = t.phase as usize;
+                            let r = worker::evaluate_phase(job, &t.genome, t.seed, phase).map_err(
+                                |e| RunError::Evaluation {
                                     index: t.index,
                                     reason: e.to_string(),
-                                }
-                            });
+                                },
+                            );
                             bar.inc(1);
                             r
                         })

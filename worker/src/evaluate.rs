@@ -35,10 +35,53 @@ pub struct Episode {
     pub evaluation: Evaluation,
 }
 
-/// Evaluates `genome` on `job` with the evaluation seed `seed`.
+/// Evaluates `genome` on `job` with the evaluation seed `seed`, in phase 0 (the whole network
+/// for a job without phases).
 pub fn evaluate(job: &Job, genome: &[f64], seed: u64) -> Result<Evaluation, EvalError> {
-    let network = job.layout.decode(genome)?;
-    run(job, &network, seed, None)
+    evaluate_phase(job, genome, seed, 0)
+}
+
+/// Evaluates `genome` in phase `phase` of `job`: the phase's pruned network, scored with the
+/// phase's formula.
+pub fn evaluate_phase(
+    job: &Job,
+    genome: &[f64],
+    seed: u64,
+    phase: usize,
+) -> Result<Evaluation, EvalError> {
+    let network = job.network(genome, phase)?;
+    rescore(job, phase, run(job, &network, seed, None)?)
+}
+
+/// [`replay`] of a phase's network (see [`Job::network`]), scored with the phase's formula.
+pub fn replay_phase(
+    job: &Job,
+    network: &Network,
+    seed: u64,
+    phase: usize,
+) -> Result<Episode, EvalError> {
+    let mut episode = replay(job, network, seed)?;
+    episode.evaluation = rescore(job, phase, episode.evaluation)?;
+    Ok(episode)
+}
+
+/// An episode scored with the `[fitness]` formula, scored again with the phase's own formula if
+/// it has one (same rules: an explosion or a non-finite value gives the job's worst fitness).
+fn rescore(job: &Job, phase: usize, e: Evaluation) -> Result<Evaluation, EvalError> {
+    let Some(formula) = job.phases.get(phase).and_then(|p| p.formula.as_ref()) else {
+        return Ok(e);
+    };
+    let fitness = formula.eval(&e.measurements)?;
+    let not_finite = !e.exploded && !fitness.is_finite();
+    Ok(Evaluation {
+        fitness: if e.exploded || not_finite {
+            job.file.fitness.worst
+        } else {
+            fitness
+        },
+        not_finite,
+        ..e
+    })
 }
 
 /// The same episode as [`evaluate`] for the genome that decodes to `network`, recorded.

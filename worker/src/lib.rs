@@ -5,7 +5,7 @@ pub mod cartpole;
 pub mod evaluate;
 pub mod executor;
 
-pub use evaluate::{evaluate, replay, Episode, EvalError, SIMULATOR};
+pub use evaluate::{evaluate, evaluate_phase, replay, replay_phase, Episode, EvalError, SIMULATOR};
 // The Zenoh side.
 pub mod bus;
 pub mod cli;

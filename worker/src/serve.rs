@@ -1,6 +1,6 @@
 //! The worker's Zenoh loop: liveliness token, hello, evaluation requests, and the job cache.
 
-use crate::evaluate;
+use crate::evaluate_phase;
 use protocol::message::{EvalReply, JobBundle, WorkerHello};
 use protocol::{keys, Envelope, Job, Message};
 use std::collections::HashMap;
@@ -153,11 +153,12 @@ impl Worker {
             .acquire_owned()
             .await
             .map_err(|e| e.to_string())?;
-        let (genome, seed) = (req.genome, req.seed);
-        let outcome = tokio::task::spawn_blocking(move || evaluate(&job, &genome, seed))
-            .await
-            .map_err(|e| format!("evaluation task failed: {e}"))?
-            .map_err(|e| e.to_string());
+        let (genome, seed, phase) = (req.genome, req.seed, req.phase as usize);
+        let outcome =
+            tokio::task::spawn_blocking(move || evaluate_phase(&job, &genome, seed, phase))
+                .await
+                .map_err(|e| format!("evaluation task failed: {e}"))?
+                .map_err(|e| e.to_string());
         self.evaluated.fetch_add(1, Ordering::Relaxed);
         Ok(EvalReply {
             eval_id: req.eval_id,

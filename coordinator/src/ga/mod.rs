@@ -8,6 +8,19 @@
 //!
 //! Generation g breeds generation g + 1 with α(g) and Δ(g, ·) (g_max = `config.generations`).
 //! Elites are copied unchanged *with their fitness*, so they are not evaluated again.
+//!
+//! Phases ([`GenePhase`], SPEC §3): a run is a sequence of phases, each with the genes it evolves.
+//! A job without phases is one phase of every gene over the whole run, and the rules below then
+//! change nothing. Crossover and mutation touch only the evolving genes of the phase of the child's
+//! generation; a child takes the others unchanged from its own parent (the first child of a pair
+//! from the first parent). α and Δ use the generation *within that phase* and the phase's length
+//! as g_max, so each phase starts with wide steps: generation g breeds g + 1 with
+//! g' = g − start(phase of g + 1), 0 when g + 1 opens a phase. At a boundary every individual,
+//! elites too, must be evaluated again (the phase's network and formula change), the phase's
+//! `freeze` genes are set in every individual to the best individual *of the phase that ended*
+//! (the best over all its generations, ties to the earliest), and [`Evolution::best`] starts
+//! afresh: fitness of different phases is not comparable. Population sizing stays over the whole
+//! run; `target_mean`/`target_best` end the run only in its last phase.
 
 pub mod crossover;
 pub mod init;
@@ -18,7 +31,7 @@ pub mod stats;
 pub use stats::GenerationStats;
 
 use protocol::job::{GaConfig, Selection};
-use protocol::GeneDef;
+use protocol::{GeneDef, GenePhase};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use selection::{better, Roulette};
@@ -59,6 +72,14 @@ pub enum GaError {
     },
     #[error("the run finished at generation {generation}")]
     Finished { generation: u32 },
+    #[error("phase `{phase}` has gene masks of {len} genes, the layout has {genes}")]
+    PhaseMask {
+        phase: String,
+        len: usize,
+        genes: usize,
+    },
+    #[error("phases must each last at least 1 generation and add up to ga.generations ({generations}); found {lengths:?}")]
+    PhaseGenerations { lengths: Vec<u32>, generations: u32 },
 }
 
 /// A GA run in progress; serializable so it can be checkpointed.
@@ -67,6 +88,8 @@ pub struct Evolution {
     #[serde(with = "config_as_toml")]
     config: GaConfig,
     genes: Vec<GeneDef>,
+    /// At least one; their generations add up to `config.generations`.
+    phases: Vec<GenePhase>,
     seed: u64,
     generation: u32,
     population: Vec<Vec<f64>>,
@@ -89,7 +112,37 @@ impl Evolution {
     /// Builds generation 0, refusing a config that fails `GaConfig::validate` or a gene whose
     /// initialisation interval is not inside its feasible interval.
     pub fn try_new(config: GaConfig, genes: Vec<GeneDef>, seed: u64) -> Result<Evolution, GaError> {
+        let whole = GenePhase::whole_run(genes.len(), config.generations);
+        Self::try_with_phases(config, genes, vec![whole], seed)
+    }
+
+    /// [`Evolution::try_new`] for a run in `phases` (see the module doc), refusing phases whose
+    /// masks do not fit `genes` or whose lengths do not add up to `config.generations`.
+    pub fn try_with_phases(
+        config: GaConfig,
+        genes: Vec<GeneDef>,
+        phases: Vec<GenePhase>,
+        seed: u64,
+    ) -> Result<Evolution, GaError> {
         config.validate().map_err(GaError::Config)?;
+        if let Some(p) = phases
+            .iter()
+            .find(|p| p.evolving.len() != genes.len() || p.freeze.len() != genes.len())
+        {
+            return Err(GaError::PhaseMask {
+                phase: p.name.clone(),
+                len: p.evolving.len().max(p.freeze.len()),
+                genes: genes.len(),
+            });
+        }
+        let lengths: Vec<u32> = phases.iter().map(|p| p.generations).collect();
+        let sum: u64 = lengths.iter().map(|&g| u64::from(g)).sum();
+        if lengths.is_empty() || lengths.contains(&0) || sum != u64::from(config.generations) {
+            return Err(GaError::PhaseGenerations {
+                lengths,
+                generations: config.generations,
+            });
+        }
         if let Some(g) = genes
             .iter()
             .find(|g| !g.feasible.contains_interval(&g.init))
@@ -106,6 +159,7 @@ impl Evolution {
             fitness: vec![None; n],
             config,
             genes,
+            phases,
             seed,
             generation: 0,
             population,
@@ -127,6 +181,27 @@ impl Evolution {
     /// The current generation, 0-based.
     pub fn generation(&self) -> u32 {
         self.generation
+    }
+
+    pub fn phases(&self) -> &[GenePhase] {
+        &self.phases
+    }
+
+    /// The phase of the current generation (index into [`Evolution::phases`]).
+    pub fn phase(&self) -> usize {
+        self.phase_of(self.generation).0
+    }
+
+    /// The phase generation `generation` belongs to, and that phase's first generation.
+    fn phase_of(&self, generation: u32) -> (usize, u32) {
+        let mut start = 0;
+        for (i, p) in self.phases.iter().enumerate() {
+            if generation < start + p.generations || i + 1 == self.phases.len() {
+                return (i, start);
+            }
+            start += p.generations;
+        }
+        unreachable!("a run has at least one phase")
     }
 
     pub fn population(&self) -> &[Vec<f64>] {
@@ -220,16 +295,19 @@ impl Evolution {
         }
         let reached =
             |target: Option<f64>, value: f64| target.is_some_and(|t| !better(t, value, reverse));
+        let last_phase = self.phase_of(generation).0 + 1 == self.phases.len();
         self.finished = generation + 1 >= self.config.generations
-            || reached(self.config.target_mean, stats.mean)
-            || reached(self.config.target_best, stats.best);
+            || last_phase
+                && (reached(self.config.target_mean, stats.mean)
+                    || reached(self.config.target_best, stats.best));
         if !self.finished {
             self.breed(&fitness);
         }
         Ok(stats)
     }
 
-    /// Replaces the population with generation g + 1: elites, then mutated children of selected pairs.
+    /// Replaces the population with generation g + 1: elites, then mutated children of selected
+    /// pairs; at a phase boundary, frozen genes set to the ending phase's best (module doc).
     fn breed(&mut self, fitness: &[f64]) {
         let (g, g_max, reverse) = (
             self.generation,
@@ -237,6 +315,11 @@ impl Evolution {
             self.config.reverse,
         );
         let n = self.config.population.at(g + 1, g_max);
+        let (phase, start) = self.phase_of(g + 1);
+        let boundary = start == g + 1;
+        // α and Δ run over the phase: g' = 0 in its first generation.
+        let (g_in, g_len) = (g.saturating_sub(start), self.phases[phase].generations);
+        let evolving = &self.phases[phase].evolving;
         let mut ranked: Vec<usize> = (0..fitness.len()).collect();
         ranked.sort_by(|&a, &b| {
             let order = fitness[a].total_cmp(&fitness[b]);
@@ -248,7 +331,11 @@ impl Evolution {
         });
         let elites = &ranked[..self.config.elitism.min(n).min(ranked.len())];
         let mut next: Vec<Vec<f64>> = elites.iter().map(|&i| self.population[i].clone()).collect();
-        let mut next_fitness: Vec<Option<f64>> = elites.iter().map(|&i| Some(fitness[i])).collect();
+        // Across a boundary elites are evaluated again: the network and formula change.
+        let mut next_fitness: Vec<Option<f64>> = elites
+            .iter()
+            .map(|&i| (!boundary).then_some(fitness[i]))
+            .collect();
         let wheel =
             (self.config.selection == Selection::Roulette).then(|| Roulette::new(fitness, reverse));
         let rng = &mut self.rng;
@@ -259,20 +346,44 @@ impl Evolution {
         while next.len() < n {
             let (p1, p2) = (parent(rng), parent(rng));
             let (p1, p2) = (&self.population[p1], &self.population[p2]);
-            for mut child in
-                crossover::pair(&self.genes, p1, p2, &self.config.crossover, g, g_max, rng)
-            {
+            let children = crossover::pair(
+                &self.genes,
+                p1,
+                p2,
+                &self.config.crossover,
+                g_in,
+                g_len,
+                rng,
+            );
+            for (mut child, parent) in children.into_iter().zip([p1, p2]) {
                 if next.len() < n {
                     mutation::mutate(
                         &self.genes,
                         &mut child,
                         &self.config.mutation,
-                        g,
-                        g_max,
+                        g_in,
+                        g_len,
                         rng,
                     );
+                    for ((x, &p), _) in child
+                        .iter_mut()
+                        .zip(parent)
+                        .zip(evolving)
+                        .filter(|(_, &e)| !e)
+                    {
+                        *x = p;
+                    }
                     next.push(child);
                     next_fitness.push(None);
+                }
+            }
+        }
+        if boundary {
+            let freeze = &self.phases[phase].freeze;
+            let (best, _) = self.best.take().expect("a closed generation has a best");
+            for x in &mut next {
+                for ((v, &b), _) in x.iter_mut().zip(&best).zip(freeze).filter(|(_, &f)| f) {
+                    *v = b;
                 }
             }
         }
@@ -286,8 +397,9 @@ impl Evolution {
         self.finished
     }
 
-    /// The best individual of all closed generations and its fitness (lowest when `config.reverse`);
-    /// ties go to the earliest.
+    /// The best individual of all closed generations of the current phase and its fitness
+    /// (lowest when `config.reverse`); ties go to the earliest. `None` until the phase's first
+    /// generation is closed.
     pub fn best(&self) -> Option<(&[f64], f64)> {
         self.best.as_ref().map(|(x, f)| (x.as_slice(), *f))
     }
@@ -657,5 +769,272 @@ mod tests {
             let (first, last) = (means[0], *means.last().unwrap());
             assert!(last > first / 10.0, "{selection:?}: mean {first} -> {last}");
         }
+    }
+
+    const T: bool = true;
+    const F: bool = false;
+
+    /// Phase "a" evolving `first` for `a` generations, then phase "b" evolving `second` for `b`,
+    /// freezing `freeze` at its start.
+    fn two_phases(
+        a: u32,
+        b: u32,
+        first: &[bool],
+        second: &[bool],
+        freeze: &[bool],
+    ) -> Vec<GenePhase> {
+        vec![
+            GenePhase {
+                name: "a".into(),
+                generations: a,
+                evolving: first.to_vec(),
+                freeze: vec![false; first.len()],
+            },
+            GenePhase {
+                name: "b".into(),
+                generations: b,
+                evolving: second.to_vec(),
+                freeze: freeze.to_vec(),
+            },
+        ]
+    }
+
+    /// A configuration under which every evolving gene changes often: p_c = 1, p_m = 0.5.
+    fn busy(n: usize, generations: u32) -> GaConfig {
+        let mut cfg = config(PopulationSize::Fixed(n), generations);
+        cfg.crossover.p = 1.0;
+        cfg.mutation.p = Probability(0.5);
+        cfg
+    }
+
+    /// Genes `range` of every individual, as exact bits.
+    fn slice_bits(evo: &Evolution, range: std::ops::Range<usize>) -> Vec<Vec<u64>> {
+        evo.population()
+            .iter()
+            .map(|x| x[range.clone()].iter().map(|v| v.to_bits()).collect())
+            .collect()
+    }
+
+    #[test]
+    fn genes_outside_the_phase_never_change_until_their_phase() {
+        let phases = two_phases(4, 4, &[T, T, F, F], &[T, T, T, T], &[F; 4]);
+        let mut evo = Evolution::try_with_phases(busy(10, 8), genes(4), phases, 21).unwrap();
+        let (heads0, tails0) = (slice_bits(&evo, 0..2), slice_bits(&evo, 2..4));
+        let mut heads_moved = false;
+        while evo.phase() == 0 {
+            // Each individual carries the untouched tail of some individual of generation 0.
+            for tail in slice_bits(&evo, 2..4) {
+                assert!(
+                    tails0.contains(&tail),
+                    "gen {}: tail {tail:?} is new",
+                    evo.generation()
+                );
+            }
+            heads_moved |= slice_bits(&evo, 0..2).iter().any(|h| !heads0.contains(h));
+            evaluate_all(&mut evo, sphere);
+            evo.advance().unwrap();
+        }
+        assert!(heads_moved, "the evolving genes never changed");
+        assert_eq!(evo.generation(), 4);
+        while !evo.finished() {
+            evaluate_all(&mut evo, sphere);
+            evo.advance().unwrap();
+        }
+        assert!(
+            slice_bits(&evo, 2..4).iter().any(|t| !tails0.contains(t)),
+            "the tail did not evolve in its phase"
+        );
+    }
+
+    #[test]
+    fn a_freeze_boundary_sets_the_phase_best_in_everyone_and_holds_it() {
+        let phases = two_phases(3, 4, &[T, T, F, F], &[F, F, T, T], &[T, T, F, F]);
+        let mut cfg = busy(10, 7);
+        cfg.elitism = 1;
+        let mut evo = Evolution::try_with_phases(cfg, genes(4), phases, 22).unwrap();
+        // Phase b scores with another formula, lower than phase a's everywhere.
+        let phase_b = |x: &[f64]| sphere(x) - 10.0;
+        let mut best: Option<(Vec<f64>, f64)> = None;
+        while evo.phase() == 0 {
+            evaluate_all(&mut evo, sphere);
+            for x in evo.population() {
+                if best.as_ref().is_none_or(|(_, f)| sphere(x) > *f) {
+                    best = Some((x.clone(), sphere(x)));
+                }
+            }
+            evo.advance().unwrap();
+        }
+        let (best, _) = best.unwrap();
+        assert!(
+            evo.best().is_none(),
+            "the best starts afresh in a new phase"
+        );
+        let frozen: Vec<f64> = best[..2].to_vec();
+        assert!(evo.population().iter().all(|x| x[..2] == frozen[..]));
+        // Everyone, the elite too, is evaluated in the new phase.
+        assert_eq!(evo.missing(), (0..10).collect::<Vec<_>>());
+        let tails = slice_bits(&evo, 2..4);
+        let mut first = true;
+        while !evo.finished() {
+            evaluate_all(&mut evo, phase_b);
+            let generation_best = evo
+                .population()
+                .iter()
+                .map(|x| phase_b(x))
+                .fold(f64::MIN, f64::max);
+            evo.advance().unwrap();
+            if first {
+                assert_eq!(evo.best().unwrap().1, generation_best);
+                first = false;
+            }
+            if !evo.finished() {
+                assert!(evo.population().iter().all(|x| x[..2] == frozen[..]));
+            }
+        }
+        assert_ne!(
+            slice_bits(&evo, 2..4),
+            tails,
+            "phase b's genes did not evolve"
+        );
+    }
+
+    #[test]
+    fn with_evolve_earlier_genes_keep_evolving() {
+        let phases = two_phases(3, 4, &[T, T, F, F], &[T, T, T, T], &[F; 4]);
+        let mut evo = Evolution::try_with_phases(busy(10, 7), genes(4), phases, 22).unwrap();
+        while evo.phase() == 0 {
+            evaluate_all(&mut evo, sphere);
+            evo.advance().unwrap();
+        }
+        let mut heads = slice_bits(&evo, 0..2);
+        let mut changes = 0;
+        while !evo.finished() {
+            evaluate_all(&mut evo, sphere);
+            evo.advance().unwrap();
+            let now = slice_bits(&evo, 0..2);
+            changes += usize::from(now != heads);
+            heads = now;
+        }
+        assert_eq!(
+            changes, 3,
+            "phase a's genes must change in every generation of phase b"
+        );
+    }
+
+    #[test]
+    fn elites_are_evaluated_again_at_a_boundary_only() {
+        let phases = two_phases(3, 3, &[T, T], &[T, T], &[F, F]);
+        let mut cfg = busy(8, 6);
+        cfg.elitism = 2;
+        let mut evo = Evolution::try_with_phases(cfg, genes(2), phases, 23).unwrap();
+        let mut missing = vec![];
+        while !evo.finished() {
+            missing.push(evo.missing().len());
+            evaluate_all(&mut evo, sphere);
+            evo.advance().unwrap();
+        }
+        assert_eq!(missing, [8, 6, 6, 8, 6, 6]);
+    }
+
+    fn std_of(xs: impl Iterator<Item = f64> + Clone) -> f64 {
+        let n = xs.clone().count() as f64;
+        let mean = xs.clone().sum::<f64>() / n;
+        (xs.map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt()
+    }
+
+    #[test]
+    fn each_phase_starts_with_wide_mutation_steps() {
+        // Copies only (p_c = 0), every gene mutated: the spread of a gene across the population
+        // follows Δ's step size, which shrinks to nearly 0 by the end of phase a and is wide
+        // again in the first generation of phase b (g' = 0).
+        let phases = two_phases(10, 10, &[T, T], &[T, T], &[F, F]);
+        let mut cfg = config(PopulationSize::Fixed(20), 20);
+        cfg.crossover.p = 0.0;
+        cfg.mutation.p = Probability(1.0);
+        let mut evo = Evolution::try_with_phases(cfg, genes(2), phases, 24).unwrap();
+        let mut spread = vec![];
+        while !evo.finished() {
+            spread.push(std_of(evo.population().iter().map(|x| x[0])));
+            evaluate_all(&mut evo, sphere);
+            evo.advance().unwrap();
+        }
+        assert!(
+            spread[10] > 0.5 && spread[10] > 3.0 * spread[9],
+            "spread of gene 0 per generation: {spread:?}"
+        );
+    }
+
+    #[test]
+    fn a_phased_run_checkpointed_before_a_freeze_boundary_continues_identically() {
+        let phases = two_phases(3, 3, &[T, T, F], &[F, T, T], &[T, F, F]);
+        let mut cfg = busy(8, 6);
+        cfg.elitism = 1;
+        let mut a = Evolution::try_with_phases(cfg, genes(3), phases, 25).unwrap();
+        for _ in 0..2 {
+            evaluate_all(&mut a, sphere);
+            a.advance().unwrap();
+        }
+        // Half of the last generation of phase a is evaluated when the state is saved.
+        for i in a.missing().into_iter().take(4) {
+            let f = sphere(&a.population()[i]);
+            a.record(i, f).unwrap();
+        }
+        let opts = bincode::config::standard();
+        let bytes = bincode::serde::encode_to_vec(&a, opts).unwrap();
+        let (mut b, _): (Evolution, usize) =
+            bincode::serde::decode_from_slice(&bytes, opts).unwrap();
+        assert_eq!(b.phases(), a.phases());
+        assert_eq!((b.generation(), b.phase()), (2, 0));
+        while !a.finished() {
+            evaluate_all(&mut a, sphere);
+            evaluate_all(&mut b, sphere);
+            assert_eq!(a.advance().unwrap(), b.advance().unwrap());
+            assert_eq!(bits(&a), bits(&b));
+            assert_eq!(a.phase(), b.phase());
+        }
+        assert!(b.finished());
+        assert_eq!(a.best(), b.best());
+    }
+
+    #[test]
+    fn phases_that_do_not_fit_are_refused() {
+        let cfg = config(PopulationSize::Fixed(4), 6);
+        let short = two_phases(3, 3, &[T], &[T, T], &[F, F]);
+        let err = Evolution::try_with_phases(cfg.clone(), genes(2), short, 1).unwrap_err();
+        assert_eq!(
+            err,
+            GaError::PhaseMask {
+                phase: "a".into(),
+                len: 1,
+                genes: 2
+            }
+        );
+        let long = two_phases(3, 4, &[T, T], &[T, T], &[F, F]);
+        let err = Evolution::try_with_phases(cfg.clone(), genes(2), long, 1).unwrap_err();
+        assert!(
+            err.to_string().contains("ga.generations (6); found [3, 4]"),
+            "{err}"
+        );
+        let empty = two_phases(6, 0, &[T, T], &[T, T], &[F, F]);
+        assert!(Evolution::try_with_phases(cfg.clone(), genes(2), empty, 1).is_err());
+        assert!(Evolution::try_with_phases(cfg, genes(2), vec![], 1).is_err());
+    }
+
+    #[test]
+    fn targets_end_the_run_only_in_its_last_phase() {
+        let mut cfg = config(PopulationSize::Fixed(4), 6);
+        cfg.target_best = Some(5.0);
+        let phases = two_phases(3, 3, &[T, T], &[T, T], &[F, F]);
+        let mut evo = Evolution::try_with_phases(cfg, genes(2), phases, 26).unwrap();
+        let mut closed = 0;
+        while !evo.finished() {
+            evaluate_all(&mut evo, |_| 5.0);
+            evo.advance().unwrap();
+            closed += 1;
+        }
+        assert_eq!(
+            closed, 4,
+            "phase a runs its 3 generations, phase b stops at its first"
+        );
     }
 }
