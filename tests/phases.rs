@@ -1,0 +1,149 @@
+//! Evolution in phases end to end: a two-phase cart-pole job (tests/jobs/pendulum-phases.toml)
+//! through the real coordinator, on bus workers and in process, and resumed across its boundary.
+
+mod support;
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use support::*;
+
+const JOB: &str = "pendulum-phases.toml";
+
+/// Runs the job with `--in-process` on 2 threads; returns its stdout lines.
+fn run_in_process(dir: &Path) -> Vec<String> {
+    let out = Command::new(COORDINATOR)
+        .arg("--job")
+        .arg(job(JOB))
+        .arg("--out")
+        .arg(dir)
+        .args(["--in-process", "--threads", "2", "--no-progress"])
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(str::to_string)
+        .collect()
+}
+
+fn read(dir: &Path, file: &str) -> String {
+    std::fs::read_to_string(dir.join(file)).unwrap()
+}
+
+#[test]
+fn a_two_phase_job_runs_alike_on_the_bus_and_in_process() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bus = tmp.path().join("bus");
+    let port = free_port();
+    let c = coordinator(port, &job(JOB), &bus, 2);
+    let _w = [worker(port, "a"), worker(port, "b")];
+    let lines = finish(c, |_| {});
+    let local = tmp.path().join("local");
+    let local_lines = run_in_process(&local);
+
+    let csv = read(&bus, "generations.csv");
+    assert_eq!(csv, read(&local, "generations.csv"));
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows[0], "generation,evaluations,best,mean,min,std");
+    assert_eq!(rows.len(), 7, "{csv}");
+    for (g, row) in rows[1..].iter().enumerate() {
+        let cols: Vec<f64> = row.split(',').map(|c| c.parse().unwrap()).collect();
+        assert_eq!(cols[0] as usize, g);
+        // Every individual is evaluated in every generation (no elitism).
+        assert_eq!(cols[1] as usize, 12 * (g + 1));
+        // Phase b1 scores `steps` (whole numbers), phase b1+b2 `steps - 100 * mean_abs_x`.
+        let whole = [cols[2], cols[4]].iter().all(|v| v.fract() == 0.0);
+        assert_eq!(whole, g < 3, "generation {g}: {row}");
+    }
+    for lines in [&lines, &local_lines] {
+        let phases: Vec<&str> = lines
+            .iter()
+            .filter(|l| l.starts_with("gen "))
+            .map(|l| l.rsplit("  phase ").next().unwrap())
+            .collect();
+        assert_eq!(phases, ["b1", "b1", "b1", "b1+b2", "b1+b2", "b1+b2"]);
+    }
+    let summary = read(&bus, "summary.toml");
+    assert!(
+        summary.contains("phase = \"b1+b2\"") && summary.contains("evaluations = 72"),
+        "{summary}"
+    );
+    // The best is of the last phase: its network has both subnetworks, and it replays to the
+    // fitness the run recorded, with the phase's formula.
+    let best = read(&bus, "best.toml");
+    assert!(best.contains("\nphase = 1\n"), "{best}");
+    assert!(
+        best.contains("name = \"a_x\"") && best.contains("name = \"b2\""),
+        "{best}"
+    );
+    let recorded: f64 = best
+        .lines()
+        .find_map(|l| l.strip_prefix("fitness = "))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let phase_best = rows[4..]
+        .iter()
+        .map(|r| r.split(',').nth(2).unwrap().parse::<f64>().unwrap())
+        .fold(f64::MIN, f64::max);
+    assert_eq!(recorded, phase_best);
+    let replay = Command::new(COORDINATOR)
+        .args(["replay", "--job"])
+        .arg(job(JOB))
+        .arg("--best")
+        .arg(bus.join("best.toml"))
+        .arg("--out")
+        .arg(bus.join("episode.csv"))
+        .output()
+        .unwrap();
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    let said = String::from_utf8_lossy(&replay.stdout);
+    assert!(
+        said.contains(&format!("fitness {recorded}")),
+        "replay said {said}, best.toml has {recorded}"
+    );
+}
+
+#[test]
+fn a_run_killed_before_its_phase_boundary_resumes_to_the_same_result() {
+    let tmp = tempfile::tempdir().unwrap();
+    let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
+    let dir = tmp.path().join("resumed");
+    let port = free_port();
+    let _w = [worker(port, "a"), worker(port, "b")];
+    let mut c = coordinator(port, &job(JOB), &dir, 2);
+    let seen = follow(&mut c, |line| !line.starts_with("gen 0 "));
+    assert!(
+        seen.last().is_some_and(|l| l.starts_with("gen 0 ")),
+        "{seen:#?}"
+    );
+    c.0.kill().unwrap();
+    let _ = c.0.wait();
+    let resumed = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
+    let lines = finish(resumed, |_| {});
+    let first: u32 = lines
+        .iter()
+        .find_map(|l| l.strip_prefix("gen "))
+        .and_then(|l| l.split(' ').next())
+        .unwrap()
+        .parse()
+        .unwrap();
+    // Killed while generation 1 ran (a generation takes ~20 ms): the resumed run crosses the
+    // boundary into generation 3 itself. Killed later, it resumes from a checkpoint already in
+    // phase b1+b2; either way the result is the uninterrupted run's.
+    assert!((1..=3).contains(&first), "{lines:#?}");
+    if first < 3 {
+        eprintln!("resumed at generation {first}, before the phase boundary");
+    }
+    assert_eq!(read(&dir, "generations.csv"), undisturbed);
+}
