@@ -173,7 +173,8 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         let phase = state.evolution.phase();
         let phase_name = job.phases.get(phase).map(|p| p.name.as_str());
         if let Some(p) = job.phases.get(phase).filter(|p| p.start == generation) {
-            info!(phase = %p.name, generation, subnetworks = ?p.subnetworks, formula = job.formula_of(phase).text(), "phase starts");
+            let formula = job.formula_of(phase).text();
+            info!(phase = %p.name, generation, subnetworks = ?p.subnetworks, formula, "phase starts");
         }
         // Elites carried over, and evaluations finished before a resume, keep their fitness.
         let tasks: Vec<Task> = state
