@@ -2,6 +2,7 @@
 
 use crate::fitness::{FitnessSpec, Formula};
 use crate::layout::{Layout, NetworkSpec};
+use crate::phase::{Phase, PhaseSpec};
 use crate::robot::Robot;
 use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
@@ -262,6 +263,10 @@ pub struct JobFile {
     pub network: NetworkSpec,
     pub fitness: FitnessSpec,
     pub ga: GaConfig,
+    /// Evolution in phases (`[[phases]]`, see [`crate::phase`]); none: one phase of the whole
+    /// network and the `[fitness]` formula.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub phases: Vec<PhaseSpec>,
 }
 
 fn default_simulation() -> SimulationSpec {
@@ -277,6 +282,8 @@ pub struct Job {
     pub file: JobFile,
     pub layout: Layout,
     pub formula: Formula,
+    /// The `[[phases]]`, checked; empty: one phase of the whole network.
+    pub phases: Vec<Phase>,
     /// The job file's text, as sent to workers.
     pub source: String,
     /// The files the job names, sent to workers with it.
@@ -395,6 +402,12 @@ impl Job {
                     message: e.to_string(),
                 }
             })?;
+        let phases =
+            crate::phase::compile(&file, &layout).map_err(|(at, e)| JobError::Invalid {
+                origin: origin.to_string(),
+                line: text[..at].matches('\n').count() + 1,
+                message: e.to_string(),
+            })?;
         Ok(Job {
             digest: Self::digest_of(text, &includes),
             source: text.to_string(),
@@ -402,6 +415,7 @@ impl Job {
             file,
             layout,
             formula,
+            phases,
         })
     }
 

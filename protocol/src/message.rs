@@ -47,6 +47,8 @@ pub struct EvalRequest {
     pub genome: Vec<f64>,
     /// The evaluation's own seed (initial-state noise, sensor noise), derived from the run seed.
     pub seed: u64,
+    /// The job's phase to evaluate in (its network and formula); 0 for a job without phases.
+    pub phase: u32,
 }
 
 /// What one evaluation measured.
@@ -160,6 +162,7 @@ mod tests {
             eval_id: 7,
             genome: vec![0.5, -1.25],
             seed: 42,
+            phase: 1,
         })
     }
 

@@ -6,7 +6,7 @@ pub mod evaluate;
 pub mod executor;
 pub mod robot;
 
-pub use evaluate::{evaluate, replay, Episode, EvalError, SIMULATOR};
+pub use evaluate::{evaluate, evaluate_phase, replay, replay_phase, Episode, EvalError, SIMULATOR};
 // The Zenoh side.
 pub mod bus;
 pub mod cli;
