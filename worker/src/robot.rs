@@ -119,6 +119,9 @@ impl RobotSim {
         let substeps = scene.substeps;
         world.integration_parameters.dt = (dt / f64::from(substeps)) as f32;
         world.integration_parameters.num_solver_iterations = scene.solver_iterations;
+        // Friction also in the solver's position-correction pass: without it a standing robot
+        // creeps (the quadruped, 2 x 2: 0.22 m sideways in 10 s; with it, 0.01 mm).
+        world.integration_parameters.friction_in_bias_pass = true;
         let mut owners = HashMap::new();
 
         let mut surroundings = 0;
