@@ -345,7 +345,11 @@ impl Job {
                     format!("the robot description `{}` was not provided", scene.robot),
                 )
             })?;
-            let robot = Robot::parse(robot_text, &robot_origin)?;
+            let robot = if scene.robot.ends_with(".urdf") {
+                crate::urdf::parse(robot_text, &robot_origin)?
+            } else {
+                Robot::parse(robot_text, &robot_origin)?
+            };
             scene.attach(robot).map_err(|m| invalid("[scene", m))?;
         }
         file.ga.validate().map_err(|m| invalid("[ga]", m))?;

@@ -14,6 +14,7 @@ pub mod network;
 pub mod robot;
 pub mod scene;
 pub mod unguided;
+pub mod urdf;
 
 pub use dot::to_dot;
 pub use fitness::{Formula, FormulaError, Measurements};

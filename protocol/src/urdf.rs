@@ -1,0 +1,591 @@
+//! URDF robot descriptions (`*.urdf`), read into the same [`Robot`] as the TOML format, with a `<gge>` element for what URDF cannot say (docs/robots.md).
+
+use crate::job::{line_of, JobError};
+use crate::robot::{Body, Joint, Obstacle, Probe, Robot, Target, WORLD};
+use quick_xml::events::Event;
+use std::collections::BTreeMap;
+use toml::{Table, Value};
+use urdf_rs::{Geometry, JointType};
+
+/// Why a URDF description cannot be converted.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum UrdfError {
+    #[error("not well-formed XML: {message}")]
+    Xml { line: usize, message: String },
+    #[error("not a URDF robot: {0}")]
+    Urdf(String),
+    #[error("joint `{joint}`: {role} link `{link}` is not a link of this robot (links: {known})")]
+    UnknownLink {
+        joint: String,
+        role: &'static str,
+        link: String,
+        known: String,
+    },
+    #[error("link `{link}` is the child of two joints, `{first}` and `{second}`; joints must form a tree")]
+    TwoParents {
+        link: String,
+        first: String,
+        second: String,
+    },
+    #[error("link `{link}` is its own ancestor: the joints form a loop")]
+    Loop { link: String },
+    #[error("joint `{joint}` is {kind}, which cannot be simulated: use revolute, continuous, prismatic, fixed or spherical joints (a floating joint only from the `world` link, to place a free robot), or the TOML format")]
+    UnsupportedJoint { joint: String, kind: &'static str },
+    #[error("joint `{joint}` mimics `{other}`; mimic joints are not supported")]
+    Mimic { joint: String, other: String },
+    #[error("joint `{joint}`: a {kind} joint needs <limit lower=\"..\" upper=\"..\"/> with lower < upper, found lower = {lower}, upper = {upper} (a hinge without stops is `continuous`)")]
+    Limits {
+        joint: String,
+        kind: &'static str,
+        lower: f64,
+        upper: f64,
+    },
+    #[error("link `{link}`: mesh `{file}` is not supported; give the link a box, sphere, cylinder or capsule <collision>")]
+    Mesh { link: String, file: String },
+    #[error("link `{link}` has no <collision> or <visual> geometry; every link but `world` is a body and needs a shape")]
+    NoGeometry { link: String },
+    #[error("link `world` is the fixed world: it cannot have geometry or mass")]
+    WorldLink,
+    #[error("<gge>: {message}")]
+    Extension { line: usize, message: String },
+}
+
+impl UrdfError {
+    /// The 1-based line of `text` the error is about (1 when unknown).
+    fn line(&self, text: &str) -> usize {
+        match self {
+            UrdfError::Xml { line, .. } | UrdfError::Extension { line, .. } => *line,
+            UrdfError::Urdf(_) => 1,
+            UrdfError::UnknownLink { joint, .. }
+            | UrdfError::UnsupportedJoint { joint, .. }
+            | UrdfError::Mimic { joint, .. }
+            | UrdfError::Limits { joint, .. } => name_line(text, joint),
+            UrdfError::TwoParents { second: name, .. }
+            | UrdfError::Loop { link: name }
+            | UrdfError::Mesh { link: name, .. }
+            | UrdfError::NoGeometry { link: name } => name_line(text, name),
+            UrdfError::WorldLink => name_line(text, WORLD),
+        }
+    }
+}
+
+/// The line of the element named `name` (`name="…"` or `name='…'`).
+fn name_line(text: &str, name: &str) -> usize {
+    let double = format!("name=\"{name}\"");
+    if text.contains(&double) {
+        line_of(text, &double)
+    } else {
+        line_of(text, &format!("name='{name}'"))
+    }
+}
+
+/// Parses and checks a URDF description's text; `origin` names it in errors.
+pub fn parse(text: &str, origin: &str) -> Result<Robot, JobError> {
+    let robot = convert(text).map_err(|e| match e {
+        UrdfError::Urdf(_) => JobError::Syntax {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        },
+        e => JobError::Invalid {
+            origin: origin.to_string(),
+            line: e.line(text),
+            message: e.to_string(),
+        },
+    })?;
+    robot.validate().map_err(|p| JobError::Invalid {
+        origin: origin.to_string(),
+        line: line_of(text, &p.needle),
+        message: p.message,
+    })?;
+    Ok(robot)
+}
+
+type Mat = [[f64; 3]; 3];
+
+/// A rigid transform: rotation, then translation.
+#[derive(Debug, Clone, Copy)]
+struct Pose {
+    r: Mat,
+    t: [f64; 3],
+}
+
+const IDENTITY: Pose = Pose {
+    r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+    t: [0.0; 3],
+};
+
+fn apply(r: &Mat, v: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|i| r[i][0] * v[0] + r[i][1] * v[1] + r[i][2] * v[2])
+}
+
+impl Pose {
+    /// A URDF `<origin xyz rpy>`: rpy about the fixed x, then y, then z axes.
+    fn of(o: &urdf_rs::Pose) -> Pose {
+        let [(sr, cr), (sp, cp), (sy, cy)] = o.rpy.0.map(f64::sin_cos);
+        Pose {
+            r: [
+                [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                [-sp, cp * sr, cp * cr],
+            ],
+            t: o.xyz.0,
+        }
+    }
+
+    /// This pose followed by `o` expressed in this pose's frame.
+    fn then(&self, o: &Pose) -> Pose {
+        let r =
+            [0, 1, 2].map(|i| [0, 1, 2].map(|j| (0..3).map(|k| self.r[i][k] * o.r[k][j]).sum()));
+        let moved = apply(&self.r, o.t);
+        Pose {
+            r,
+            t: [0, 1, 2].map(|i| self.t[i] + moved[i]),
+        }
+    }
+
+    /// A world point in this pose's frame.
+    fn local(&self, p: [f64; 3]) -> [f64; 3] {
+        let d = [0, 1, 2].map(|i| p[i] - self.t[i]);
+        [0, 1, 2].map(|i| self.r[0][i] * d[0] + self.r[1][i] * d[1] + self.r[2][i] * d[2])
+    }
+
+    /// Roll, pitch, yaw of the rotation, in the convention of `Body::rotation` (and URDF's).
+    fn rpy(&self) -> [f64; 3] {
+        let r = &self.r;
+        if r[2][0].abs() >= 1.0 - 1e-12 {
+            let pitch = -r[2][0].signum() * std::f64::consts::FRAC_PI_2;
+            return [0.0, pitch, (-r[0][1]).atan2(r[1][1])];
+        }
+        [
+            r[2][1].atan2(r[2][2]),
+            (-r[2][0]).asin(),
+            r[1][0].atan2(r[0][0]),
+        ]
+    }
+}
+
+/// A computed vector as TOML (`+ 0.0` turns a computed -0 into 0, as a file would say it).
+fn vector(v: [f64; 3]) -> Value {
+    Value::Array(v.into_iter().map(|x| Value::Float(x + 0.0)).collect())
+}
+
+/// An element inside `<gge>` (or `<gge>` itself): its tag, line and typed attributes.
+struct Extension {
+    tag: String,
+    line: usize,
+    attributes: Table,
+}
+
+impl Extension {
+    fn name(&self) -> Option<&str> {
+        self.attributes.get("name").and_then(Value::as_str)
+    }
+
+    fn error(&self, message: String) -> UrdfError {
+        UrdfError::Extension {
+            line: self.line,
+            message: format!("<{}>: {message}", self.tag),
+        }
+    }
+
+    /// The element's attributes as a part of the TOML model.
+    fn part<T: serde::de::DeserializeOwned>(&self) -> Result<T, UrdfError> {
+        part(self.attributes.clone()).map_err(|m| self.error(m))
+    }
+}
+
+/// An attribute's value as TOML: text for names, booleans, a number, or a vector of numbers.
+fn typed(key: &str, text: &str) -> Value {
+    if ["name", "body", "relative_to", "start", "description"].contains(&key) {
+        return Value::String(text.to_string());
+    }
+    match text.trim() {
+        "true" => return Value::Boolean(true),
+        "false" => return Value::Boolean(false),
+        _ => {}
+    }
+    let numbers: Option<Vec<f64>> = text.split_whitespace().map(|s| s.parse().ok()).collect();
+    match numbers {
+        Some(n) if n.len() == 1 => Value::Float(n[0]),
+        Some(n) if n.len() > 1 => Value::Array(n.into_iter().map(Value::Float).collect()),
+        _ => Value::String(text.to_string()),
+    }
+}
+
+/// Checks that `text` is well-formed XML and reads the `<gge>` elements under its root.
+fn extensions(text: &str) -> Result<Vec<Extension>, UrdfError> {
+    let line_at = |at: u64| {
+        let bytes = &text.as_bytes()[..(at as usize).min(text.len())];
+        1 + bytes.iter().filter(|b| **b == b'\n').count()
+    };
+    let mut reader = quick_xml::Reader::from_str(text);
+    let mut out = Vec::new();
+    let (mut depth, mut inside) = (0usize, false);
+    loop {
+        let event = reader.read_event().map_err(|e| UrdfError::Xml {
+            line: line_at(reader.error_position()),
+            message: e.to_string(),
+        })?;
+        let line = line_at(reader.buffer_position());
+        let (element, opens) = match &event {
+            Event::Start(e) => (e, true),
+            Event::Empty(e) => (e, false),
+            Event::End(_) => {
+                depth = depth.saturating_sub(1);
+                inside &= depth > 1;
+                continue;
+            }
+            Event::Eof => break,
+            _ => continue,
+        };
+        let tag = String::from_utf8_lossy(element.name().as_ref()).into_owned();
+        let ours = (depth == 1 && tag == "gge") || (inside && depth == 2);
+        if ours {
+            let mut attributes = Table::new();
+            for a in element.attributes() {
+                let a = a.map_err(|e| UrdfError::Xml {
+                    line,
+                    message: e.to_string(),
+                })?;
+                let key = String::from_utf8_lossy(a.key.as_ref()).into_owned();
+                let value =
+                    a.decode_and_unescape_value(reader.decoder())
+                        .map_err(|e| UrdfError::Xml {
+                            line,
+                            message: e.to_string(),
+                        })?;
+                attributes.insert(key.clone(), typed(&key, &value));
+            }
+            out.push(Extension {
+                tag: tag.clone(),
+                line,
+                attributes,
+            });
+        }
+        if opens {
+            inside |= depth == 1 && tag == "gge";
+            depth += 1;
+        }
+    }
+    Ok(out)
+}
+
+/// Keys a `<gge>` element may set on a body or a joint: what URDF cannot say.
+const BODY_KEYS: [&str; 3] = ["friction", "density", "collides"];
+const JOINT_KEYS: [&str; 6] = [
+    "stiffness",
+    "motor_damping",
+    "max_torque",
+    "damping",
+    "armature",
+    "start",
+];
+
+/// A converted body or joint with the attributes of its `<tag name="…">` extensions, as the
+/// TOML model (whose defaults fill what is absent).
+fn amended<T: serde::de::DeserializeOwned>(
+    mut table: Table,
+    extensions: &[Extension],
+    tag: &str,
+    allowed: &[&str],
+) -> Result<T, UrdfError> {
+    let name = table["name"].as_str().unwrap_or_default().to_string();
+    let mut last = None;
+    for e in extensions
+        .iter()
+        .filter(|e| e.tag == tag && e.name() == Some(&name))
+    {
+        for (k, v) in &e.attributes {
+            if k == "name" {
+                continue;
+            }
+            if !allowed.contains(&k.as_str()) {
+                return Err(e.error(format!(
+                    "`{k}` cannot be set on {tag} `{name}` here (URDF says the rest); allowed: {}",
+                    allowed.join(", ")
+                )));
+            }
+            table.insert(k.clone(), v.clone());
+        }
+        last = Some(e);
+    }
+    part(table).map_err(|m| match last {
+        Some(e) => e.error(m),
+        None => UrdfError::Urdf(format!("{tag} `{name}`: {m}")),
+    })
+}
+
+/// Converts a URDF description into a [`Robot`] (not yet validated).
+///
+/// Every link but `world` becomes a body: the shape of its first collision geometry (or, when
+/// it has none, of its first visual geometry, not colliding), placed where that geometry is at
+/// zero joint angles, with the link's inertial mass. A fixed joint from `world` welds its child
+/// to the world; a floating joint from `world` only places a free root.
+pub fn convert(text: &str) -> Result<Robot, UrdfError> {
+    let extensions = extensions(text)?;
+    let urdf = urdf_rs::read_from_string(text).map_err(|e| {
+        let message = e.to_string();
+        UrdfError::Urdf(message.trim_start_matches("custom: ").to_string())
+    })?;
+    let solid = |l: &urdf_rs::Link| {
+        !(l.collision.is_empty() && l.visual.is_empty() && l.inertial.mass.value == 0.0)
+    };
+    if urdf.links.iter().any(|l| l.name == WORLD && solid(l)) {
+        return Err(UrdfError::WorldLink);
+    }
+    let links: Vec<&urdf_rs::Link> = urdf.links.iter().filter(|l| l.name != WORLD).collect();
+    let known = || {
+        let names: Vec<&str> = links.iter().map(|l| l.name.as_str()).collect();
+        names.join(", ")
+    };
+    let is_link = |name: &str| links.iter().any(|l| l.name == name);
+
+    let mut parent_joint: BTreeMap<&str, &urdf_rs::Joint> = BTreeMap::new();
+    for j in &urdf.joints {
+        let (parent, child) = (j.parent.link.as_str(), j.child.link.as_str());
+        for (role, link, ok) in [
+            ("parent", parent, parent == WORLD || is_link(parent)),
+            ("child", child, is_link(child)),
+        ] {
+            if !ok {
+                return Err(UrdfError::UnknownLink {
+                    joint: j.name.clone(),
+                    role,
+                    link: link.to_string(),
+                    known: known(),
+                });
+            }
+        }
+        if let Some(first) = parent_joint.insert(child, j) {
+            return Err(UrdfError::TwoParents {
+                link: child.to_string(),
+                first: first.name.clone(),
+                second: j.name.clone(),
+            });
+        }
+        let kind = match j.joint_type {
+            JointType::Planar => Some("planar"),
+            JointType::Floating if parent != WORLD => Some("floating"),
+            _ => None,
+        };
+        if let Some(kind) = kind {
+            return Err(UrdfError::UnsupportedJoint {
+                joint: j.name.clone(),
+                kind,
+            });
+        }
+        if let Some(m) = &j.mimic {
+            return Err(UrdfError::Mimic {
+                joint: j.name.clone(),
+                other: m.joint.clone(),
+            });
+        }
+    }
+
+    // Each link's frame in the world at zero joint angles: its chain of joint origins.
+    let frame_of = |link: &str| -> Result<Pose, UrdfError> {
+        let mut chain = Vec::new();
+        let mut at = link;
+        while let Some(j) = parent_joint.get(at) {
+            chain.push(Pose::of(&j.origin));
+            if chain.len() > urdf.joints.len() {
+                return Err(UrdfError::Loop {
+                    link: link.to_string(),
+                });
+            }
+            at = &j.parent.link;
+        }
+        Ok(chain.iter().rev().fold(IDENTITY, |p, o| p.then(o)))
+    };
+
+    let mut bodies = Vec::new();
+    // Each body's geometry frame in its link's frame, for probe points given in link frames.
+    let mut geometry_frames: BTreeMap<&str, Pose> = BTreeMap::new();
+    for link in &links {
+        let (geometry, origin, collides) = match (link.collision.first(), link.visual.first()) {
+            (Some(c), _) => (&c.geometry, &c.origin, true),
+            (None, Some(v)) => (&v.geometry, &v.origin, false),
+            (None, None) => {
+                return Err(UrdfError::NoGeometry {
+                    link: link.name.clone(),
+                })
+            }
+        };
+        let local = Pose::of(origin);
+        let at = frame_of(&link.name)?.then(&local);
+        geometry_frames.insert(&link.name, local);
+        let mut b = Table::new();
+        b.insert("name".into(), Value::String(link.name.clone()));
+        let shape = match geometry {
+            Geometry::Box { size } => {
+                b.insert("size".into(), vector(size.0));
+                "box"
+            }
+            Geometry::Sphere { radius } => {
+                b.insert("radius".into(), Value::Float(*radius));
+                "sphere"
+            }
+            Geometry::Cylinder { radius, length } | Geometry::Capsule { radius, length } => {
+                b.insert("radius".into(), Value::Float(*radius));
+                b.insert("length".into(), Value::Float(*length));
+                if matches!(geometry, Geometry::Capsule { .. }) {
+                    "capsule"
+                } else {
+                    "cylinder"
+                }
+            }
+            Geometry::Mesh { filename, .. } => {
+                return Err(UrdfError::Mesh {
+                    link: link.name.clone(),
+                    file: filename.clone(),
+                })
+            }
+        };
+        b.insert("shape".into(), Value::String(shape.into()));
+        b.insert("position".into(), vector(at.t));
+        b.insert("rotation".into(), vector(at.rpy()));
+        if link.inertial.mass.value > 0.0 {
+            b.insert("mass".into(), Value::Float(link.inertial.mass.value));
+        }
+        let welded = parent_joint
+            .get(link.name.as_str())
+            .is_some_and(|j| j.parent.link == WORLD && j.joint_type == JointType::Fixed);
+        if welded {
+            b.insert("fixed".into(), Value::Boolean(true));
+        }
+        if !collides {
+            b.insert("collides".into(), Value::Boolean(false));
+        }
+        bodies.push(amended::<Body>(b, &extensions, "body", &BODY_KEYS)?);
+    }
+
+    let mut joints = Vec::new();
+    for j in &urdf.joints {
+        let from_world = j.parent.link == WORLD;
+        let kind = match j.joint_type {
+            JointType::Revolute | JointType::Continuous => "hinge",
+            JointType::Prismatic => "prismatic",
+            JointType::Spherical => "ball",
+            JointType::Fixed if !from_world => "fixed",
+            // Welded or free roots: their bodies carry it.
+            _ => continue,
+        };
+        let frame = frame_of(&j.child.link)?;
+        let mut t = Table::new();
+        t.insert("name".into(), Value::String(j.name.clone()));
+        t.insert("type".into(), Value::String(kind.into()));
+        t.insert("parent".into(), Value::String(j.parent.link.clone()));
+        t.insert("child".into(), Value::String(j.child.link.clone()));
+        t.insert("anchor".into(), vector(frame.t));
+        let axes: Vec<[f64; 3]> = match kind {
+            "hinge" | "prismatic" => vec![apply(&frame.r, j.axis.xyz.0)],
+            "ball" => (0..3).map(|c| [0, 1, 2].map(|i| frame.r[i][c])).collect(),
+            _ => Vec::new(),
+        };
+        t.insert(
+            "axes".into(),
+            Value::Array(axes.into_iter().map(vector).collect()),
+        );
+        if matches!(j.joint_type, JointType::Revolute | JointType::Prismatic) {
+            let (lower, upper) = (j.limit.lower, j.limit.upper);
+            if !(lower < upper) {
+                return Err(UrdfError::Limits {
+                    joint: j.name.clone(),
+                    kind: if kind == "hinge" {
+                        "revolute"
+                    } else {
+                        "prismatic"
+                    },
+                    lower,
+                    upper,
+                });
+            }
+            t.insert(
+                "limits".into(),
+                Value::Array(vec![Value::Array(vec![
+                    Value::Float(lower),
+                    Value::Float(upper),
+                ])]),
+            );
+        }
+        if j.limit.effort > 0.0 {
+            t.insert("max_torque".into(), Value::Float(j.limit.effort));
+        }
+        if let Some(d) = &j.dynamics {
+            t.insert("damping".into(), Value::Float(d.damping));
+        }
+        joints.push(amended::<Joint>(t, &extensions, "joint", &JOINT_KEYS)?);
+    }
+
+    let mut robot = Robot {
+        name: urdf.name.clone(),
+        description: String::new(),
+        ground: Default::default(),
+        bodies,
+        joints,
+        probes: Vec::new(),
+        targets: Vec::new(),
+        obstacles: Vec::new(),
+    };
+    for e in &extensions {
+        match e.tag.as_str() {
+            "gge" => {
+                let table = &e.attributes;
+                if let Some(k) = table.keys().find(|k| *k != "description") {
+                    return Err(e.error(format!(
+                        "`{k}` is not an attribute of <gge> (only `description`)"
+                    )));
+                }
+                if let Some(d) = table.get("description").and_then(Value::as_str) {
+                    robot.description = d.to_string();
+                }
+            }
+            "ground" => robot.ground = e.part()?,
+            "target" => robot.targets.push(e.part::<Target>()?),
+            "obstacle" => robot.obstacles.push(e.part::<Obstacle>()?),
+            "probe" => {
+                // `point` in the body's link frame, `offset` in the reference link's frame.
+                let mut probe: Probe = e.part()?;
+                if let Some(g) = geometry_frames.get(probe.body.as_str()) {
+                    probe.point = g.local(probe.point);
+                }
+                if let Some(g) = geometry_frames.get(probe.relative_to.as_str()) {
+                    probe.offset = g.local(probe.offset);
+                }
+                robot.probes.push(probe);
+            }
+            "body" | "joint" => {
+                let (names, plural): (Vec<&str>, _) = if e.tag == "body" {
+                    (
+                        robot.bodies.iter().map(|b| b.name.as_str()).collect(),
+                        "bodies",
+                    )
+                } else {
+                    (
+                        robot.joints.iter().map(|j| j.name.as_str()).collect(),
+                        "joints",
+                    )
+                };
+                let name = e.name().unwrap_or_default();
+                if !names.contains(&name) {
+                    return Err(e.error(format!(
+                        "`{name}` is not a {} of this robot ({plural}: {})",
+                        e.tag,
+                        names.join(", ")
+                    )));
+                }
+            }
+            other => return Err(e.error(format!(
+                "unknown element `{other}` (known: ground, body, joint, probe, target, obstacle)"
+            ))),
+        }
+    }
+    Ok(robot)
+}
+
+/// A table as a part of the TOML model, or the deserialiser's message.
+fn part<T: serde::de::DeserializeOwned>(table: Table) -> Result<T, String> {
+    Value::Table(table)
+        .try_into()
+        .map_err(|e: toml::de::Error| e.message().to_string())
+}
