@@ -575,9 +575,11 @@ pub fn convert(text: &str) -> Result<Robot, UrdfError> {
                     )));
                 }
             }
-            other => return Err(e.error(format!(
+            other => {
+                return Err(e.error(format!(
                 "unknown element `{other}` (known: ground, body, joint, probe, target, obstacle)"
-            ))),
+            )))
+            }
         }
     }
     Ok(robot)
