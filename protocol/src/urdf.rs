@@ -1,4 +1,4 @@
-//! URDF robot descriptions (`*.urdf`), read into the same [`Robot`] as the TOML format, with a `<gge>` element for what URDF cannot say (docs/robots.md).
+//! URDF robot descriptions (`*.urdf`) read into the same [`Robot`] as the TOML format (docs/robots.md).
 
 use crate::job::{line_of, JobError};
 use crate::robot::{Body, Joint, Obstacle, Probe, Robot, Target, WORLD};
@@ -270,6 +270,8 @@ fn extensions(text: &str) -> Result<Vec<Extension>, UrdfError> {
     Ok(out)
 }
 
+/// The elements `<gge>` may hold.
+const ELEMENTS: [&str; 6] = ["ground", "body", "joint", "probe", "target", "obstacle"];
 /// Keys a `<gge>` element may set on a body or a joint: what URDF cannot say.
 const BODY_KEYS: [&str; 3] = ["friction", "density", "collides"];
 const JOINT_KEYS: [&str; 6] = [
@@ -488,7 +490,7 @@ pub fn convert(text: &str) -> Result<Robot, UrdfError> {
         );
         if matches!(j.joint_type, JointType::Revolute | JointType::Prismatic) {
             let (lower, upper) = (j.limit.lower, j.limit.upper);
-            if !(lower < upper) {
+            if lower.partial_cmp(&upper) != Some(std::cmp::Ordering::Less) {
                 return Err(UrdfError::Limits {
                     joint: j.name.clone(),
                     kind: if kind == "hinge" {
@@ -577,8 +579,9 @@ pub fn convert(text: &str) -> Result<Robot, UrdfError> {
             }
             other => {
                 return Err(e.error(format!(
-                "unknown element `{other}` (known: ground, body, joint, probe, target, obstacle)"
-            )))
+                    "unknown element `{other}` (known: {})",
+                    ELEMENTS.join(", ")
+                )))
             }
         }
     }
@@ -590,4 +593,38 @@ fn part<T: serde::de::DeserializeOwned>(table: Table) -> Result<T, String> {
     Value::Table(table)
         .try_into()
         .map_err(|e: toml::de::Error| e.message().to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rpy_round_trips_through_the_rotation_even_at_a_pitch_of_90_degrees() {
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        for rpy in [
+            [0.3, -0.7, 2.9],
+            [-2.0, 1.2, -0.4],
+            [0.0, half_pi, 0.8],
+            [0.0, -half_pi, -1.1],
+        ] {
+            let pose = Pose::of(&urdf_rs::Pose {
+                xyz: urdf_rs::Vec3([1.0, 2.0, 3.0]),
+                rpy: urdf_rs::Vec3(rpy),
+            });
+            let back = pose.rpy();
+            for (a, b) in back.iter().zip(rpy) {
+                assert!((a - b).abs() < 1e-6, "{rpy:?} -> {back:?}");
+            }
+            let p = [0.4, -0.2, 0.9];
+            let moved = pose
+                .then(&Pose {
+                    r: IDENTITY.r,
+                    t: p,
+                })
+                .t;
+            let local = pose.local(moved);
+            assert!((0..3).all(|i| (local[i] - p[i]).abs() < 1e-12), "{local:?}");
+        }
+    }
 }
