@@ -153,6 +153,19 @@ fn without_a1_r3_leans_with_r2_and_the_sphere_is_lost() {
     );
 }
 
+#[test]
+fn the_gains_of_table_4_2_do_not_carry_over_to_our_plant() {
+    // Table 4.2: PID_x kp 3.97, ki 1.41, kd -4.11; PID_v kp 3.71, ki 3.60, kd -2.38. In our
+    // units (rad per m, rad per m/s) they tilt the plate from stop to stop and the sphere is
+    // thrown off. The thesis gives neither its plant nor the units of its gains.
+    let job = common::job("sphere-plate.toml");
+    let g = controller(&job, [3.97, 1.41, -4.11], [3.71, 3.60, -2.38]);
+    let e = worker::evaluate(&job, &g, 0).unwrap();
+    eprintln!("Table 4.2: fitness {:.2}, {:?}", e.fitness, e.measurements);
+    assert_eq!(measurement(&e, "touched"), 1.0, "{:?}", e.measurements);
+    assert!(e.steps < 180);
+}
+
 /// The genome of `best.toml` of `coordinator --job scenarios/sphere-plate.toml --seed 1`
 /// (generation 61, fitness 43.92): a1 g = x, s = -1.005; a2 kp 0.780, ki -0.180, kd -0.088;
 /// a3 kp 0.499, ki 0.539, kd 0.0005.
