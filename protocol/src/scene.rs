@@ -186,6 +186,9 @@ pub struct Fall {
 fn default_substeps() -> u32 {
     1
 }
+fn default_friction_correction() -> bool {
+    true
+}
 fn default_iterations() -> usize {
     4
 }
@@ -204,6 +207,11 @@ pub struct RobotScene {
     /// rapier's solver iterations per physics step.
     #[serde(default = "default_iterations")]
     pub solver_iterations: usize,
+    /// Solve friction in the position-correction pass too (rapier's `friction_in_bias_pass`):
+    /// without it a robot standing still creeps (scenarios/README.md). A rolling sphere drifts
+    /// sideways with it (1.7 cm in the sphere-plate job), so that job turns it off.
+    #[serde(default = "default_friction_correction")]
+    pub friction_correction: bool,
     pub fall: Option<Fall>,
     /// End the episode when a body touches one of these (ground, obstacles), e.g. a wall.
     #[serde(default)]

@@ -121,7 +121,7 @@ impl RobotSim {
         world.integration_parameters.num_solver_iterations = scene.solver_iterations;
         // Friction also in the solver's position-correction pass: without it a standing robot
         // creeps (the quadruped, 2 x 2: 0.22 m sideways in 10 s; with it, 0.01 mm).
-        world.integration_parameters.friction_in_bias_pass = true;
+        world.integration_parameters.friction_in_bias_pass = scene.friction_correction;
         let mut owners = HashMap::new();
 
         let mut surroundings = 0;
