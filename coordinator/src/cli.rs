@@ -55,6 +55,19 @@ pub struct RunArgs {
     /// Override the job's seed.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// The run directory (default: `runs/<job>-<run id>`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The run id that names this run's keys on the bus (default: time and process id).
+    #[arg(long)]
+    pub run_id: Option<String>,
+    #[command(flatten)]
+    pub eval: EvalArgs,
+}
+
+/// Where evaluations run, shared by a run and a comparison.
+#[derive(Debug, Clone, Args)]
+pub struct EvalArgs {
     /// Worker processes to start on this machine (default: 2 without `--connect`, else 0).
     #[arg(long)]
     pub local_workers: Option<usize>,
@@ -67,12 +80,6 @@ pub struct RunArgs {
     /// Threads for `--in-process` (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// The run directory (default: `runs/<job>-<run id>`).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// The run id that names this run's keys on the bus (default: time and process id).
-    #[arg(long)]
-    pub run_id: Option<String>,
     /// Evaluation time-out in seconds until evaluation times have been measured.
     #[arg(long, default_value_t = 30.0)]
     pub eval_timeout: f64,
@@ -126,8 +133,8 @@ impl RunArgs {
         job: Job,
         resume: Option<Box<Checkpoint>>,
     ) -> Result<RunConfig, CliError> {
-        if !(self.eval_timeout.is_finite() && self.eval_timeout > 0.0) {
-            return Err(CliError::Timeout(self.eval_timeout));
+        if !(self.eval.eval_timeout.is_finite() && self.eval.eval_timeout > 0.0) {
+            return Err(CliError::Timeout(self.eval.eval_timeout));
         }
         let run_id = match &resume {
             Some(c) => c.run_id.clone(),
@@ -140,31 +147,36 @@ impl RunArgs {
         let seed = resume
             .as_ref()
             .map_or(self.seed.unwrap_or(job.file.seed), |c| c.seed);
-        let evaluators = if self.in_process {
+        let evaluators = if self.eval.in_process {
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
             Evaluators::InProcess {
-                threads: self.threads.unwrap_or(cores),
+                threads: self.eval.threads.unwrap_or(cores),
             }
         } else {
             let local = self
+                .eval
                 .local_workers
-                .unwrap_or(if self.bus.connect.is_empty() { 2 } else { 0 });
-            if self.bus.connect.is_empty() && self.bus.listen.is_empty() {
+                .unwrap_or(if self.eval.bus.connect.is_empty() {
+                    2
+                } else {
+                    0
+                });
+            if self.eval.bus.connect.is_empty() && self.eval.bus.listen.is_empty() {
                 let port = crate::local::free_loopback_port()?;
-                self.bus.listen.push(format!("tcp/127.0.0.1:{port}"));
+                self.eval.bus.listen.push(format!("tcp/127.0.0.1:{port}"));
             }
             // Local workers connect to where the coordinator listens (on loopback), or where it connects.
-            let endpoint = match self.bus.listen.first() {
+            let endpoint = match self.eval.bus.listen.first() {
                 Some(l) => l.replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]"),
-                None => self.bus.connect[0].clone(),
+                None => self.eval.bus.connect[0].clone(),
             };
             Evaluators::Bus {
-                bus: Box::new(self.bus.to_config()?),
+                bus: Box::new(self.eval.bus.to_config()?),
                 local,
                 exe: std::env::current_exe()?,
                 endpoint,
-                min_workers: self.min_workers.max(1),
-                initial_lease: Duration::from_secs_f64(self.eval_timeout),
+                min_workers: self.eval.min_workers.max(1),
+                initial_lease: Duration::from_secs_f64(self.eval.eval_timeout),
             }
         };
         Ok(RunConfig {
@@ -173,7 +185,7 @@ impl RunArgs {
             run_id,
             run_dir,
             evaluators,
-            progress: !self.no_progress,
+            progress: !self.eval.no_progress,
             resume,
         })
     }

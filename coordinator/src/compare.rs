@@ -2,7 +2,7 @@
 //! `coordinator --job` runs it, and tabulates their final fitness (`comparison.md`, `comparison.csv`).
 
 use crate::checkpoint::Checkpoint;
-use crate::cli::{CliError, RunArgs};
+use crate::cli::{CliError, EvalArgs, RunArgs};
 use crate::local::{free_loopback_port, LocalWorkers};
 use crate::run::{Evaluators, RunError};
 use protocol::job::PopulationSize;
@@ -13,7 +13,6 @@ use std::path::{Path, PathBuf};
 use tokio_util::sync::CancellationToken;
 use toml::Spanned;
 use tracing::{info, instrument};
-use worker::bus::BusArgs;
 
 #[derive(Debug, clap::Args)]
 pub struct CompareArgs {
@@ -26,27 +25,9 @@ pub struct CompareArgs {
     /// Override every job's generation budget (for a quick look; the table says so).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub generations: Option<u32>,
-    /// Worker processes to start on this machine, once for the whole comparison (default: 2
-    /// without `--connect`, else 0).
-    #[arg(long)]
-    pub local_workers: Option<usize>,
-    /// Workers that must have joined before each run's first generation starts.
-    #[arg(long, default_value_t = 1)]
-    pub min_workers: usize,
-    /// Evaluate on threads of this process, without Zenoh.
-    #[arg(long)]
-    pub in_process: bool,
-    /// Threads for `--in-process` (default: one per core).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Evaluation time-out in seconds until evaluation times have been measured.
-    #[arg(long, default_value_t = 30.0)]
-    pub eval_timeout: f64,
-    /// No progress bar.
-    #[arg(long)]
-    pub no_progress: bool,
+    /// Local workers are started once for the whole comparison.
     #[command(flatten)]
-    pub bus: BusArgs,
+    pub eval: EvalArgs,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -487,9 +468,10 @@ pub async fn compare(
 ) -> Result<Report, CompareError> {
     let c = Comparison::load(&args.file, args.generations)?;
     let out = args.out.clone().unwrap_or_else(|| default_out(&args.file));
-    let mut bus = args.bus.clone();
+    let mut eval = args.eval.clone();
+    let bus = &mut eval.bus;
     // One endpoint for every run, so the local workers started for the first run find the next.
-    if !args.in_process && bus.connect.is_empty() && bus.listen.is_empty() {
+    if !eval.in_process && bus.connect.is_empty() && bus.listen.is_empty() {
         let port = free_loopback_port().map_err(CliError::from)?;
         bus.listen.push(format!("tcp/127.0.0.1:{port}"));
     }
@@ -522,15 +504,9 @@ pub async fn compare(
                 resume: None,
                 describe: false,
                 seed: Some(seed),
-                local_workers: args.local_workers,
-                min_workers: args.min_workers,
-                in_process: args.in_process,
-                threads: args.threads,
                 out: Some(dir.clone()),
                 run_id: Some(format!("compare-{started}-{:x}-{n}", std::process::id())),
-                eval_timeout: args.eval_timeout,
-                no_progress: args.no_progress,
-                bus: bus.clone(),
+                eval: eval.clone(),
             };
             let continued = if resume.is_some() { " (continued)" } else { "" };
             let mut config = run_args.into_config(job.clone(), resume)?;

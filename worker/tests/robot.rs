@@ -40,7 +40,11 @@ fn quadruped_holding_zero_angles_stands_for_the_whole_episode() {
     // No creep: a solver artefact here is fitness that evolution would exploit (eq. 4.8).
     assert!(measurement(&e, "x").abs() < 0.002, "{:?}", e.measurements);
     assert!(measurement(&e, "y").abs() < 0.002, "{:?}", e.measurements);
-    assert!(measurement(&e, "theta").abs() < 0.002, "{:?}", e.measurements);
+    assert!(
+        measurement(&e, "theta").abs() < 0.002,
+        "{:?}",
+        e.measurements
+    );
 }
 
 /// The column `name` of a replay.
@@ -140,4 +144,3 @@ fn a_robot_whose_motors_are_off_falls() {
     assert!(measurement(&e, "fall_time") < 1.0, "{:?}", e.measurements);
     assert!(measurement(&e, "z_low") < 0.11, "{:?}", e.measurements);
 }
-
