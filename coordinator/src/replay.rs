@@ -38,6 +38,15 @@ pub fn replay_to_csv(job: &Job, best_path: &Path, out: &Path) -> Result<(f64, us
         .map_err(|e| mismatch(e.to_string()))?;
     let episode = worker::replay_phase(job, &network, best.seed, phase)
         .map_err(|e| ReplayError::Evaluation(e.to_string()))?;
+    let replayed = episode.evaluation.fitness;
+    if replayed.to_bits() != best.fitness.to_bits() {
+        tracing::warn!(
+            recorded = best.fitness,
+            replayed,
+            simulator = worker::SIMULATOR,
+            "the replay does not reproduce the recorded fitness: the run was evolved with another simulator build or job"
+        );
+    }
     let csv_err = |source| ReplayError::Csv {
         path: out.display().to_string(),
         source,
