@@ -24,16 +24,49 @@ use std::collections::HashMap;
 /// solver sees an extreme mass ratio).
 const GIMBAL_MASS_FRACTION: f32 = 0.02;
 
-/// The robot's colliders: in their own group, and touching every group but it, so a robot's
-/// bodies touch the ground and the obstacles (in all groups) and never each other. A joint's
-/// `contacts_enabled(false)` only separates the two bodies it links: the parent and child of a
-/// universal or ball joint are linked through gimbals and would otherwise collide, e.g. two
-/// capsules meeting at their joint, which then grind against each other as the joint turns.
-const ROBOT_GROUPS: InteractionGroups = InteractionGroups::new(
-    Group::GROUP_2,
-    Group::ALL.difference(Group::GROUP_2),
-    InteractionTestMode::And,
-);
+/// Collision groups per body: the bodies of one articulation (bodies linked by joints) share a
+/// group and touch every group but it, so they never touch each other but do touch the ground,
+/// the obstacles and free bodies (all groups). A joint's `contacts_enabled(false)` is not
+/// enough: the parent and child of a universal or ball joint are linked through gimbals and
+/// would collide, e.g. a leg grinding against the torso at its hip. With more than 32
+/// articulations, some share a group and do not touch each other either.
+fn collision_groups(model: &Robot) -> Vec<InteractionGroups> {
+    let n = model.bodies.len();
+    let index = |name: &str| model.bodies.iter().position(|b| b.name == name);
+    let mut root: Vec<usize> = (0..n).collect();
+    fn find(root: &mut [usize], mut i: usize) -> usize {
+        while root[i] != i {
+            root[i] = root[root[i]];
+            i = root[i];
+        }
+        i
+    }
+    for j in &model.joints {
+        if let (Some(a), Some(b)) = (index(&j.parent), index(&j.child)) {
+            let (a, b) = (find(&mut root, a), find(&mut root, b));
+            root[a] = b;
+        }
+    }
+    let mut groups: Vec<usize> = Vec::new();
+    (0..n)
+        .map(|i| {
+            let r = find(&mut root, i);
+            let jointed = model
+                .joints
+                .iter()
+                .any(|j| index(&j.child) == Some(i) || index(&j.parent) == Some(i));
+            if !jointed {
+                return InteractionGroups::all();
+            }
+            let g = groups.iter().position(|x| *x == r).unwrap_or_else(|| {
+                groups.push(r);
+                groups.len() - 1
+            });
+            let bit = Group::from_bits_truncate(1 << (g % 32));
+            InteractionGroups::new(bit, Group::ALL.difference(bit), InteractionTestMode::And)
+        })
+        .collect()
+}
 
 /// Speed (m/s, rad/s) above which a body is taken to have blown up.
 const EXPLODED_SPEED: f32 = 1.0e3;
@@ -162,6 +195,7 @@ impl RobotSim {
             surroundings += 1;
         }
 
+        let groups = collision_groups(model);
         let mut bodies = Vec::new();
         let mut masses = Vec::new();
         for (i, b) in model.bodies.iter().enumerate() {
@@ -176,7 +210,7 @@ impl RobotSim {
                     .can_sleep(false),
             );
             let c = collider(b).collision_groups(if b.collides {
-                ROBOT_GROUPS
+                groups[i]
             } else {
                 InteractionGroups::none()
             });

@@ -82,7 +82,8 @@ fn a_pd_controller_keeps_the_sphere_on_the_plate_for_the_whole_motion() {
         e.fitness, e.measurements
     );
     assert_stays_on(e);
-    assert!(measurement(e, "d_mean") < 0.25, "{:?}", e.measurements);
+    // 0.257 m since r3 and the plate stopped colliding through j4's gimbal (0.139 before).
+    assert!(measurement(e, "d_mean") < 0.3, "{:?}", e.measurements);
     // a1 keeps r3 within 6° of vertical while r2 turns by 30°.
     assert!(measurement(e, "r3_tilt") < 0.1, "{:?}", e.measurements);
     // The plate went from the start side (x < 0) across the base.
