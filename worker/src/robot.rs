@@ -24,6 +24,17 @@ use std::collections::HashMap;
 /// solver sees an extreme mass ratio).
 const GIMBAL_MASS_FRACTION: f32 = 0.02;
 
+/// The robot's colliders: in their own group, and touching every group but it, so a robot's
+/// bodies touch the ground and the obstacles (in all groups) and never each other. A joint's
+/// `contacts_enabled(false)` only separates the two bodies it links: the parent and child of a
+/// universal or ball joint are linked through gimbals and would otherwise collide, e.g. two
+/// capsules meeting at their joint, which then grind against each other as the joint turns.
+const ROBOT_GROUPS: InteractionGroups = InteractionGroups::new(
+    Group::GROUP_2,
+    Group::ALL.difference(Group::GROUP_2),
+    InteractionTestMode::And,
+);
+
 /// Speed (m/s, rad/s) above which a body is taken to have blown up.
 const EXPLODED_SPEED: f32 = 1.0e3;
 
@@ -161,10 +172,11 @@ impl RobotSim {
                     .pose(Pose::from_parts(v3(b.position), rotation(b.rotation)))
                     .can_sleep(false),
             );
-            let mut c = collider(b);
-            if !b.collides {
-                c = c.collision_groups(InteractionGroups::none());
-            }
+            let c = collider(b).collision_groups(if b.collides {
+                ROBOT_GROUPS
+            } else {
+                InteractionGroups::none()
+            });
             let c = world.insert_collider(c, Some(h));
             owners.insert(c, Owner::Body(i));
             bodies.push(h);
