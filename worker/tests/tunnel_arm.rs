@@ -1,33 +1,208 @@
-//! The tunnel arm of §5.4 (scenarios/tunnel-arm.toml).
+//! The tunnel arm of §5.4 (scenarios/tunnel-arm.toml, scenarios/robots/tunnel-arm.toml): a
+//! two-part arm whose tip must reach a target through a tunnel in a wall without touching it.
+//!
+//! Geometry (world, metres): shoulder at (0, 0, 0.2), both parts 2 m; the wall spans x 1.6..3.0
+//! with a 0.6 x 0.6 m tunnel around y = 0, z = 2.15; the target is at (2.6, 0, 2.15). The tip
+//! reaches it with the lower part leaning 0.3049 rad towards the wall and the upper part bent a
+//! further 1.2448 rad (tip direction 1.5497 rad from vertical, nearly level).
 
+use protocol::message::Evaluation;
 use protocol::Job;
+use std::collections::HashMap;
 use std::path::Path;
-use worker::replay;
+use worker::{replay, Episode};
 
 fn job() -> Job {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/tunnel-arm.toml");
     Job::load(&path).unwrap_or_else(|e| panic!("{e}"))
 }
 
-fn column(e: &worker::Episode, name: &str) -> Vec<f64> {
+/// A genome from named genes; every other gene is 0 (so a vector not named is inactive and
+/// its action never runs).
+fn genome(job: &Job, genes: &[(&str, f64)]) -> Vec<f64> {
+    let named: HashMap<&str, f64> = genes.iter().copied().collect();
+    for name in named.keys() {
+        assert!(
+            job.layout.genes().iter().any(|g| g.name == *name),
+            "no gene {name}"
+        );
+    }
+    job.layout
+        .genes()
+        .iter()
+        .map(|g| named.get(g.name.as_str()).copied().unwrap_or(0.0))
+        .collect()
+}
+
+fn run(job: &Job, genome: &[f64]) -> Episode {
+    let network = job.layout.decode(genome).unwrap();
+    let e = replay(job, &network, 0).unwrap();
+    // The replay is the evaluation the GA sees.
+    let again = worker::evaluate(job, genome, 0).unwrap();
+    assert_eq!(again.fitness.to_bits(), e.evaluation.fitness.to_bits());
+    e
+}
+
+fn column(e: &Episode, name: &str) -> Vec<f64> {
     let i = e.columns.iter().position(|c| c == name).unwrap();
     e.rows.iter().map(|r| r[i]).collect()
 }
 
+fn measurement(e: &Evaluation, name: &str) -> f64 {
+    e.measurements
+        .iter()
+        .find(|(n, _)| n == name)
+        .unwrap_or_else(|| panic!("no measurement {name}"))
+        .1
+}
+
+/// The value of `name` at time `t` (s).
+fn at(e: &Episode, name: &str, t: f64) -> f64 {
+    let time = column(e, "time");
+    let i = time.iter().position(|x| (x - t).abs() < 1e-6).unwrap();
+    column(e, name)[i]
+}
+
+const WALLS: [&str; 5] = ["ground", "wall_top", "wall_bottom", "wall_left", "wall_right"];
+
+/// The thesis's plan (§5.4.3, Fig. 5.11), by hand: b1 (a1, a3 together over 2 s) leans the
+/// lower part back and levels the upper part in front of the opening; b2 (a5, a7 together over
+/// 2 s, from when a1 and a3 end) leans the lower part forward while the upper part unbends by as
+/// much, so it stays level and slides in. The lateral actions a2, a4, a6, a8 are deactivated.
+fn through_the_tunnel(job: &Job) -> Vec<f64> {
+    genome(
+        job,
+        &[
+            ("a1.target", -0.3049),
+            ("a1.urgency", 2.0),
+            ("a3.target", 1.8546),
+            ("a3.urgency", 2.0),
+            ("a5.target", 0.3049),
+            ("a5.urgency", 2.0),
+            ("a7.target", 1.2448),
+            ("a7.urgency", 2.0),
+            ("b1->a1.active", 1.0),
+            ("b1->a3.active", 1.0),
+            ("a1->b2.active", 1.0),
+            ("a3->b2.active", 1.0),
+            ("b2->a5.active", 1.0),
+            ("b2->a7.active", 1.0),
+        ],
+    )
+}
+
 #[test]
-#[ignore]
-fn explore() {
+fn the_planned_genome_reaches_the_target_through_the_tunnel_without_touching() {
     let job = job();
-    let text = std::env::var("GENOME").unwrap();
-    let genome: Vec<f64> = text.split(',').map(|s| s.trim().parse().unwrap()).collect();
-    let network = job.layout.decode(&genome).unwrap();
-    let e = replay(&job, &network, 0).unwrap();
-    let t = column(&e, "time");
-    let names = ["tip.x", "tip.y", "tip.z", "elbow.x", "elbow.z", "j1.axis1.angle", "j2.axis1.angle"];
-    let cols: Vec<Vec<f64>> = names.iter().map(|n| column(&e, n)).collect();
-    for i in (0..t.len()).step_by(6) {
-        let row: Vec<String> = cols.iter().map(|c| format!("{:7.3}", c[i])).collect();
-        println!("{:5.2} {}", t[i], row.join(" "));
+    let e = run(&job, &through_the_tunnel(&job));
+    let ev = &e.evaluation;
+    assert!(!ev.exploded);
+    assert_eq!(ev.steps, 270, "the episode ran to its end: {:?}", ev.measurements);
+    assert_eq!(measurement(ev, "touched"), 0.0);
+    for s in WALLS {
+        let touches = column(&e, &format!("touches.{s}"));
+        assert!(touches.iter().all(|v| *v == 0.0), "touched {s}");
     }
-    println!("{:?}", e.evaluation);
+    // At the end the tip is within 5 cm of the target centre, inside the tunnel, and the
+    // elbow is in front of the wall.
+    assert!(measurement(ev, "d") < 0.05, "{:?}", ev.measurements);
+    assert!(ev.fitness < 1e-5, "fitness {}", ev.fitness);
+    let tip_x = 2.6 + measurement(ev, "d_x");
+    assert!((1.6..3.0).contains(&tip_x), "tip x {tip_x}");
+    assert!(*column(&e, "elbow.x").last().unwrap() < 1.6 - 0.08);
+    // Halfway (b1 over at 2 s) the tip waited in front of the opening, level with it.
+    let (x, z) = (2.6 + at(&e, "tip.x", 2.0), 2.15 + at(&e, "tip.z", 2.0));
+    assert!(x < 1.6 - 0.08 && x > 1.2, "tip x at 2 s: {x}");
+    assert!((z - 2.15).abs() < 0.1, "tip z at 2 s: {z}");
+    // It went in through the opening: from then on, whenever the tip is past the wall's face,
+    // it is inside the tunnel's cross-section (0.6 x 0.6 m less the part's 0.08 m radius).
+    let (xs, ys, zs) = (column(&e, "tip.x"), column(&e, "tip.y"), column(&e, "tip.z"));
+    let mut inside = 0;
+    for i in 0..xs.len() {
+        if 2.6 + xs[i] > 1.6 {
+            inside += 1;
+            assert!(ys[i].abs() < 0.22, "tip y {} at row {i}", ys[i]);
+            assert!(zs[i].abs() < 0.22, "tip z {} at row {i}", zs[i]);
+        }
+    }
+    assert!(inside > 100, "{inside} rows with the tip in the tunnel");
+}
+
+#[test]
+fn driving_straight_at_the_target_hits_the_wall_and_fails() {
+    let job = job();
+    // b1 alone, straight to the final angles: the tip sweeps down onto the wall's top part.
+    let straight = genome(
+        &job,
+        &[
+            ("a1.target", 0.3049),
+            ("a1.urgency", 2.0),
+            ("a3.target", 1.2448),
+            ("a3.urgency", 2.0),
+            ("b1->a1.active", 1.0),
+            ("b1->a3.active", 1.0),
+        ],
+    );
+    let e = run(&job, &straight);
+    let ev = &e.evaluation;
+    assert_eq!(measurement(ev, "touched"), 1.0, "{:?}", ev.measurements);
+    assert!(ev.steps < 60, "the episode ends at the contact: {} steps", ev.steps);
+    assert_eq!(*column(&e, "touches.wall_top").last().unwrap(), 1.0);
+    assert_eq!(ev.fitness, 100_000.0);
+    // Worse than not moving at all (tip 2.6 m short of the target and 2.05 m above it).
+    let still = worker::evaluate(&job, &genome(&job, &[]), 0).unwrap();
+    assert_eq!(measurement(&still, "touched"), 0.0);
+    assert_eq!(still.steps, 270);
+    let expected = 2.6_f64.powi(5) + 2.05_f64.powi(5);
+    assert!((still.fitness - expected).abs() < 0.01 * expected, "{}", still.fitness);
+    assert!(ev.fitness > 100.0 * still.fitness);
+}
+
+#[test]
+fn bending_into_the_ground_fails_too() {
+    let job = job();
+    // The lower part leans 80° away from the wall and the upper part folds down: the tip hits
+    // the ground behind the base.
+    let down = genome(
+        &job,
+        &[
+            ("a1.target", -1.4),
+            ("a1.urgency", 1.0),
+            ("a3.target", -1.2),
+            ("a3.urgency", 1.0),
+            ("b1->a1.active", 1.0),
+            ("b1->a3.active", 1.0),
+        ],
+    );
+    let e = run(&job, &down);
+    assert_eq!(measurement(&e.evaluation, "touched"), 1.0);
+    assert_eq!(*column(&e, "touches.ground").last().unwrap(), 1.0);
+    assert!(e.evaluation.steps < 270);
+}
+
+/// The parent and child of a universal joint are linked through a gimbal body, so the joint's
+/// own `contacts_enabled(false)` does not separate them: the lower part's end cap, resting on
+/// the base, used to grind against it and the shoulder barely turned (−0.013 rad after 1 s of
+/// a command ramping to −0.15 rad). Robot bodies now never collide with each other.
+#[test]
+fn the_shoulder_follows_its_command_with_the_lower_part_resting_on_the_base() {
+    let job = job();
+    let lean = genome(
+        &job,
+        &[
+            ("a1.target", -0.3),
+            ("a1.urgency", 2.0),
+            ("b1->a1.active", 1.0),
+        ],
+    );
+    let e = run(&job, &lean);
+    for (t, expect) in [(1.0, -0.15), (2.0, -0.3), (4.0, -0.3)] {
+        let q = at(&e, "j1.axis1.angle", t);
+        assert!((q - expect).abs() < 0.03, "j1.axis1 at {t} s: {q}");
+    }
+    // The other axes hold their start angles.
+    for axis in ["j1.axis2", "j2.axis1", "j2.axis2"] {
+        let q = at(&e, &format!("{axis}.angle"), 4.0);
+        assert!(q.abs() < 0.03, "{axis} at 4 s: {q}");
+    }
 }
