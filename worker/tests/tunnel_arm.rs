@@ -1,16 +1,16 @@
 //! The tunnel arm of §5.4 (scenarios/tunnel-arm.toml, scenarios/robots/tunnel-arm.toml): a
 //! two-part arm whose tip must reach a target through a tunnel in a wall without touching it.
 //!
-//! Geometry (world, metres): shoulder at (0, 0, 0.2), both parts 2 m; the wall spans x 1.6..3.0
-//! with a 0.6 x 0.6 m tunnel around y = 0, z = 2.15; the target is at (2.6, 0, 2.15). The tip
-//! reaches it with the lower part leaning 0.3049 rad towards the wall and the upper part bent a
-//! further 1.2448 rad (tip direction 1.5497 rad from vertical, nearly level).
+//! Geometry (world, metres): shoulder at (0, 0, 0.2), both parts 2 m long and 0.08 m in radius;
+//! the wall spans x 2.1..3.3 with a 0.8 x 0.8 m tunnel around y = 0, z = 2.05; the target is at
+//! (3.0, 0, 2.05). The tip reaches it with the lower part leaning 0.5257 rad towards the wall
+//! and the upper part bent a further 0.9851 rad (1.5108 rad from vertical, nearly level).
 
 use protocol::message::Evaluation;
 use protocol::Job;
 use std::collections::HashMap;
 use std::path::Path;
-use worker::{replay, Episode};
+use worker::Episode;
 
 fn job() -> Job {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/tunnel-arm.toml");
@@ -34,13 +34,24 @@ fn genome(job: &Job, genes: &[(&str, f64)]) -> Vec<f64> {
         .collect()
 }
 
-fn run(job: &Job, genome: &[f64]) -> Episode {
-    let network = job.layout.decode(genome).unwrap();
-    let e = replay(job, &network, 0).unwrap();
+/// The last phase, where both subnetworks run (the job evolves b1 alone first).
+fn whole(job: &Job) -> usize {
+    job.phases.len().saturating_sub(1)
+}
+
+/// The episode of `genome` in `phase`, recorded.
+fn run_in(job: &Job, genome: &[f64], phase: usize) -> Episode {
+    let network = job.network(genome, phase).unwrap();
+    let e = worker::replay_phase(job, &network, 0, phase).unwrap();
     // The replay is the evaluation the GA sees.
-    let again = worker::evaluate(job, genome, 0).unwrap();
+    let again = worker::evaluate_phase(job, genome, 0, phase).unwrap();
     assert_eq!(again.fitness.to_bits(), e.evaluation.fitness.to_bits());
     e
+}
+
+/// The episode of `genome` with both subnetworks.
+fn run(job: &Job, genome: &[f64]) -> Episode {
+    run_in(job, genome, whole(job))
 }
 
 fn column(e: &Episode, name: &str) -> Vec<f64> {
@@ -65,21 +76,22 @@ fn at(e: &Episode, name: &str, t: f64) -> f64 {
 
 const WALLS: [&str; 5] = ["ground", "wall_top", "wall_bottom", "wall_left", "wall_right"];
 
-/// The thesis's plan (§5.4.3, Fig. 5.11), by hand: b1 (a1, a3 together over 2 s) leans the
-/// lower part back and levels the upper part in front of the opening; b2 (a5, a7 together over
-/// 2 s, from when a1 and a3 end) leans the lower part forward while the upper part unbends by as
-/// much, so it stays level and slides in. The lateral actions a2, a4, a6, a8 are deactivated.
+/// The thesis's plan (§5.4.3, Fig. 5.11), by hand: b1 (a1 holding the lower part upright, a3
+/// levelling the upper part over 2 s) brings the tip in front of the opening; b2 (a5, a7
+/// together over 2 s, from when a1 and a3 end) leans the lower part forward while the upper part
+/// unbends by as much, so it stays level and slides in. The lateral actions a2, a4, a6, a8 are
+/// deactivated.
 fn through_the_tunnel(job: &Job) -> Vec<f64> {
     genome(
         job,
         &[
-            ("a1.target", -0.3049),
+            ("a1.target", 0.0),
             ("a1.urgency", 2.0),
-            ("a3.target", 1.8546),
+            ("a3.target", 1.5708),
             ("a3.urgency", 2.0),
-            ("a5.target", 0.3049),
+            ("a5.target", 0.5257),
             ("a5.urgency", 2.0),
-            ("a7.target", 1.2448),
+            ("a7.target", 0.9851),
             ("a7.urgency", 2.0),
             ("b1->a1.active", 1.0),
             ("b1->a3.active", 1.0),
@@ -107,25 +119,49 @@ fn the_planned_genome_reaches_the_target_through_the_tunnel_without_touching() {
     // elbow is in front of the wall.
     assert!(measurement(ev, "d") < 0.05, "{:?}", ev.measurements);
     assert!(ev.fitness < 1e-5, "fitness {}", ev.fitness);
-    let tip_x = 2.6 + measurement(ev, "d_x");
-    assert!((1.6..3.0).contains(&tip_x), "tip x {tip_x}");
-    assert!(*column(&e, "elbow.x").last().unwrap() < 1.6 - 0.08);
-    // Halfway (b1 over at 2 s) the tip waited in front of the opening, level with it.
-    let (x, z) = (2.6 + at(&e, "tip.x", 2.0), 2.15 + at(&e, "tip.z", 2.0));
-    assert!(x < 1.6 - 0.08 && x > 1.2, "tip x at 2 s: {x}");
-    assert!((z - 2.15).abs() < 0.1, "tip z at 2 s: {z}");
-    // It went in through the opening: from then on, whenever the tip is past the wall's face,
-    // it is inside the tunnel's cross-section (0.6 x 0.6 m less the part's 0.08 m radius).
+    let tip_x = 3.0 + measurement(ev, "d_x");
+    assert!((2.1..3.3).contains(&tip_x), "tip x {tip_x}");
+    assert!(*column(&e, "elbow.x").last().unwrap() < 2.1 - 0.08);
+    // When b1 is over (2 s) the tip waits in front of the opening, level with it.
+    let (x, z) = (3.0 + at(&e, "tip.x", 2.0), 2.05 + at(&e, "tip.z", 2.0));
+    assert!(x < 2.1 - 0.08 && x > 1.8, "tip x at 2 s: {x}");
+    assert!((z - 2.05).abs() < 0.25, "tip z at 2 s: {z}");
+    // It went in through the opening: whenever the tip is past the wall's face, it is inside
+    // the tunnel's cross-section (0.8 x 0.8 m less the part's 0.08 m radius).
     let (xs, ys, zs) = (column(&e, "tip.x"), column(&e, "tip.y"), column(&e, "tip.z"));
     let mut inside = 0;
     for i in 0..xs.len() {
-        if 2.6 + xs[i] > 1.6 {
+        if 3.0 + xs[i] > 2.1 {
             inside += 1;
-            assert!(ys[i].abs() < 0.22, "tip y {} at row {i}", ys[i]);
-            assert!(zs[i].abs() < 0.22, "tip z {} at row {i}", zs[i]);
+            assert!(ys[i].abs() < 0.32, "tip y {} at row {i}", ys[i]);
+            assert!(zs[i].abs() < 0.32, "tip z {} at row {i}", zs[i]);
         }
     }
     assert!(inside > 100, "{inside} rows with the tip in the tunnel");
+}
+
+#[test]
+fn in_the_first_phase_b2_is_pruned_and_the_arm_stops_in_front_of_the_opening() {
+    let job = job();
+    assert_eq!(job.phases.len(), 2);
+    assert_eq!(job.phases[0].subnetworks, ["b1"]);
+    assert_eq!(job.phases[1].subnetworks, ["b1", "b2"]);
+    assert_eq!(job.phases[1].start, 50);
+    let e = run_in(&job, &through_the_tunnel(&job), 0);
+    let ev = &e.evaluation;
+    assert_eq!(measurement(ev, "touched"), 0.0);
+    assert_eq!(ev.steps, 270);
+    // b1's pose to the end: the tip level with the opening, 0.1 m in front of the wall, about
+    // 1 m short of the target: f ≈ 1^5.
+    let x = 3.0 + measurement(ev, "d_x");
+    assert!(x > 1.9 && x < 2.1 - 0.08, "tip x {x}");
+    assert!(measurement(ev, "d_z").abs() < 0.25, "{:?}", ev.measurements);
+    assert!(ev.fitness > 0.9 && ev.fitness < 1.3, "fitness {}", ev.fitness);
+    // Nothing moves after b1: the shoulder stays upright (a5 is pruned).
+    for t in [2.5, 5.0, 8.0] {
+        let q = at(&e, "j1.axis1.angle", t);
+        assert!(q.abs() < 0.02, "j1.axis1 at {t} s: {q}");
+    }
 }
 
 #[test]
@@ -135,9 +171,9 @@ fn driving_straight_at_the_target_hits_the_wall_and_fails() {
     let straight = genome(
         &job,
         &[
-            ("a1.target", 0.3049),
+            ("a1.target", 0.5257),
             ("a1.urgency", 2.0),
-            ("a3.target", 1.2448),
+            ("a3.target", 0.9851),
             ("a3.urgency", 2.0),
             ("b1->a1.active", 1.0),
             ("b1->a3.active", 1.0),
@@ -149,11 +185,11 @@ fn driving_straight_at_the_target_hits_the_wall_and_fails() {
     assert!(ev.steps < 60, "the episode ends at the contact: {} steps", ev.steps);
     assert_eq!(*column(&e, "touches.wall_top").last().unwrap(), 1.0);
     assert_eq!(ev.fitness, 100_000.0);
-    // Worse than not moving at all (tip 2.6 m short of the target and 2.05 m above it).
-    let still = worker::evaluate(&job, &genome(&job, &[]), 0).unwrap();
+    // Worse than not moving at all (tip 3 m short of the target and 2.15 m above it).
+    let still = worker::evaluate_phase(&job, &genome(&job, &[]), 0, whole(&job)).unwrap();
     assert_eq!(measurement(&still, "touched"), 0.0);
     assert_eq!(still.steps, 270);
-    let expected = 2.6_f64.powi(5) + 2.05_f64.powi(5);
+    let expected = 3.0_f64.powi(5) + 2.15_f64.powi(5);
     assert!((still.fitness - expected).abs() < 0.01 * expected, "{}", still.fitness);
     assert!(ev.fitness > 100.0 * still.fitness);
 }
