@@ -17,8 +17,8 @@ fn job() -> Job {
     Job::load(&path).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// A genome from named genes; every other gene is 0 (so a vector not named is inactive and
-/// its action never runs).
+/// A genome from named genes; every other gene is 0: b1's other actions hold their axis at 0
+/// (b1's actions are always active), b2's other actions are inactive (activation 0 < 0.5).
 fn genome(job: &Job, genes: &[(&str, f64)]) -> Vec<f64> {
     let named: HashMap<&str, f64> = genes.iter().copied().collect();
     for name in named.keys() {
@@ -79,8 +79,8 @@ const WALLS: [&str; 5] = ["ground", "wall_top", "wall_bottom", "wall_left", "wal
 /// The thesis's plan (§5.4.3, Fig. 5.11), by hand: b1 (a1 holding the lower part upright, a3
 /// levelling the upper part over 2 s) brings the tip in front of the opening; b2 (a5, a7
 /// together over 2 s, from when a1 and a3 end) leans the lower part forward while the upper part
-/// unbends by as much, so it stays level and slides in. The lateral actions a2, a4, a6, a8 are
-/// deactivated.
+/// unbends by as much, so it stays level and slides in. The lateral actions a2, a4 hold 0 and
+/// a6, a8 are deactivated.
 fn through_the_tunnel(job: &Job) -> Vec<f64> {
     genome(
         job,
@@ -93,10 +93,6 @@ fn through_the_tunnel(job: &Job) -> Vec<f64> {
             ("a5.urgency", 2.0),
             ("a7.target", 0.9851),
             ("a7.urgency", 2.0),
-            ("b1->a1.active", 1.0),
-            ("b1->a3.active", 1.0),
-            ("a1->b2.active", 1.0),
-            ("a3->b2.active", 1.0),
             ("b2->a5.active", 1.0),
             ("b2->a7.active", 1.0),
         ],
@@ -175,8 +171,6 @@ fn driving_straight_at_the_target_hits_the_wall_and_fails() {
             ("a1.urgency", 2.0),
             ("a3.target", 0.9851),
             ("a3.urgency", 2.0),
-            ("b1->a1.active", 1.0),
-            ("b1->a3.active", 1.0),
         ],
     );
     let e = run(&job, &straight);
@@ -206,8 +200,6 @@ fn bending_into_the_ground_fails_too() {
             ("a1.urgency", 1.0),
             ("a3.target", -1.2),
             ("a3.urgency", 1.0),
-            ("b1->a1.active", 1.0),
-            ("b1->a3.active", 1.0),
         ],
     );
     let e = run(&job, &down);
@@ -228,7 +220,6 @@ fn the_shoulder_follows_its_command_with_the_lower_part_resting_on_the_base() {
         &[
             ("a1.target", -0.3),
             ("a1.urgency", 2.0),
-            ("b1->a1.active", 1.0),
         ],
     );
     let e = run(&job, &lean);
