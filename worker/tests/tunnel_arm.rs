@@ -74,7 +74,13 @@ fn at(e: &Episode, name: &str, t: f64) -> f64 {
     column(e, name)[i]
 }
 
-const WALLS: [&str; 5] = ["ground", "wall_top", "wall_bottom", "wall_left", "wall_right"];
+const WALLS: [&str; 5] = [
+    "ground",
+    "wall_top",
+    "wall_bottom",
+    "wall_left",
+    "wall_right",
+];
 
 /// The thesis's plan (§5.4.3, Fig. 5.11), by hand: b1 (a1 holding the lower part upright, a3
 /// levelling the upper part over 2 s) brings the tip in front of the opening; b2 (a5, a7
@@ -87,7 +93,7 @@ fn through_the_tunnel(job: &Job) -> Vec<f64> {
         &[
             ("a1.target", 0.0),
             ("a1.urgency", 2.0),
-            ("a3.target", 1.5708),
+            ("a3.target", std::f64::consts::FRAC_PI_2), // level
             ("a3.urgency", 2.0),
             ("a5.target", 0.5257),
             ("a5.urgency", 2.0),
@@ -105,7 +111,11 @@ fn the_planned_genome_reaches_the_target_through_the_tunnel_without_touching() {
     let e = run(&job, &through_the_tunnel(&job));
     let ev = &e.evaluation;
     assert!(!ev.exploded);
-    assert_eq!(ev.steps, 270, "the episode ran to its end: {:?}", ev.measurements);
+    assert_eq!(
+        ev.steps, 270,
+        "the episode ran to its end: {:?}",
+        ev.measurements
+    );
     assert_eq!(measurement(ev, "touched"), 0.0);
     for s in WALLS {
         let touches = column(&e, &format!("touches.{s}"));
@@ -124,7 +134,11 @@ fn the_planned_genome_reaches_the_target_through_the_tunnel_without_touching() {
     assert!((z - 2.05).abs() < 0.25, "tip z at 2 s: {z}");
     // It went in through the opening: whenever the tip is past the wall's face, it is inside
     // the tunnel's cross-section (0.8 x 0.8 m less the part's 0.08 m radius).
-    let (xs, ys, zs) = (column(&e, "tip.x"), column(&e, "tip.y"), column(&e, "tip.z"));
+    let (xs, ys, zs) = (
+        column(&e, "tip.x"),
+        column(&e, "tip.y"),
+        column(&e, "tip.z"),
+    );
     let mut inside = 0;
     for i in 0..xs.len() {
         if 3.0 + xs[i] > 2.1 {
@@ -139,6 +153,8 @@ fn the_planned_genome_reaches_the_target_through_the_tunnel_without_touching() {
 #[test]
 fn in_the_first_phase_b2_is_pruned_and_the_arm_stops_in_front_of_the_opening() {
     let job = job();
+    // Fig. 5.10's layout: 8 x (angle, urgency), 8 relay-to-action magnitudes, b2's 4 activations.
+    assert_eq!(job.layout.genes().len(), 28);
     assert_eq!(job.phases.len(), 2);
     assert_eq!(job.phases[0].subnetworks, ["b1"]);
     assert_eq!(job.phases[1].subnetworks, ["b1", "b2"]);
@@ -152,7 +168,11 @@ fn in_the_first_phase_b2_is_pruned_and_the_arm_stops_in_front_of_the_opening() {
     let x = 3.0 + measurement(ev, "d_x");
     assert!(x > 1.9 && x < 2.1 - 0.08, "tip x {x}");
     assert!(measurement(ev, "d_z").abs() < 0.25, "{:?}", ev.measurements);
-    assert!(ev.fitness > 0.9 && ev.fitness < 1.3, "fitness {}", ev.fitness);
+    assert!(
+        ev.fitness > 0.9 && ev.fitness < 1.3,
+        "fitness {}",
+        ev.fitness
+    );
     // Nothing moves after b1: the shoulder stays upright (a5 is pruned).
     for t in [2.5, 5.0, 8.0] {
         let q = at(&e, "j1.axis1.angle", t);
@@ -176,7 +196,11 @@ fn driving_straight_at_the_target_hits_the_wall_and_fails() {
     let e = run(&job, &straight);
     let ev = &e.evaluation;
     assert_eq!(measurement(ev, "touched"), 1.0, "{:?}", ev.measurements);
-    assert!(ev.steps < 60, "the episode ends at the contact: {} steps", ev.steps);
+    assert!(
+        ev.steps < 60,
+        "the episode ends at the contact: {} steps",
+        ev.steps
+    );
     assert_eq!(*column(&e, "touches.wall_top").last().unwrap(), 1.0);
     assert_eq!(ev.fitness, 100_000.0);
     // Worse than not moving at all (tip 3 m short of the target and 2.15 m above it).
@@ -184,7 +208,11 @@ fn driving_straight_at_the_target_hits_the_wall_and_fails() {
     assert_eq!(measurement(&still, "touched"), 0.0);
     assert_eq!(still.steps, 270);
     let expected = 3.0_f64.powi(5) + 2.15_f64.powi(5);
-    assert!((still.fitness - expected).abs() < 0.01 * expected, "{}", still.fitness);
+    assert!(
+        (still.fitness - expected).abs() < 0.01 * expected,
+        "{}",
+        still.fitness
+    );
     assert!(ev.fitness > 100.0 * still.fitness);
 }
 
@@ -215,13 +243,7 @@ fn bending_into_the_ground_fails_too() {
 #[test]
 fn the_shoulder_follows_its_command_with_the_lower_part_resting_on_the_base() {
     let job = job();
-    let lean = genome(
-        &job,
-        &[
-            ("a1.target", -0.3),
-            ("a1.urgency", 2.0),
-        ],
-    );
+    let lean = genome(&job, &[("a1.target", -0.3), ("a1.urgency", 2.0)]);
     let e = run(&job, &lean);
     for (t, expect) in [(1.0, -0.15), (2.0, -0.3), (4.0, -0.3)] {
         let q = at(&e, "j1.axis1.angle", t);
