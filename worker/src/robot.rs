@@ -98,14 +98,26 @@ enum Owner {
     Surrounding(usize),
 }
 
+/// A probe resolved once: the body it is on, its point, and the frame it is measured in.
+struct ProbeAt {
+    body: usize,
+    point: Vector,
+    frame: Frame,
+}
+
+/// What a probe is measured against: a body (origin offset in its frame) or a fixed point.
+enum Frame {
+    Body(usize, Vector),
+    Fixed(Vector),
+}
+
 /// A robot in its world.
 pub struct RobotSim {
     world: PhysicsWorld,
     bodies: Vec<RigidBodyHandle>,
     masses: Vec<f32>,
     axes: Vec<Axis>,
-    /// Target positions by name, for probes.
-    targets: HashMap<String, Vector>,
+    probes: Vec<ProbeAt>,
     owners: HashMap<ColliderHandle, Owner>,
     surroundings: usize,
     /// Per body × surrounding, and per surrounding: touching this control step.
@@ -114,7 +126,6 @@ pub struct RobotSim {
     yaw: Vec<f64>,
     substeps: u32,
     dt: f32,
-    model: Robot,
 }
 
 fn v3(a: [f64; 3]) -> Vector {
@@ -342,10 +353,22 @@ impl RobotSim {
             mb.armature_mut()[dof] = armature;
         }
 
-        let targets = model
-            .targets
+        let body_index = |name: &str| model.bodies.iter().position(|b| b.name == name);
+        let probes = model
+            .probes
             .iter()
-            .map(|t| (t.name.clone(), v3(t.position)))
+            .map(|p| ProbeAt {
+                body: body_index(&p.body).expect("validated probe body"),
+                point: v3(p.point),
+                frame: match body_index(&p.relative_to) {
+                    Some(i) => Frame::Body(i, v3(p.offset)),
+                    None => {
+                        let target = model.targets.iter().find(|t| t.name == p.relative_to);
+                        // A target's position, or the world's origin.
+                        Frame::Fixed(target.map_or(Vector::ZERO, |t| v3(t.position)) + v3(p.offset))
+                    }
+                },
+            })
             .collect();
         let n = model.bodies.len();
         let mut sim = RobotSim {
@@ -353,14 +376,13 @@ impl RobotSim {
             bodies,
             masses,
             axes,
-            targets,
+            probes,
             owners,
             surroundings,
             touching: vec![false; (n + 1) * surroundings],
             yaw: vec![0.0; n],
             substeps,
             dt: dt as f32,
-            model: model.clone(),
         };
         sim.yaw = (0..n).map(|i| sim.euler(i).2).collect();
         sim
@@ -529,24 +551,17 @@ impl RobotSim {
             .fold(Vector::ZERO, |acc, x| acc + x)
             / total;
         out.extend([com.x, com.y, com.z].map(f64::from));
-        for p in &self.model.probes {
-            let body = self.body(&p.body);
-            let point = body.position().transform_point(v3(p.point));
+        for p in &self.probes {
+            let body = &self.world.bodies[self.bodies[p.body]];
+            let point = body.position().transform_point(p.point);
             let velocity = body.velocity_at_point(point);
-            let (origin, axes, ref_velocity) = match self.body_index(&p.relative_to) {
-                Some(i) => {
+            let (origin, axes, ref_velocity) = match p.frame {
+                Frame::Body(i, offset) => {
                     let r = &self.world.bodies[self.bodies[i]];
-                    let origin = r.position().transform_point(v3(p.offset));
+                    let origin = r.position().transform_point(offset);
                     (origin, *r.rotation(), r.velocity_at_point(origin))
                 }
-                None => {
-                    let at = self.targets.get(&p.relative_to).copied();
-                    (
-                        at.unwrap_or(Vector::ZERO) + v3(p.offset),
-                        Rotation::IDENTITY,
-                        Vector::ZERO,
-                    )
-                }
+                Frame::Fixed(origin) => (origin, Rotation::IDENTITY, Vector::ZERO),
             };
             let rel = axes.inverse() * (point - origin);
             let vel = axes.inverse() * (velocity - ref_velocity);
@@ -563,14 +578,6 @@ impl RobotSim {
                 });
             }
         }
-    }
-
-    fn body_index(&self, name: &str) -> Option<usize> {
-        self.model.bodies.iter().position(|b| b.name == name)
-    }
-
-    fn body(&self, name: &str) -> &RigidBody {
-        &self.world.bodies[self.bodies[self.body_index(name).expect("validated probe body")]]
     }
 
     /// Body `i`'s pose: position and rotation quaternion (x, y, z, w), for replays.
