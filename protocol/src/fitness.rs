@@ -42,7 +42,8 @@ impl Formula {
                 .split(", Operator {")
                 .next()
                 .unwrap_or_default()
-                .to_string(),
+                .to_string()
+                + &function_prefix_hint(text, known),
         })?;
         if let Some(name) = expr
             .var_names()
@@ -90,6 +91,27 @@ impl Formula {
     }
 }
 
+/// A hint for a parse failure caused by a measurement named like `min_z`: exmex reads a name
+/// that begins with one of its two-argument functions (`min`, `max`, `atan2`) as that
+/// function. Empty when no measurement in `text` is named so.
+fn function_prefix_hint(text: &str, known: &[&str]) -> String {
+    known
+        .iter()
+        .filter(|name| text.contains(*name))
+        .find_map(|name| {
+            ["atan2", "min", "max"]
+                .iter()
+                .find(|f| name.starts_with(*f) && name.len() > f.len())
+                .map(|f| {
+                    format!(
+                        " (measurement `{name}` begins with the function name `{f}`, which the \
+                         formula parser reads as that function: rename the measurement)"
+                    )
+                })
+        })
+        .unwrap_or_default()
+}
+
 /// The `[fitness]` table of a job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -129,6 +151,21 @@ mod tests {
             Formula::parse("steps +* 2", &["steps"]),
             Err(FormulaError::Parse { .. })
         ));
+    }
+
+    #[test]
+    fn a_measurement_named_like_a_function_is_explained() {
+        let Err(FormulaError::Parse { reason, .. }) = Formula::parse("min_z + 1", &["min_z"])
+        else {
+            panic!("`min_z` parsed");
+        };
+        assert!(
+            reason.contains("`min_z` begins with the function name `min`"),
+            "{reason}"
+        );
+        // Other function names as prefixes parse as plain variables.
+        let f = Formula::parse("abs_x * 2", &["abs_x"]).unwrap();
+        assert_eq!(f.eval(&[("abs_x".into(), 1.5)]).unwrap(), 3.0);
     }
 
     #[test]
