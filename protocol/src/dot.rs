@@ -45,32 +45,6 @@ fn apply(f: StrategyFn, arg: &str) -> String {
     }
 }
 
-/// The names of the nodes that can be triggered: the root, and whatever active vectors (and
-/// the restarts of reachable resets) reach from it; vectors into the root or out of a reset
-/// do nothing (the root has no inputs, a reset no outputs) and are not followed.
-fn reachable(network: &Network) -> Vec<&str> {
-    let mut seen = vec![ROOT];
-    loop {
-        let before = seen.len();
-        for v in &network.vectors {
-            let live = seen.contains(&v.source.as_str())
-                && network.kind_of(&v.source) != Some(NodeKind::Reset)
-                && v.target != ROOT;
-            if live && !seen.contains(&v.target.as_str()) {
-                seen.push(&v.target);
-            }
-        }
-        for r in &network.resets {
-            if seen.contains(&r.name.as_str()) && !seen.contains(&r.restart.as_str()) {
-                seen.push(&r.restart);
-            }
-        }
-        if seen.len() == before {
-            return seen;
-        }
-    }
-}
-
 /// An action's label: name, type with its evolved parameters, channel, priority.
 fn action_label(a: &Action) -> String {
     let what = match &a.kind {
@@ -171,7 +145,7 @@ fn cluster(
 
 /// The network as a Graphviz `digraph` (see the module doc).
 pub fn to_dot(network: &Network) -> String {
-    let shown = reachable(network);
+    let shown = network.reachable();
     let mut out = String::from("digraph tnet {\n  rankdir=LR;\n  node [fontname=\"Helvetica\", fontsize=10];\n  edge [fontname=\"Helvetica\", fontsize=9];\n");
     let _ = writeln!(
         out,

@@ -177,6 +177,33 @@ pub struct Network {
 }
 
 impl Network {
+    /// The names of the nodes that can be triggered: the root, and whatever active vectors (and
+    /// the restarts of reachable resets) reach from it; vectors into the root or out of a reset
+    /// do nothing (the root has no inputs, a reset no outputs) and are not followed. The other
+    /// nodes are pruned (§4.3.5): they never run, and no node waits for their vectors.
+    pub fn reachable(&self) -> Vec<&str> {
+        let mut seen = vec![ROOT];
+        loop {
+            let before = seen.len();
+            for v in &self.vectors {
+                let live = seen.contains(&v.source.as_str())
+                    && self.kind_of(&v.source) != Some(NodeKind::Reset)
+                    && v.target != ROOT;
+                if live && !seen.contains(&v.target.as_str()) {
+                    seen.push(&v.target);
+                }
+            }
+            for r in &self.resets {
+                if seen.contains(&r.name.as_str()) && !seen.contains(&r.restart.as_str()) {
+                    seen.push(&r.restart);
+                }
+            }
+            if seen.len() == before {
+                return seen;
+            }
+        }
+    }
+
     /// What kind of node `name` is, if the network has it.
     pub fn kind_of(&self, name: &str) -> Option<NodeKind> {
         if name == ROOT {

@@ -12,6 +12,7 @@
 //! subnetworks = ["b1", "b2"]
 //! generations = 50
 //! earlier = "freeze"         # or "evolve" (default): genes evolved in earlier phases
+//! new_genes = "draw"         # or "keep" (default): genes this phase is the first to evolve
 //! ```
 //!
 //! - A relay is active in a phase when it and every relay enclosing it are listed; an action when
@@ -26,6 +27,11 @@
 //!   frozen) is set in every individual to the previous phase's best individual's value, and never
 //!   changes again. `"evolve"`: they go on evolving while active. The first phase has no earlier
 //!   genes, so `freeze` is refused there.
+//! - `new_genes = "draw"`: when the phase starts, every gene it is the first phase to evolve is
+//!   drawn afresh in every individual, uniform in its initialisation interval, as generation 0
+//!   was. `"keep"`: they start from the values their lineages carried, which are few once the
+//!   earlier phases have converged (the carried genes ride along with the winners). A first
+//!   phase has nothing to draw afresh (generation 0 is drawn), so `draw` is refused there.
 //! - `ga.generations` must equal the sum of the phases' generations.
 
 use crate::fitness::{Formula, FormulaError};
@@ -48,6 +54,17 @@ pub enum Earlier {
     Freeze,
 }
 
+/// What happens, when a phase starts, to the genes it is the first phase to evolve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum NewGenes {
+    /// They start from the values their individuals carried from generation 0.
+    #[default]
+    Keep,
+    /// They are drawn afresh in every individual, uniform in their initialisation intervals.
+    Draw,
+}
+
 /// One `[[phases]]` table of a job file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -64,6 +81,9 @@ pub struct PhaseSpec {
     /// What happens to genes earlier phases evolved: `evolve` (default) or `freeze`.
     #[serde(default)]
     pub earlier: Option<Spanned<Earlier>>,
+    /// What happens to the genes this phase is the first to evolve: `keep` (default) or `draw`.
+    #[serde(default)]
+    pub new_genes: Option<Spanned<NewGenes>>,
 }
 
 /// A phase of a loaded job.
@@ -77,6 +97,7 @@ pub struct Phase {
     /// The phase's own formula; `None`: the job's.
     pub formula: Option<Formula>,
     pub earlier: Earlier,
+    pub new_genes: NewGenes,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -101,6 +122,8 @@ pub enum PhaseError {
     },
     #[error("phase `{0}` is the first phase: there are no earlier genes to freeze (`earlier` applies from the second phase on)")]
     FreezeFirst(String),
+    #[error("phase `{0}` is the first phase: its genes are drawn by the initialisation (`new_genes` applies from the second phase on)")]
+    DrawFirst(String),
     #[error("phase `{phase}`: {source}")]
     Formula { phase: String, source: FormulaError },
 }
@@ -152,6 +175,14 @@ pub(crate) fn compile(file: &JobFile, layout: &Layout) -> Result<Vec<Phase>, (us
             let at = spec.earlier.as_ref().map_or(at, |e| e.span().start);
             return Err((at, PhaseError::FreezeFirst(name.clone())));
         }
+        let new_genes = spec
+            .new_genes
+            .as_ref()
+            .map_or(NewGenes::Keep, |e| *e.get_ref());
+        if i == 0 && new_genes == NewGenes::Draw {
+            let at = spec.new_genes.as_ref().map_or(at, |e| e.span().start);
+            return Err((at, PhaseError::DrawFirst(name.clone())));
+        }
         let formula = match &spec.formula {
             None => None,
             Some(f) => Some(
@@ -177,6 +208,7 @@ pub(crate) fn compile(file: &JobFile, layout: &Layout) -> Result<Vec<Phase>, (us
             generations,
             formula,
             earlier,
+            new_genes,
         });
         start = start.saturating_add(generations);
     }
@@ -211,6 +243,10 @@ pub struct GenePhase {
     /// Genes set, when the phase starts, to the previous phase's best individual's values in
     /// every individual (`earlier = "freeze"`); they are not evolving from then on.
     pub freeze: Vec<bool>,
+    /// Genes drawn afresh in every individual when the phase starts (`new_genes = "draw"`):
+    /// those this phase is the first to evolve.
+    #[serde(default)]
+    pub draw: Vec<bool>,
 }
 
 impl GenePhase {
@@ -221,6 +257,7 @@ impl GenePhase {
             generations,
             evolving: vec![true; genes],
             freeze: vec![false; genes],
+            draw: vec![false; genes],
         }
     }
 }
@@ -339,6 +376,9 @@ impl Job {
                 frozen[i] |= freeze[i];
             }
             let evolving: Vec<bool> = (0..n).map(|i| active[i] && !frozen[i]).collect();
+            let draw: Vec<bool> = (0..n)
+                .map(|i| p.new_genes == NewGenes::Draw && evolving[i] && !evolved[i])
+                .collect();
             for i in 0..n {
                 evolved[i] |= evolving[i];
             }
@@ -347,6 +387,7 @@ impl Job {
                 generations: p.generations,
                 evolving,
                 freeze,
+                draw,
             });
         }
         out
@@ -360,7 +401,7 @@ impl Job {
             let active = count(&self.layout.active_genes(&p.subnetworks));
             let _ = writeln!(
                 out,
-                "phase {}: generations {}-{} ({}), subnetworks [{}], formula `{}`, earlier {:?}; genes: {active} active, {} evolving, {} frozen at its start",
+                "phase {}: generations {}-{} ({}), subnetworks [{}], formula `{}`, earlier {:?}, new genes {:?}; genes: {active} active, {} evolving, {} frozen and {} drawn afresh at its start",
                 p.name,
                 p.start,
                 p.start + p.generations - 1,
@@ -368,8 +409,10 @@ impl Job {
                 p.subnetworks.join(", "),
                 self.formula_of(i).text(),
                 p.earlier,
+                p.new_genes,
                 count(&g.evolving),
                 count(&g.freeze),
+                count(&g.draw),
             );
         }
         out

@@ -289,6 +289,48 @@ fn bad_phases_are_refused_with_line_and_values() {
 
     let e = refused(&text.replace("earlier = \"freeze\"", "earlier = \"thaw\""));
     assert!(e.contains("thaw") && e.contains("freeze"), "{e}");
+
+    let bad = text.replace(
+        "generations = 2\n",
+        "generations = 2\nnew_genes = \"draw\"\n",
+    );
+    let e = refused(&bad);
+    let line = line_of(&bad, "new_genes = \"draw\"");
+    assert!(
+        e.starts_with(&format!("nested.toml:{line}: "))
+            && e.contains(
+                "phase `one` is the first phase: its genes are drawn by the initialisation"
+            ),
+        "{e}"
+    );
+    let e = refused(&text.replace("formula = \"t - d\"", "new_genes = \"fresh\""));
+    assert!(e.contains("fresh") && e.contains("draw"), "{e}");
+}
+
+#[test]
+fn new_genes_draw_marks_the_genes_a_phase_is_the_first_to_evolve() {
+    let text = format!("{NESTED}{PHASES}").replace(
+        "formula = \"t - d\"",
+        "formula = \"t - d\"\nnew_genes = \"draw\"",
+    );
+    let job = job(&text);
+    let phases = job.gene_phases();
+    assert!(phases[0].draw.iter().all(|d| !d));
+    // Phase two draws b2's genes (and the vector into it); b1's go on from phase one.
+    assert_eq!(
+        genes_of(&job, &phases[1].draw),
+        [
+            "b2.priority",
+            "a2.target",
+            "a1->b2.value",
+            "b2->a2.value",
+            "a2->r2.value"
+        ]
+    );
+    assert!(
+        phases[2].draw.iter().all(|d| !d),
+        "three keeps its new genes"
+    );
 }
 
 #[test]

@@ -13,8 +13,9 @@ use rand_chacha::ChaCha8Rng;
 /// The physics build: fitness differs between builds, so a run never mixes them. Kept in step
 /// with `Cargo.lock` by a test.
 /// The last part is our own physics revision: bump it with every change that alters an episode
-/// (scene building, motors, solver settings), so workers of two builds never mix in one run.
-pub const SIMULATOR: &str = "rapier3d-0.36.1/f32/enhanced-determinism/gge-physics-3";
+/// (scene building, motors, solver settings, the executor's rules), so workers of two builds
+/// never mix in one run.
+pub const SIMULATOR: &str = "rapier3d-0.36.1/f32/enhanced-determinism/gge-physics-4";
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum EvalError {

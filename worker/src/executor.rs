@@ -11,8 +11,11 @@
 //!   duration) never ends: a vector with m < 1 fires at t0 + m·time_unit (the fraction of a
 //!   nominal one-unit run), one with m ≥ 1 never fires;
 //! - any other node starts when every vector into it has fired (the latest of them, fluent
-//!   EX, eq. 4.3); a node with no vector into it never runs; vectors into the root and out of
-//!   a reset do nothing (the root has no iVEC, a reset's one output is its restart);
+//!   EX, eq. 4.3), except the vectors out of pruned nodes: a node that the root cannot reach
+//!   along active vectors (and reset restarts) never runs and is removed with its vectors
+//!   "without any impact on the behavior of the network" (§4.3.5), so nothing waits for it;
+//!   vectors into the root and out of a reset do nothing (the root has no iVEC, a reset's one
+//!   output is its restart);
 //! - nodes on or behind a cycle never start: resolution stops when a pass makes no progress.
 //!
 //! A reset that starts ends the epoch: every node's trigger state returns to "not triggered"
@@ -122,11 +125,13 @@ impl Graph {
         }));
         timing.extend(network.resets.iter().map(|_| Timing::Instant));
         let mut inputs = vec![Vec::new(); timing.len()];
+        let reachable = network.reachable();
         for v in &network.vectors {
             let source = node_index(network, &v.source)?;
             let target = node_index(network, &v.target)?;
             let from_reset = network.kind_of(&v.source) == Some(NodeKind::Reset);
-            if target != 0 && !from_reset {
+            let pruned = !reachable.contains(&v.source.as_str());
+            if target != 0 && !from_reset && !pruned {
                 inputs[target].push((source, v.magnitude));
             }
         }

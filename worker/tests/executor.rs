@@ -224,11 +224,56 @@ fn a_negative_value_reverses_the_dependency() {
     let net = job.layout.decode(&[0.5]).unwrap();
     assert_eq!(net.vectors[1], vector("a", "b", 0.5));
     assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), Some(1.0)]);
-    // v = −0.5: b would trigger a; b has no other input, so neither runs (the root's
-    // vector alone no longer suffices: a waits for b too).
+    // v = −0.5: b would trigger a, but nothing triggers b: b is pruned with its vector
+    // (§4.3.5), so a starts on the root's vector alone and b never runs.
     let net = job.layout.decode(&[-0.5]).unwrap();
     assert_eq!(net.vectors[1], vector("b", "a", 0.5));
-    assert_eq!(start_times(&net).unwrap(), vec![None, None]);
+    assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), None]);
+}
+
+#[test]
+fn a_deactivated_action_is_removed_and_its_successor_does_not_wait_for_it() {
+    // §5.4.5: b1 -> a1, a2; a1, a2 -> b2 -> a3. With b1 -> a2 off, a2 never runs and b2
+    // starts when a1 ends, "without any impact on the behavior of the network" (§4.3.5).
+    let mut net = network(
+        vec![
+            hold("a1", "j1", 0.1, 1.0),
+            hold("a2", "j2", 0.2, 3.0),
+            hold("a3", "j1", 0.3, 1.0),
+        ],
+        vec![
+            vector(ROOT, "a1", 0.0),
+            vector("a1", "a3", 1.0),
+            vector("a2", "a3", 1.0),
+        ],
+    );
+    assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), None, Some(1.0)]);
+    // Once a2 is triggered, a3 waits for it again.
+    net.vectors.push(vector(ROOT, "a2", 0.0));
+    assert_eq!(
+        start_times(&net).unwrap(),
+        vec![Some(0.0), Some(0.0), Some(3.0)]
+    );
+}
+
+#[test]
+fn a_node_waiting_on_a_cycle_the_root_reaches_still_never_runs() {
+    // Pruning removes what the root cannot reach; a reachable cycle still never fires and
+    // whatever waits on it waits for ever (Fig. 4.11).
+    let net = network(
+        vec![
+            constant("a1", 1.0, 0.0, Some(1.0)),
+            constant("a2", 1.0, 0.0, Some(1.0)),
+            constant("after", 1.0, 0.0, Some(1.0)),
+        ],
+        vec![
+            vector(ROOT, "a1", 0.0),
+            vector("a2", "a1", 1.0),
+            vector("a1", "a2", 1.0),
+            vector("a2", "after", 1.0),
+        ],
+    );
+    assert_eq!(start_times(&net).unwrap(), vec![None, None, None]);
 }
 
 #[test]

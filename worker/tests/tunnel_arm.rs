@@ -17,20 +17,24 @@ fn job() -> Job {
     Job::load(&path).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// A genome from named genes; every other gene is 0: b1's other actions hold their axis at 0
-/// (b1's actions are always active), b2's other actions are inactive (activation 0 < 0.5).
+/// A genome from named genes; every other gene is 0, except b1's activations, which are 1: b1's
+/// other actions hold their axis at 0, b2's other actions are inactive (activation 0 < 0.5).
 fn genome(job: &Job, genes: &[(&str, f64)]) -> Vec<f64> {
-    let named: HashMap<&str, f64> = genes.iter().copied().collect();
+    let mut named: HashMap<String, f64> = ["a1", "a2", "a3", "a4"]
+        .iter()
+        .map(|a| (format!("b1->{a}.active"), 1.0))
+        .collect();
+    named.extend(genes.iter().map(|&(n, v)| (n.to_string(), v)));
     for name in named.keys() {
         assert!(
-            job.layout.genes().iter().any(|g| g.name == *name),
+            job.layout.genes().iter().any(|g| &g.name == name),
             "no gene {name}"
         );
     }
     job.layout
         .genes()
         .iter()
-        .map(|g| named.get(g.name.as_str()).copied().unwrap_or(0.0))
+        .map(|g| named.get(&g.name).copied().unwrap_or(0.0))
         .collect()
 }
 
@@ -150,11 +154,36 @@ fn the_planned_genome_reaches_the_target_through_the_tunnel_without_touching() {
     assert!(inside > 100, "{inside} rows with the tip in the tunnel");
 }
 
+/// §5.4.5's final network: the lateral actions deactivated (a2, a4 in b1; a6, a8 in b2). b2
+/// starts when a1 and a3 have ended, as if a2 and a4 were not there (§4.3.5), and the free
+/// lateral axes stay where they started.
+#[test]
+fn with_the_lateral_actions_deactivated_b2_still_starts_and_the_tip_reaches_the_target() {
+    let job = job();
+    let mut plan = through_the_tunnel(&job);
+    let names: Vec<&str> = job.layout.genes().iter().map(|g| g.name.as_str()).collect();
+    for gene in ["b1->a2.active", "b1->a4.active"] {
+        plan[names.iter().position(|n| *n == gene).unwrap()] = 0.0;
+    }
+    let e = run(&job, &plan);
+    let ev = &e.evaluation;
+    assert_eq!(measurement(ev, "touched"), 0.0, "{:?}", ev.measurements);
+    assert_eq!(ev.steps, 270);
+    assert!(measurement(ev, "d") < 0.05, "{:?}", ev.measurements);
+    // b2 started at 2 s, when a1 and a3 ended: the shoulder leans from then on.
+    assert!(at(&e, "j1.axis1.angle", 2.0).abs() < 0.02);
+    assert!(at(&e, "j1.axis1.angle", 3.0) > 0.1);
+    for axis in ["j1.axis2", "j2.axis2"] {
+        let q = at(&e, &format!("{axis}.angle"), 9.0);
+        assert!(q.abs() < 0.01, "{axis} at 9 s: {q}");
+    }
+}
+
 #[test]
 fn in_the_first_phase_b2_is_pruned_and_the_arm_stops_in_front_of_the_opening() {
     let job = job();
-    // Fig. 5.10's layout: 8 x (angle, urgency), 8 relay-to-action magnitudes, b2's 4 activations.
-    assert_eq!(job.layout.genes().len(), 28);
+    // Fig. 5.10's layout: 8 x (angle, urgency), 8 relay-to-action magnitudes, 8 activations.
+    assert_eq!(job.layout.genes().len(), 32);
     assert_eq!(job.phases.len(), 2);
     assert_eq!(job.phases[0].subnetworks, ["b1"]);
     assert_eq!(job.phases[1].subnetworks, ["b1", "b2"]);
@@ -254,4 +283,46 @@ fn the_shoulder_follows_its_command_with_the_lower_part_resting_on_the_base() {
         let q = at(&e, &format!("{axis}.angle"), 4.0);
         assert!(q.abs() < 0.03, "{axis} at 4 s: {q}");
     }
+}
+
+/// Why evolution stops at the tunnel's mouth (scenarios/README.md, "tunnel-arm", decision 7):
+/// after the plan's b1, b2s drawn uniformly in their initialisation intervals (as the second
+/// phase's `new_genes = "draw"` draws them) mostly swing the arm elsewhere; about a fifth touch
+/// the wall or the ground, one in a thousand gets the tip into the tunnel, none to the target.
+#[test]
+fn random_b2s_after_the_plans_b1_rarely_enter_the_tunnel() {
+    use rand::{Rng, SeedableRng};
+    let job = job();
+    let plan = through_the_tunnel(&job);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let b2 = |name: &str| {
+        ["a5", "a6", "a7", "a8", "b2->"]
+            .iter()
+            .any(|p| name.starts_with(p))
+    };
+    let (n, mut touched, mut entered, mut deep, mut best) = (1000, 0, 0, 0, f64::MAX);
+    for _ in 0..n {
+        let genome: Vec<f64> = job
+            .layout
+            .genes()
+            .iter()
+            .zip(&plan)
+            .map(|(g, &p)| match b2(&g.name) {
+                true => rng.random_range(g.init.lo..=g.init.hi),
+                false => p,
+            })
+            .collect();
+        let f = worker::evaluate_phase(&job, &genome, 0, whole(&job))
+            .unwrap()
+            .fitness;
+        best = best.min(f);
+        touched += usize::from(f >= 1e5);
+        entered += usize::from(f < 0.3); // d_x < 0.79 m: the tip 0.1 m or more into the tunnel
+        deep += usize::from(f < 0.03); // d_x < 0.5 m: 0.4 m or more in
+    }
+    println!("{n} random b2s: {touched} touched, {entered} with f < 0.3, {deep} with f < 0.03, best {best}");
+    assert!((150..300).contains(&touched), "{touched} touched");
+    assert!((1..20).contains(&entered), "{entered} entered");
+    assert!(deep < 5, "{deep} deep");
+    assert!(best > 1e-3, "best {best}: a random b2 reached the target");
 }

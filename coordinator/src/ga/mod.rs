@@ -18,7 +18,9 @@
 //! g' = g − start(phase of g + 1), 0 when g + 1 opens a phase. At a boundary every individual,
 //! elites too, must be evaluated again (the phase's network and formula change), the phase's
 //! `freeze` genes are set in every individual to the best individual *of the phase that ended*
-//! (the best over all its generations, ties to the earliest), and [`Evolution::best`] starts
+//! (the best over all its generations, ties to the earliest), its `draw` genes are drawn afresh in
+//! every individual, uniform in their initialisation intervals (after the children are bred, in
+//! individual then gene order), and [`Evolution::best`] starts
 //! afresh: fitness of different phases is not comparable. Population sizing stays over the whole
 //! run; `target_mean`/`target_best` end the run only in its last phase.
 
@@ -32,7 +34,7 @@ pub use stats::GenerationStats;
 
 use protocol::job::{GaConfig, Selection};
 use protocol::{GeneDef, GenePhase};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use selection::{better, Roulette};
 use serde::{Deserialize, Serialize};
@@ -379,11 +381,14 @@ impl Evolution {
             }
         }
         if boundary {
-            let freeze = &self.phases[phase].freeze;
+            let GenePhase { freeze, draw, .. } = &self.phases[phase];
             let (best, _) = self.best.take().expect("a closed generation has a best");
             for x in &mut next {
                 for ((v, &b), _) in x.iter_mut().zip(&best).zip(freeze).filter(|(_, &f)| f) {
                     *v = b;
+                }
+                for ((v, g), _) in x.iter_mut().zip(&self.genes).zip(draw).filter(|(_, &d)| d) {
+                    *v = self.rng.random_range(g.init.lo..=g.init.hi);
                 }
             }
         }
@@ -789,14 +794,46 @@ mod tests {
                 generations: a,
                 evolving: first.to_vec(),
                 freeze: vec![false; first.len()],
+                draw: vec![false; first.len()],
             },
             GenePhase {
                 name: "b".into(),
                 generations: b,
                 evolving: second.to_vec(),
                 freeze: freeze.to_vec(),
+                draw: vec![false; second.len()],
             },
         ]
+    }
+
+    #[test]
+    fn draw_genes_start_afresh_at_their_phase() {
+        // Phase a evolves genes 0-1 with a converging selection; phase b draws genes 2-3 afresh.
+        let mut phases = two_phases(4, 4, &[T, T, F, F], &[T, T, T, T], &[F; 4]);
+        phases[1].draw = vec![F, F, T, T];
+        let run = |phases: Vec<GenePhase>| {
+            let mut evo = Evolution::try_with_phases(busy(10, 8), genes(4), phases, 21).unwrap();
+            let tails0 = slice_bits(&evo, 2..4);
+            while evo.phase() == 0 {
+                evaluate_all(&mut evo, sphere);
+                evo.advance().unwrap();
+            }
+            (tails0, slice_bits(&evo, 2..4), evo.population().to_vec())
+        };
+        let (tails0, tails, population) = run(phases.clone());
+        // Until phase b each tail is one of generation 0's (see the test above); drawn afresh,
+        // none is.
+        assert!(tails.iter().all(|t| !tails0.contains(t)), "{tails:?}");
+        let init = genes(4)[2].init;
+        for x in &population {
+            assert!(x[2..].iter().all(|v| (init.lo..=init.hi).contains(v)));
+        }
+        // Ten fresh draws, not one value copied ten times.
+        let mut distinct = tails.clone();
+        distinct.dedup();
+        assert_eq!(distinct.len(), 10);
+        // The same seed draws the same values.
+        assert_eq!(run(phases).1, tails);
     }
 
     /// A configuration under which every evolving gene changes often: p_c = 1, p_m = 0.5.
