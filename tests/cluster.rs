@@ -25,7 +25,7 @@ fn two_workers_run_a_short_job_to_the_end() {
         "{gen_lines:#?}"
     );
 
-    let csv = std::fs::read_to_string(dir.join("generations.csv")).unwrap();
+    let csv = read(&dir, "generations.csv");
     let rows: Vec<&str> = csv.lines().collect();
     assert_eq!(rows[0], "generation,evaluations,best,mean,min,std");
     assert_eq!(rows.len(), 9);
@@ -38,20 +38,20 @@ fn two_workers_run_a_short_job_to_the_end() {
             "min <= mean <= best: {row}"
         );
     }
-    let best = std::fs::read_to_string(dir.join("best.toml")).unwrap();
+    let best = read(&dir, "best.toml");
     assert!(
         best.contains("[network]") && best.contains("a_theta.scale"),
         "{best}"
     );
-    let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
+    let summary = read(&dir, "summary.toml");
     assert!(summary.contains("evaluations = 96"), "{summary}");
-    let svg = std::fs::read_to_string(dir.join("fitness.svg")).unwrap();
+    let svg = read(&dir, "fitness.svg");
     assert!(
         svg.starts_with("<svg") && svg.contains("polyline"),
         "{}",
         &svg[..200.min(svg.len())]
     );
-    let dot = std::fs::read_to_string(dir.join("best.dot")).unwrap();
+    let dot = read(&dir, "best.dot");
     assert!(
         dot.starts_with("digraph") && dot.contains("a_theta"),
         "{dot}"
@@ -121,10 +121,10 @@ fn a_worker_killed_mid_run_changes_nothing() {
         }
     });
     assert!(killed, "the run ended before the worker could be killed");
-    let csv = std::fs::read_to_string(dir.join("generations.csv")).unwrap();
+    let csv = read(&dir, "generations.csv");
     assert_eq!(csv, undisturbed);
     // The victim's evaluations in flight were sent again.
-    let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
+    let summary = read(&dir, "summary.toml");
     let redispatched: u64 = summary
         .lines()
         .find_map(|l| l.strip_prefix("redispatched = "))

@@ -5,28 +5,21 @@
 mod support;
 
 use std::path::Path;
-use std::process::{Command, Stdio};
 use support::*;
 
 fn compare(file: &Path, out: &Path) -> Vec<String> {
-    let child = Command::new(COORDINATOR)
-        .arg("compare")
-        .arg(file)
-        .arg("--out")
-        .arg(out)
-        .args([
-            "--local-workers",
-            "2",
-            "--no-progress",
-            "--eval-timeout",
-            "10",
-        ])
-        .env("RUST_LOG", "warn")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("coordinator starts");
-    finish(Proc(child), |_| {})
+    let c = coordinator_plain(&[
+        "compare".as_ref(),
+        file.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--local-workers".as_ref(),
+        "2".as_ref(),
+        "--no-progress".as_ref(),
+        "--eval-timeout".as_ref(),
+        "10".as_ref(),
+    ]);
+    finish(c, |_| {})
 }
 
 /// The `mean` of the last row of a run's `generations.csv`.
@@ -61,7 +54,7 @@ fn two_jobs_over_two_seeds_make_one_table() {
         "{lines:#?}"
     );
 
-    let csv_text = std::fs::read_to_string(out.join("comparison.csv")).unwrap();
+    let csv_text = read(&out, "comparison.csv");
     let mut reader = csv::Reader::from_reader(csv_text.as_bytes());
     assert_eq!(
         reader.headers().unwrap(),
@@ -96,7 +89,7 @@ fn two_jobs_over_two_seeds_make_one_table() {
         assert!(dir.join("summary.toml").is_file() && dir.join("best.toml").is_file());
     }
 
-    let md = std::fs::read_to_string(out.join("comparison.md")).unwrap();
+    let md = read(&out, "comparison.md");
     let row_of = |name: &str| {
         md.lines()
             .find(|l| l.starts_with(&format!("| {name} |")))
@@ -137,12 +130,6 @@ fn two_jobs_over_two_seeds_make_one_table() {
         "{again:#?}"
     );
     assert!(!again.iter().any(|l| l.starts_with("gen ")), "{again:#?}");
-    assert_eq!(
-        std::fs::read_to_string(out.join("comparison.csv")).unwrap(),
-        csv_text
-    );
-    assert_eq!(
-        std::fs::read_to_string(out.join("comparison.md")).unwrap(),
-        md
-    );
+    assert_eq!(read(&out, "comparison.csv"), csv_text);
+    assert_eq!(read(&out, "comparison.md"), md);
 }

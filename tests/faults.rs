@@ -76,27 +76,12 @@ fn a_killed_coordinator_resumes_to_the_same_result() {
     let tmp = tempfile::tempdir().unwrap();
     let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
     let dir = tmp.path().join("resumed");
-    let port = free_port();
-    let _w = [worker(port, "a"), worker(port, "b")];
-    let mut c = coordinator(port, &job(JOB), &dir, 2);
-    let seen = follow(&mut c, |line| !line.starts_with("gen 3 "));
-    assert!(
-        seen.last().is_some_and(|l| l.starts_with("gen 3 ")),
-        "{seen:#?}"
-    );
-    c.signal("KILL");
-    let _ = c.0.wait();
-    // The workers reconnect to the resumed coordinator on the same endpoint.
-    let resumed = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
-    let lines = finish(resumed, |_| {});
+    let lines = killed_and_resumed(JOB, &dir, 3);
     assert!(
         !lines.iter().any(|l| l.starts_with("gen 0 ")),
         "the resumed run started over: {lines:#?}"
     );
-    assert_eq!(
-        std::fs::read_to_string(dir.join("generations.csv")).unwrap(),
-        undisturbed
-    );
+    assert_eq!(read(&dir, "generations.csv"), undisturbed);
 }
 
 /// Frames a flood peer sends: garbage, truncated, oversized and old-version frames, and

@@ -4,36 +4,25 @@
 mod support;
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use support::*;
 
 const JOB: &str = "pendulum-phases.toml";
 
 /// Runs the job with `--in-process` on 2 threads; returns its stdout lines.
 fn run_in_process(dir: &Path) -> Vec<String> {
-    let out = Command::new(COORDINATOR)
-        .arg("--job")
-        .arg(job(JOB))
-        .arg("--out")
-        .arg(dir)
-        .args(["--in-process", "--threads", "2", "--no-progress"])
-        .env("RUST_LOG", "warn")
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(str::to_string)
-        .collect()
-}
-
-fn read(dir: &Path, file: &str) -> String {
-    std::fs::read_to_string(dir.join(file)).unwrap()
+    let job = job(JOB);
+    let c = coordinator_plain(&[
+        "--job".as_ref(),
+        job.as_os_str(),
+        "--out".as_ref(),
+        dir.as_os_str(),
+        "--in-process".as_ref(),
+        "--threads".as_ref(),
+        "2".as_ref(),
+        "--no-progress".as_ref(),
+    ]);
+    finish(c, |_| {})
 }
 
 #[test]
@@ -119,18 +108,7 @@ fn a_run_killed_before_its_phase_boundary_resumes_to_the_same_result() {
     let tmp = tempfile::tempdir().unwrap();
     let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
     let dir = tmp.path().join("resumed");
-    let port = free_port();
-    let _w = [worker(port, "a"), worker(port, "b")];
-    let mut c = coordinator(port, &job(JOB), &dir, 2);
-    let seen = follow(&mut c, |line| !line.starts_with("gen 0 "));
-    assert!(
-        seen.last().is_some_and(|l| l.starts_with("gen 0 ")),
-        "{seen:#?}"
-    );
-    c.0.kill().unwrap();
-    let _ = c.0.wait();
-    let resumed = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
-    let lines = finish(resumed, |_| {});
+    let lines = killed_and_resumed(JOB, &dir, 0);
     let first: u32 = lines
         .iter()
         .find_map(|l| l.strip_prefix("gen "))

@@ -76,6 +76,19 @@ pub fn worker(port: u16, id: &str) -> Proc {
     Proc(child)
 }
 
+/// The coordinator with exactly `args` (no bus options of its own: `--in-process`, `compare
+/// --local-workers N`, …), its stdout piped for [`follow`] and [`finish`].
+pub fn coordinator_plain(args: &[&std::ffi::OsStr]) -> Proc {
+    let child = Command::new(COORDINATOR)
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("coordinator starts");
+    Proc(child)
+}
+
 /// A coordinator listening on `port` that waits for `min_workers` workers; `args` select the
 /// job (`--job FILE --out DIR`) or the run to resume (`--resume DIR`).
 pub fn coordinator_with(port: u16, args: &[&std::ffi::OsStr], min_workers: usize) -> Proc {
@@ -177,12 +190,38 @@ pub fn run_with_workers(job_file: &str, workers: usize, dir: &Path) -> String {
         .map(|i| worker(port, &format!("w{i}-{port}")))
         .collect();
     finish(c, |_| {});
-    std::fs::read_to_string(dir.join("generations.csv")).unwrap()
+    read(dir, "generations.csv")
+}
+
+/// Runs `job_file` with 2 workers into `dir`, kills the coordinator (SIGKILL) as soon as it
+/// has printed generation `generation`'s line, resumes it from `dir` on the same workers and
+/// follows it to its end; returns the resumed run's stdout lines.
+pub fn killed_and_resumed(job_file: &str, dir: &Path, generation: u32) -> Vec<String> {
+    let port = free_port();
+    let _w = [worker(port, "a"), worker(port, "b")];
+    let mut c = coordinator(port, &job(job_file), dir, 2);
+    let line = format!("gen {generation} ");
+    let seen = follow(&mut c, |l| !l.starts_with(&line));
+    assert!(
+        seen.last().is_some_and(|l| l.starts_with(&line)),
+        "{seen:#?}"
+    );
+    c.signal("KILL");
+    let _ = c.0.wait();
+    // The workers reconnect to the resumed coordinator on the same endpoint.
+    let resumed = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
+    finish(resumed, |_| {})
+}
+
+/// The text of a file of a run directory.
+pub fn read(dir: &Path, file: &str) -> String {
+    std::fs::read_to_string(dir.join(file))
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.join(file).display()))
 }
 
 /// A counter of the run's `summary.toml`, e.g. `redispatched`.
 pub fn counter(dir: &Path, name: &str) -> u64 {
-    let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
+    let summary = read(dir, "summary.toml");
     summary
         .lines()
         .find_map(|l| l.strip_prefix(&format!("{name} = ")))
