@@ -92,27 +92,25 @@ pub fn coordinator_plain(args: &[&std::ffi::OsStr]) -> Proc {
 /// A coordinator listening on `port` that waits for `min_workers` workers; `args` select the
 /// job (`--job FILE --out DIR`) or the run to resume (`--resume DIR`).
 pub fn coordinator_with(port: u16, args: &[&std::ffi::OsStr], min_workers: usize) -> Proc {
-    let child = Command::new(COORDINATOR)
-        .args(args)
-        .args([
-            "--local-workers",
-            "0",
-            "--listen",
-            &format!("tcp/127.0.0.1:{port}"),
-        ])
-        .args([
-            "--min-workers",
-            &min_workers.to_string(),
-            "--no-progress",
-            "--eval-timeout",
-            "10",
-        ])
-        .env("RUST_LOG", "warn")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("coordinator starts");
-    Proc(child)
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let min_workers = min_workers.to_string();
+    let bus = [
+        "--local-workers",
+        "0",
+        "--listen",
+        &listen,
+        "--min-workers",
+        &min_workers,
+        "--no-progress",
+        "--eval-timeout",
+        "10",
+    ];
+    let all: Vec<&std::ffi::OsStr> = args
+        .iter()
+        .copied()
+        .chain(bus.iter().map(|a| a.as_ref()))
+        .collect();
+    coordinator_plain(&all)
 }
 
 pub fn coordinator(port: u16, job: &Path, out: &Path, min_workers: usize) -> Proc {
