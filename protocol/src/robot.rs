@@ -553,13 +553,30 @@ impl Robot {
         Ok(())
     }
 
-    /// What robot bodies can touch and the sensors report: the ground (if any), then the obstacles.
+    /// What robot bodies can touch and the sensors report: the ground (if any), the obstacles,
+    /// then the free bodies.
     pub fn surroundings(&self) -> Vec<&str> {
         let ground = self.ground.enabled.then_some(GROUND);
         ground
             .into_iter()
             .chain(self.obstacles.iter().map(|o| o.name.as_str()))
+            .chain(self.free_bodies())
             .collect()
+    }
+
+    /// The colliding bodies that no joint links to another (e.g. the sphere on the plate): they
+    /// touch every body, so contacts with them are sensed like the ground's.
+    pub fn free_bodies(&self) -> impl Iterator<Item = &str> {
+        self.bodies
+            .iter()
+            .filter(|b| {
+                b.collides
+                    && !self
+                        .joints
+                        .iter()
+                        .any(|j| j.parent == b.name || j.child == b.name)
+            })
+            .map(|b| b.name.as_str())
     }
 
     /// Every sensor, in the order a simulation reports them:
@@ -568,8 +585,8 @@ impl Robot {
     /// - per joint axis: `<j>.axis<k>.angle`, `<j>.axis<k>.rate` (rad, rad/s; m, m/s prismatic);
     /// - `com.x .y .z`: the robot's centre of mass;
     /// - per probe: `<p>.x .y .z .distance .vx .vy .vz`;
-    /// - per surrounding s (ground, obstacles): `<b>.touches.<s>` (1 while body b touches s, else
-    ///   0), and `touches.<s>` (1 while any body does).
+    /// - per surrounding s (ground, obstacles, free bodies): `<b>.touches.<s>` (1 while body b
+    ///   touches s, else 0), and `touches.<s>` (1 while any body does).
     pub fn sensors(&self) -> Vec<String> {
         let mut out = Vec::new();
         for b in &self.bodies {

@@ -263,7 +263,7 @@ impl RobotScene {
             .find(|s| !around.contains(&s.as_str()))
         {
             return Err(format!(
-                "scene.stop_on_touch names `{s}`, which is neither the ground nor an obstacle (known: {})",
+                "scene.stop_on_touch names `{s}`, which is not the ground, an obstacle or a free body (known: {})",
                 around.join(", ")
             ));
         }

@@ -43,6 +43,27 @@ fn every_scenario_robot_loads_with_its_job() {
 }
 
 #[test]
+fn free_bodies_are_surroundings_that_every_body_can_sense() {
+    let robot = protocol::robot::Robot::parse(
+        &read("scenarios/robots/sphere-plate.toml"),
+        "sphere-plate.toml",
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    // The sphere `s` is linked to nothing; the arm and the plate are one articulation.
+    assert_eq!(robot.surroundings(), ["ground", "s"]);
+    let sensors = robot.sensors();
+    for name in [
+        "p.touches.s",
+        "r1.touches.s",
+        "touches.s",
+        "s.touches.ground",
+    ] {
+        assert!(sensors.iter().any(|n| n == name), "no sensor {name}");
+    }
+    assert!(!sensors.iter().any(|n| n == "p.touches.r3"));
+}
+
+#[test]
 fn a_joint_naming_an_unknown_body_is_refused_at_its_line() {
     let robot = read("scenarios/robots/quadruped.toml");
     let err = edited(

@@ -96,6 +96,8 @@ struct Axis {
 enum Owner {
     Body(usize),
     Surrounding(usize),
+    /// A free body (index) that is also surrounding (index): both a toucher and touched.
+    Free(usize, usize),
 }
 
 /// A probe resolved once: the body it is on, its point, and the frame it is measured in.
@@ -207,6 +209,7 @@ impl RobotSim {
         }
 
         let groups = collision_groups(model);
+        let free: Vec<&str> = model.free_bodies().collect();
         let mut bodies = Vec::new();
         let mut masses = Vec::new();
         for (i, b) in model.bodies.iter().enumerate() {
@@ -226,7 +229,13 @@ impl RobotSim {
                 InteractionGroups::none()
             });
             let c = world.insert_collider(c, Some(h));
-            owners.insert(c, Owner::Body(i));
+            // A free body is also a surrounding: what touches it is sensed (`<b>.touches.<free>`).
+            if free.contains(&b.name.as_str()) {
+                owners.insert(c, Owner::Free(i, surroundings));
+                surroundings += 1;
+            } else {
+                owners.insert(c, Owner::Body(i));
+            }
             bodies.push(h);
             masses.push(b.mass() as f32);
         }
@@ -505,13 +514,21 @@ impl RobotSim {
                 self.owners.get(&pair.collider1),
                 self.owners.get(&pair.collider2),
             );
-            let (b, s) = match owners {
-                (Some(Owner::Body(b)), Some(Owner::Surrounding(s)))
-                | (Some(Owner::Surrounding(s)), Some(Owner::Body(b))) => (*b, *s),
-                _ => continue,
+            let (Some(one), Some(other)) = owners else {
+                continue;
             };
-            self.touching[s * (n + 1) + b] = true;
-            self.touching[s * (n + 1) + n] = true;
+            for (toucher, touched) in [(one, other), (other, one)] {
+                let b = match toucher {
+                    Owner::Body(b) | Owner::Free(b, _) => *b,
+                    Owner::Surrounding(_) => continue,
+                };
+                let s = match touched {
+                    Owner::Surrounding(s) | Owner::Free(_, s) => *s,
+                    Owner::Body(_) => continue,
+                };
+                self.touching[s * (n + 1) + b] = true;
+                self.touching[s * (n + 1) + n] = true;
+            }
         }
     }
 

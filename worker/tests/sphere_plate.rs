@@ -130,6 +130,36 @@ fn without_pid_gains_the_sphere_rolls_off() {
     );
 }
 
+/// Contacts with a free body are sensed: the sphere lies on the plate until it rolls off and
+/// falls to the ground, which ends the episode.
+#[test]
+fn the_plate_senses_the_sphere_until_it_rolls_off() {
+    let job = common::job("sphere-plate.toml");
+    let zero = controller(&job, [0.0; 3], [0.0; 3]);
+    let network = job.layout.decode(&zero).unwrap();
+    let e = worker::replay(&job, &network, 0).unwrap();
+    let on_plate = column(&e, "p.touches.s");
+    let on_ground = column(&e, "s.touches.ground");
+    assert_eq!(
+        on_plate[1], 1.0,
+        "resting on the plate after the first step"
+    );
+    assert_eq!(column(&e, "touches.s")[1], 1.0);
+    assert_eq!(
+        *on_ground.last().unwrap(),
+        1.0,
+        "the episode ends on the ground"
+    );
+    assert_eq!(*on_plate.last().unwrap(), 0.0);
+    let left = on_plate.iter().rposition(|v| *v == 1.0).unwrap();
+    assert!(
+        left + 1 < on_plate.len(),
+        "it left the plate before the end"
+    );
+    // The arm's links never touch the sphere in this episode: only the plate carries it.
+    assert!(column(&e, "r1.touches.s").iter().all(|v| *v == 0.0));
+}
+
 #[test]
 fn without_a1_r3_leans_with_r2_and_the_sphere_is_lost() {
     let job = common::job("sphere-plate.toml");
