@@ -6,8 +6,9 @@ use crate::output::{write_atomic, OutputError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// Bumped whenever [`Checkpoint`] changes shape.
-const FORMAT: u32 = 2;
+/// Bumped whenever [`Checkpoint`] changes shape (3: phases' `draw` masks). bincode is not
+/// self-describing, so [`Checkpoint::load`] reads this leading number before the rest.
+const FORMAT: u32 = 3;
 pub const FILE: &str = "checkpoint.bin";
 
 #[derive(Debug, thiserror::Error)]
@@ -102,15 +103,36 @@ impl Checkpoint {
             path: path.clone(),
             reason,
         };
+        // `format` is the first field: read it alone, so an older shape is named, not misread.
+        let (written, _): (u32, usize) = bincode::serde::decode_from_slice(&bytes, config())
+            .map_err(|e| format(e.to_string()))?;
+        if written != FORMAT {
+            return Err(format(format!(
+                "format {written}, this build reads {FORMAT}; finish the run with the build \
+                 that started it"
+            )));
+        }
         let (checkpoint, _): (Checkpoint, usize) =
             bincode::serde::decode_from_slice(&bytes, config())
                 .map_err(|e| format(e.to_string()))?;
-        if checkpoint.format != FORMAT {
-            return Err(format(format!(
-                "format {}, this build writes {FORMAT}",
-                checkpoint.format
-            )));
-        }
         Ok(checkpoint)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_checkpoint_of_another_format_is_named_not_misread() {
+        let dir = tempfile::tempdir().unwrap();
+        // A format-2 checkpoint: its number, then a shape this build does not have.
+        let old = bincode::serde::encode_to_vec((2u32, "run", 7u64), config()).unwrap();
+        std::fs::write(dir.path().join(FILE), old).unwrap();
+        let e = Checkpoint::load(dir.path()).unwrap_err().to_string();
+        assert!(
+            e.contains("format 2, this build reads 3") && e.contains("checkpoint.bin"),
+            "{e}"
+        );
     }
 }

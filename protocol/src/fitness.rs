@@ -104,7 +104,7 @@ fn function_prefix_hint(text: &str, known: &[&str]) -> String {
                 .find(|f| name.starts_with(*f) && name.len() > f.len())
                 .map(|f| {
                     format!(
-                        " (measurement `{name}` begins with the function name `{f}`, which the \
+                        " (perhaps because measurement `{name}` begins with the function name `{f}`, which the \
                          formula parser reads as that function: rename the measurement)"
                     )
                 })

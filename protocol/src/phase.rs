@@ -18,7 +18,7 @@
 //! - A relay is active in a phase when it and every relay enclosing it are listed; an action when
 //!   its subnetwork is (top-level actions always); the root always; a reset when it restarts the
 //!   root or an active relay; a vector when both its ends are. Inactive nodes and vectors are
-//!   pruned from the phase's network, as if they had no active input.
+//!   removed from the phase's network, like nodes the root cannot reach.
 //! - A gene belongs to its node or vector and is active with it. It *evolves* in a phase when it
 //!   is active and not frozen; the others are copied unchanged from parent to child, so a gene of
 //!   a later phase keeps the value it was initialised with until its phase starts, and then starts
@@ -28,8 +28,8 @@
 //!   changes again. `"evolve"`: they go on evolving while active. The first phase has no earlier
 //!   genes, so `freeze` is refused there.
 //! - `new_genes = "draw"`: when the phase starts, every gene it is the first phase to evolve is
-//!   drawn afresh in every individual, uniform in its initialisation interval, as generation 0
-//!   was. `"keep"`: they start from the values their lineages carried, which are few once the
+//!   drawn afresh in every individual, uniform in its initialisation interval (uniform even when
+//!   generation 0 was placed non-clustering). `"keep"`: they start from the values their lineages carried, which are few once the
 //!   earlier phases have converged (the carried genes ride along with the winners). A first
 //!   phase has nothing to draw afresh (generation 0 is drawn), so `draw` is refused there.
 //! - `ga.generations` must equal the sum of the phases' generations.
@@ -245,7 +245,6 @@ pub struct GenePhase {
     pub freeze: Vec<bool>,
     /// Genes drawn afresh in every individual when the phase starts (`new_genes = "draw"`):
     /// those this phase is the first to evolve.
-    #[serde(default)]
     pub draw: Vec<bool>,
 }
 

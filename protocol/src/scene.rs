@@ -213,7 +213,7 @@ pub struct RobotScene {
     #[serde(default = "default_friction_correction")]
     pub friction_correction: bool,
     pub fall: Option<Fall>,
-    /// End the episode when a body touches one of these (ground, obstacles), e.g. a wall.
+    /// End the episode when a body touches one of these (ground, obstacles, free bodies), e.g. a wall.
     #[serde(default)]
     pub stop_on_touch: Vec<String>,
     /// Named measurements for the fitness formula, besides `time`, `steps`, `fallen`,

@@ -16,7 +16,8 @@
 //!   "without any impact on the behavior of the network" (§4.3.5), so nothing waits for it;
 //!   vectors into the root and out of a reset do nothing (the root has no iVEC, a reset's one
 //!   output is its restart);
-//! - nodes on or behind a cycle never start: resolution stops when a pass makes no progress.
+//! - nodes on or behind a cycle the root reaches never start: resolution stops when a pass
+//!   makes no progress (a cycle the root cannot reach is pruned).
 //!
 //! A reset that starts ends the epoch: every node's trigger state returns to "not triggered"
 //! (running actions stop, PID memories clear; channel commands already given stand, as the

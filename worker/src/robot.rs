@@ -5,8 +5,10 @@
 //! whatever the mass ratios (FACTS.md: impulse joints let a light-footed robot collapse). Each
 //! axis is its own one-degree-of-freedom link: a universal joint is two hinges through a small
 //! gimbal body at the anchor, a ball joint three (rapier's multibody joint with exactly two
-//! free angular axes is unimplemented). The bodies of one robot do not collide with each
-//! other; they collide with the ground and the obstacles.
+//! free angular axes is unimplemented). The bodies of one articulation do not collide with each
+//! other; they collide with the ground, the obstacles, free bodies and other articulations.
+//! Contacts with the ground, obstacles and free bodies are sensed (`touches`); contacts between
+//! two articulations are not.
 //!
 //! An axis's motor is rapier's force-based position motor (stiffness, damping, bounded by the
 //! maximum torque). `hold` moves the motor's set point linearly from where it stands to the
@@ -537,7 +539,7 @@ impl RobotSim {
         self.touching[s * (self.bodies.len() + 1) + self.bodies.len()]
     }
 
-    /// How many surroundings (the ground, then the obstacles) the robot can touch.
+    /// How many surroundings (the ground, the obstacles, then the free bodies) the robot can touch.
     pub fn surroundings(&self) -> usize {
         self.surroundings
     }

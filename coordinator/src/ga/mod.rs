@@ -127,13 +127,15 @@ impl Evolution {
         seed: u64,
     ) -> Result<Evolution, GaError> {
         config.validate().map_err(GaError::Config)?;
+        let mask_lengths = |p: &GenePhase| [p.evolving.len(), p.freeze.len(), p.draw.len()];
         if let Some(p) = phases
             .iter()
-            .find(|p| p.evolving.len() != genes.len() || p.freeze.len() != genes.len())
+            .find(|p| mask_lengths(p).iter().any(|&l| l != genes.len()))
         {
+            let len = mask_lengths(p).into_iter().find(|&l| l != genes.len());
             return Err(GaError::PhaseMask {
                 phase: p.name.clone(),
-                len: p.evolving.len().max(p.freeze.len()),
+                len: len.unwrap_or_default(),
                 genes: genes.len(),
             });
         }
@@ -830,6 +832,7 @@ mod tests {
         }
         // Ten fresh draws, not one value copied ten times.
         let mut distinct = tails.clone();
+        distinct.sort();
         distinct.dedup();
         assert_eq!(distinct.len(), 10);
         // The same seed draws the same values.
