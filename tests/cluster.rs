@@ -5,7 +5,6 @@
 
 mod support;
 
-use std::process::Command;
 use support::*;
 
 #[test]
@@ -58,33 +57,8 @@ fn two_workers_run_a_short_job_to_the_end() {
     );
 
     // The best individual replays to the fitness the run recorded.
-    let out = dir.join("episode.csv");
-    let replay = Command::new(COORDINATOR)
-        .args(["replay", "--job"])
-        .arg(job("pendulum-short.toml"))
-        .arg("--best")
-        .arg(dir.join("best.toml"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        replay.status.success(),
-        "{}",
-        String::from_utf8_lossy(&replay.stderr)
-    );
-    let recorded: f64 = best
-        .lines()
-        .find_map(|l| l.strip_prefix("fitness = "))
-        .unwrap()
-        .parse()
-        .unwrap();
-    let said = String::from_utf8_lossy(&replay.stdout);
-    assert!(
-        said.contains(&format!("fitness {recorded}")),
-        "replay said {said}, best.toml has {recorded}"
-    );
-    let episode = std::fs::read_to_string(&out).unwrap();
+    replay_reproduces_best("pendulum-short.toml", &dir);
+    let episode = read(&dir, "episode.csv");
     assert!(
         episode.starts_with("time,x,x_dot,theta,theta_dot"),
         "{}",

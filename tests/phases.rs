@@ -4,7 +4,6 @@
 mod support;
 
 use std::path::Path;
-use std::process::Command;
 use support::*;
 
 const JOB: &str = "pendulum-phases.toml";
@@ -71,36 +70,11 @@ fn a_two_phase_job_runs_alike_on_the_bus_and_in_process() {
         best.contains("name = \"a_x\"") && best.contains("name = \"b2\""),
         "{best}"
     );
-    let recorded: f64 = best
-        .lines()
-        .find_map(|l| l.strip_prefix("fitness = "))
-        .unwrap()
-        .parse()
-        .unwrap();
     let phase_best = rows[4..]
         .iter()
         .map(|r| r.split(',').nth(2).unwrap().parse::<f64>().unwrap())
         .fold(f64::MIN, f64::max);
-    assert_eq!(recorded, phase_best);
-    let replay = Command::new(COORDINATOR)
-        .args(["replay", "--job"])
-        .arg(job(JOB))
-        .arg("--best")
-        .arg(bus.join("best.toml"))
-        .arg("--out")
-        .arg(bus.join("episode.csv"))
-        .output()
-        .unwrap();
-    assert!(
-        replay.status.success(),
-        "{}",
-        String::from_utf8_lossy(&replay.stderr)
-    );
-    let said = String::from_utf8_lossy(&replay.stdout);
-    assert!(
-        said.contains(&format!("fitness {recorded}")),
-        "replay said {said}, best.toml has {recorded}"
-    );
+    assert_eq!(replay_reproduces_best(JOB, &bus), phase_best);
 }
 
 #[test]

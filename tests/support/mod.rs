@@ -211,6 +211,37 @@ pub fn killed_and_resumed(job_file: &str, dir: &Path, generation: u32) -> Vec<St
     finish(resumed, |_| {})
 }
 
+/// Replays the run's `best.toml` with `coordinator replay` into `<run>/episode.csv`, checks
+/// that the replay reproduces the fitness `best.toml` recorded, and returns that fitness.
+pub fn replay_reproduces_best(job_file: &str, run: &Path) -> f64 {
+    let recorded: f64 = read(run, "best.toml")
+        .lines()
+        .find_map(|l| l.strip_prefix("fitness = "))
+        .expect("best.toml has a fitness")
+        .parse()
+        .unwrap();
+    let replay = Command::new(COORDINATOR)
+        .args(["replay", "--job"])
+        .arg(job(job_file))
+        .arg("--best")
+        .arg(run.join("best.toml"))
+        .arg("--out")
+        .arg(run.join("episode.csv"))
+        .output()
+        .unwrap();
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    let said = String::from_utf8_lossy(&replay.stdout);
+    assert!(
+        said.contains(&format!("fitness {recorded}")),
+        "replay said {said}, best.toml has {recorded}"
+    );
+    recorded
+}
+
 /// The text of a file of a run directory.
 pub fn read(dir: &Path, file: &str) -> String {
     std::fs::read_to_string(dir.join(file))
