@@ -182,6 +182,7 @@ pub struct Joint {
 #[serde(deny_unknown_fields)]
 pub struct Probe {
     pub name: String,
+    /// The body the point is on, or `com`: the robot's centre of mass (then `point` must be 0).
     pub body: String,
     /// The point in the body's own frame (default its centre).
     #[serde(default)]
@@ -242,6 +243,9 @@ pub struct Robot {
     #[serde(default)]
     pub obstacles: Vec<Obstacle>,
 }
+
+/// A probe's `body` that stands for the robot's centre of mass.
+pub const COM: &str = "com";
 
 /// The name of the fixed world as a joint parent or a probe reference.
 pub const WORLD: &str = "world";
@@ -354,7 +358,7 @@ impl Robot {
             ));
         }
         let mut names: Vec<&str> = Vec::new();
-        let reserved = [WORLD, GROUND, "com", "touches", "time"];
+        let reserved = [WORLD, GROUND, COM, "touches", "time"];
         let all_named = self
             .bodies
             .iter()
@@ -518,11 +522,20 @@ impl Robot {
             .collect();
         for p in &self.probes {
             let needle = format!("\"{}\"", p.name);
-            if !body_names.contains(&p.body.as_str()) {
+            if p.body == COM && p.point != [0.0; 3] {
                 return Err(problem(
                     needle,
                     format!(
-                        "probe `{}`: body `{}` is not a body of this robot (bodies: {known_bodies})",
+                        "probe `{}`: `body = \"com\"` measures the centre of mass itself; `point` must be absent, found {:?}",
+                        p.name, p.point
+                    ),
+                ));
+            }
+            if p.body != COM && !body_names.contains(&p.body.as_str()) {
+                return Err(problem(
+                    needle,
+                    format!(
+                        "probe `{}`: body `{}` is neither a body of this robot nor `com` (bodies: {known_bodies})",
                         p.name, p.body
                     ),
                 ));

@@ -102,9 +102,10 @@ enum Owner {
     Free(usize, usize),
 }
 
-/// A probe resolved once: the body it is on, its point, and the frame it is measured in.
+/// A probe resolved once: the body it is on (`None`: the centre of mass), its point, and the
+/// frame it is measured in.
 struct ProbeAt {
-    body: usize,
+    body: Option<usize>,
     point: Vector,
     frame: Frame,
 }
@@ -369,7 +370,7 @@ impl RobotSim {
             .probes
             .iter()
             .map(|p| ProbeAt {
-                body: body_index(&p.body).expect("validated probe body"),
+                body: body_index(&p.body),
                 point: v3(p.point),
                 frame: match body_index(&p.relative_to) {
                     Some(i) => Frame::Body(i, v3(p.offset)),
@@ -561,19 +562,17 @@ impl RobotSim {
             let (q, v) = self.axis_state(a);
             out.extend([f64::from(q), f64::from(v)]);
         }
-        let total: f32 = self.masses.iter().sum();
-        let com = self
-            .bodies
-            .iter()
-            .zip(&self.masses)
-            .map(|(h, m)| self.world.bodies[*h].translation() * *m)
-            .fold(Vector::ZERO, |acc, x| acc + x)
-            / total;
+        let (com, com_velocity) = self.centre_of_mass();
         out.extend([com.x, com.y, com.z].map(f64::from));
         for p in &self.probes {
-            let body = &self.world.bodies[self.bodies[p.body]];
-            let point = body.position().transform_point(p.point);
-            let velocity = body.velocity_at_point(point);
+            let (point, velocity) = match p.body {
+                Some(i) => {
+                    let body = &self.world.bodies[self.bodies[i]];
+                    let point = body.position().transform_point(p.point);
+                    (point, body.velocity_at_point(point))
+                }
+                None => (com, com_velocity),
+            };
             let (origin, axes, ref_velocity) = match p.frame {
                 Frame::Body(i, offset) => {
                     let r = &self.world.bodies[self.bodies[i]];
@@ -597,6 +596,18 @@ impl RobotSim {
                 });
             }
         }
+    }
+
+    /// The robot's centre of mass and its velocity (world), over its bodies (gimbals excluded).
+    fn centre_of_mass(&self) -> (Vector, Vector) {
+        let total: f32 = self.masses.iter().sum();
+        let (mut p, mut v) = (Vector::ZERO, Vector::ZERO);
+        for (h, m) in self.bodies.iter().zip(&self.masses) {
+            let b = &self.world.bodies[*h];
+            p += b.translation() * *m;
+            v += b.linvel() * *m;
+        }
+        (p / total, v / total)
     }
 
     /// Body `i`'s pose: position and rotation quaternion (x, y, z, w), for replays.
