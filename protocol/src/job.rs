@@ -389,7 +389,12 @@ impl Job {
                 E::DuplicateNode(n) | E::ReservedName(n) | E::NestingCycle(n) => {
                     format!("\"{n}\"")
                 }
-                E::BadAction { action, .. } => format!("\"{action}\""),
+                E::BadAction { action, .. }
+                | E::UnknownTwin { action, .. }
+                | E::MirrorOfMirror { action, .. }
+                | E::MirrorOfBoxes { action, .. }
+                | E::MirrorType { action, .. }
+                | E::MirrorSign { action, .. } => format!("\"{action}\""),
                 E::BadRestart { restart, .. } => format!("restart = \"{restart}\""),
                 E::BadVector { from, .. } => format!("from = \"{from}\""),
                 E::BadUnguided(_) => "unguided".into(),

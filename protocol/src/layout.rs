@@ -1,5 +1,5 @@
-//! The job's `[network]` table (the trigger-network layout with its guidance), the genome schema
-//! it implies, and decoding a genome into a [`Network`].
+//! The job's `[network]` table (the trigger-network layout with its guidance, mirrored actions
+//! included), the genome schema it implies, and decoding a genome into a [`Network`].
 
 use crate::gene::{GeneDef, GeneKind, GeneSpec};
 use crate::network::{
@@ -62,6 +62,31 @@ pub enum LayoutError {
     },
     #[error("action `{action}`: {reason}")]
     BadAction { action: String, reason: String },
+    #[error(
+        "action `{action}` mirrors `{twin}`, which the layout does not have (actions: {known})"
+    )]
+    UnknownTwin {
+        action: String,
+        twin: String,
+        known: String,
+    },
+    #[error("action `{action}` mirrors `{twin}`, which is itself a mirror (of `{of}`); mirror `{of}` instead")]
+    MirrorOfMirror {
+        action: String,
+        twin: String,
+        of: String,
+    },
+    #[error("action `{action}` mirrors `{twin}`, a boxes action; boxes actions cannot be mirrored (their genes choose left or right per box, there is no sign to flip)")]
+    MirrorOfBoxes { action: String, twin: String },
+    #[error("action `{action}` is a {kind} action but mirrors `{twin}`, a {twin_kind} action; a mirror has its twin's type")]
+    MirrorType {
+        action: String,
+        kind: &'static str,
+        twin: String,
+        twin_kind: &'static str,
+    },
+    #[error("action `{action}`: a mirror's sign must be 1 or -1, found {sign}")]
+    MirrorSign { action: String, sign: f64 },
     #[error("network.unguided: {0}")]
     BadUnguided(String),
     #[error("a genome of {found} genes does not fit this layout of {expected}")]
@@ -100,6 +125,9 @@ fn default_time_unit() -> f64 {
 fn default_restart() -> String {
     ROOT.to_string()
 }
+fn default_sign() -> f64 {
+    1.0
+}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -112,6 +140,26 @@ pub enum ActionType {
     Boxes,
     /// Direct joint control (§4.4.1): `hold` a target angle, or `free` the axis.
     Direct,
+}
+
+impl ActionType {
+    /// The type as a job file writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            ActionType::Strategy => "strategy",
+            ActionType::Pid => "pid",
+            ActionType::Boxes => "boxes",
+            ActionType::Direct => "direct",
+        }
+    }
+
+    /// The kind of channel actions of this type drive.
+    fn channel_kind(self) -> ChannelKind {
+        match self {
+            ActionType::Direct => ChannelKind::Target,
+            _ => ChannelKind::Effort,
+        }
+    }
 }
 
 /// The command of a direct joint-control action (§4.4.1).
@@ -166,11 +214,27 @@ pub struct ActionSpec {
     pub max_torque: Option<GeneSpec>,
     /// direct: seconds allotted to reach the target, the action's duration `t_a` (free: default 0).
     pub urgency: Option<GeneSpec>,
-    #[serde(default = "default_priority")]
-    pub priority: GeneSpec,
+    /// Orders the action within its subnetwork (ascending); absent: fixed 0 (a mirror: its twin's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub priority: Option<GeneSpec>,
     /// strategy, pid, boxes: seconds the action runs once triggered; absent: until the episode
     /// ends or a reset (continuous).
     pub duration: Option<GeneSpec>,
+    /// This action is the mirror image of another (§6.5): no genes of its own, its twin's
+    /// decoded parameters with a sign.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mirror: Option<MirrorSpec>,
+}
+
+/// `mirror = { of = "<action>", sign = -1 }`: one set of genes drives both sides (§6.5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MirrorSpec {
+    /// The twin: the action whose decoded parameters this one takes.
+    pub of: String,
+    /// 1 or -1 (default 1): multiplies the twin's hold target, strategy scale or PID gains.
+    #[serde(default = "default_sign")]
+    pub sign: f64,
 }
 
 /// An action's parameters by type, checked: what [`walk`] reads.
@@ -202,12 +266,23 @@ enum Params {
     Free {
         urgency: GeneSpec,
     },
+    /// A mirror: no genes; its twin's decoded parameters.
+    Mirror(Mirror),
+}
+
+/// A checked mirror: its twin's index among the layout's actions, the sign, and its own input
+/// (strategy, pid; `None`: the twin's).
+#[derive(Debug, Clone, PartialEq)]
+struct Mirror {
+    twin: usize,
+    sign: f64,
+    input: Option<String>,
 }
 
 impl ActionSpec {
-    /// The typed parameters, or which key is missing or does not belong to this type.
-    fn params(&self) -> Result<Params, String> {
-        let present: [(&str, bool); 16] = [
+    /// Which of the type-specific keys (and `priority`) the job file gives.
+    fn present(&self) -> [(&'static str, bool); 17] {
+        [
             ("input", self.input.is_some()),
             ("input_norm", self.input_norm.is_some()),
             ("functions", !self.functions.is_empty()),
@@ -224,7 +299,13 @@ impl ActionSpec {
             ("max_torque", self.max_torque.is_some()),
             ("urgency", self.urgency.is_some()),
             ("duration", self.duration.is_some()),
-        ];
+            ("priority", self.priority.is_some()),
+        ]
+    }
+
+    /// The typed parameters, or which key is missing or does not belong to this type.
+    fn params(&self) -> Result<Params, String> {
+        let present = self.present();
         let command = self.command.unwrap_or_default();
         let (allowed, kind): (&[&str], &str) = match (self.kind, command) {
             (ActionType::Strategy, _) => (
@@ -239,7 +320,8 @@ impl ActionSpec {
             ),
             (ActionType::Direct, Command::Free) => (&["command", "urgency"], "direct free"),
         };
-        if let Some((key, _)) = present.iter().find(|(k, set)| *set && !allowed.contains(k)) {
+        let misplaced = |(k, set): &&(&str, bool)| *set && *k != "priority" && !allowed.contains(k);
+        if let Some((key, _)) = present.iter().find(misplaced) {
             return Err(format!(
                 "`{key}` does not apply to a {kind} action (its keys: {})",
                 allowed.join(", ")
@@ -301,6 +383,136 @@ impl ActionSpec {
                 },
             },
         })
+    }
+
+    /// A mirror's keys: anything beyond name, type, channel, subnetwork, mirror and (strategy,
+    /// pid) input is refused, since a mirror takes its twin's parameters.
+    fn check_mirror_keys(&self) -> Result<(), String> {
+        let own: &[&str] = match self.kind {
+            ActionType::Strategy | ActionType::Pid => &["input"],
+            ActionType::Boxes | ActionType::Direct => &[],
+        };
+        let present = self.present();
+        if let Some((key, _)) = present.iter().find(|(k, set)| *set && !own.contains(k)) {
+            let mut keys = vec!["name", "type", "channel", "subnetwork"];
+            keys.extend(own);
+            keys.push("mirror");
+            return Err(format!(
+                "`{key}` does not apply to a mirror: a mirror takes its twin's parameters (its keys: {})",
+                keys.join(", ")
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Checks mirror `actions[index]` against its twin and the rules of a mirror (§6.5).
+fn resolve_mirror(
+    actions: &[ActionSpec],
+    index: usize,
+    m: &MirrorSpec,
+) -> Result<Mirror, LayoutError> {
+    let a = &actions[index];
+    let action = a.name.clone();
+    a.check_mirror_keys()
+        .map_err(|reason| LayoutError::BadAction {
+            action: action.clone(),
+            reason,
+        })?;
+    if m.sign != 1.0 && m.sign != -1.0 {
+        return Err(LayoutError::MirrorSign {
+            action,
+            sign: m.sign,
+        });
+    }
+    let Some(twin) = actions.iter().position(|t| t.name == m.of) else {
+        let known: Vec<&str> = actions.iter().map(|t| t.name.as_str()).collect();
+        return Err(LayoutError::UnknownTwin {
+            action,
+            twin: m.of.clone(),
+            known: known.join(", "),
+        });
+    };
+    let t = &actions[twin];
+    if let Some(of) = &t.mirror {
+        return Err(LayoutError::MirrorOfMirror {
+            action,
+            twin: t.name.clone(),
+            of: of.of.clone(),
+        });
+    }
+    if t.kind == ActionType::Boxes {
+        return Err(LayoutError::MirrorOfBoxes {
+            action,
+            twin: t.name.clone(),
+        });
+    }
+    if t.kind != a.kind {
+        return Err(LayoutError::MirrorType {
+            action,
+            kind: a.kind.name(),
+            twin: t.name.clone(),
+            twin_kind: t.kind.name(),
+        });
+    }
+    Ok(Mirror {
+        twin,
+        sign: m.sign,
+        input: a.input.clone(),
+    })
+}
+
+impl Mirror {
+    /// The mirror `spec` of the decoded `twin`: the twin's parameters with the sign on hold
+    /// target, strategy scale and PID gains, the twin's priority and duration, its own name,
+    /// channel, subnetwork and (if given) input.
+    fn reflect(&self, twin: &Action, spec: &ActionSpec) -> Action {
+        let s = self.sign;
+        let input = |twins: String| self.input.clone().unwrap_or(twins);
+        let kind = match twin.kind.clone() {
+            ActionKind::Hold {
+                target,
+                max_torque,
+                urgency,
+            } => ActionKind::Hold {
+                target: s * target,
+                max_torque,
+                urgency,
+            },
+            ActionKind::Strategy {
+                input: i,
+                input_norm,
+                function,
+                scale,
+            } => ActionKind::Strategy {
+                input: input(i),
+                input_norm,
+                function,
+                scale: s * scale,
+            },
+            ActionKind::Pid {
+                input: i,
+                setpoint,
+                kp,
+                ki,
+                kd,
+            } => ActionKind::Pid {
+                input: input(i),
+                setpoint,
+                kp: s * kp,
+                ki: s * ki,
+                kd: s * kd,
+            },
+            other @ (ActionKind::Free { .. } | ActionKind::Boxes { .. }) => other,
+        };
+        Action {
+            name: spec.name.clone(),
+            channel: spec.channel.clone(),
+            priority: twin.priority,
+            duration: twin.duration,
+            subnetwork: spec.subnetwork.clone(),
+            kind,
+        }
     }
 }
 
@@ -380,13 +592,13 @@ pub enum GeneOwner {
     Vector { from: String, to: String },
 }
 
+/// Asks for one parameter: its owner, gene name, spec and kind; returns its value.
+type Value<'a> = dyn FnMut(&GeneOwner, String, &GeneSpec, GeneKind) -> f64 + 'a;
+
 /// Walks the layout in a fixed order (subnetworks, actions, vectors), asking `value` for each
 /// parameter; the same walk builds the gene list and decodes a genome, so the two can never
-/// disagree.
-fn walk(
-    layout: &Layout,
-    value: &mut dyn FnMut(&GeneOwner, String, &GeneSpec, GeneKind) -> f64,
-) -> Network {
+/// disagree. Mirrors ask for nothing: they are resolved from their decoded twins at the end.
+fn walk(layout: &Layout, value: &mut Value) -> Network {
     let spec = &layout.spec;
     let subnetworks = spec
         .subnetworks
@@ -402,90 +614,19 @@ fn walk(
             parent: s.parent.clone(),
         })
         .collect();
-    let mut actions = Vec::with_capacity(spec.actions.len());
-    for (a, params) in spec.actions.iter().zip(&layout.params) {
-        let n = &a.name;
-        let owner = GeneOwner::Node(n.clone());
-        let mut real =
-            |key: &str, g: &GeneSpec| value(&owner, format!("{n}.{key}"), g, GeneKind::Real);
-        let kind = match params {
-            Params::Strategy {
-                input,
-                input_norm,
-                functions,
-                scale,
-            } => {
-                let function_gene = if functions.len() == 1 {
-                    GeneSpec::Fixed(0.0)
-                } else {
-                    GeneSpec::range(0.0, functions.len() as f64)
-                };
-                let f = value(
-                    &owner,
-                    format!("{n}.function"),
-                    &function_gene,
-                    GeneKind::Discrete(functions.len()),
-                );
-                ActionKind::Strategy {
-                    input: input.clone(),
-                    input_norm: *input_norm,
-                    function: functions[f as usize],
-                    scale: value(&owner, format!("{n}.scale"), scale, GeneKind::Real),
-                }
-            }
-            Params::Pid {
-                input,
-                setpoint,
-                kp,
-                ki,
-                kd,
-            } => ActionKind::Pid {
-                input: input.clone(),
-                setpoint: *setpoint,
-                kp: real("kp", kp),
-                ki: real("ki", ki),
-                kd: real("kd", kd),
-            },
-            Params::Boxes {
-                partition,
-                force,
-                genes,
-            } => {
-                let right = (0..partition.boxes())
-                    .map(|i| real(&format!("box{i}"), genes) >= 0.5)
-                    .collect();
-                ActionKind::Boxes {
-                    partition: *partition,
-                    force: *force,
-                    right,
-                }
-            }
-            Params::Hold {
-                target,
-                max_torque,
-                urgency,
-            } => ActionKind::Hold {
-                target: real("target", target),
-                max_torque: real("max_torque", max_torque),
-                urgency: real("urgency", urgency),
-            },
-            Params::Free { urgency } => ActionKind::Free {
-                urgency: real("urgency", urgency),
-            },
-        };
-        let priority = value(&owner, format!("{n}.priority"), &a.priority, GeneKind::Real);
-        let duration = a
-            .duration
-            .as_ref()
-            .map(|d| value(&owner, format!("{n}.duration"), d, GeneKind::Real));
-        actions.push(Action {
-            name: n.clone(),
-            channel: a.channel.clone(),
-            priority,
-            duration,
-            subnetwork: a.subnetwork.clone(),
-            kind,
-        });
+    let mut actions: Vec<Option<Action>> = spec
+        .actions
+        .iter()
+        .zip(&layout.params)
+        .map(|(a, params)| walk_action(a, params, value))
+        .collect();
+    for (i, params) in layout.params.iter().enumerate() {
+        if let Params::Mirror(m) = params {
+            let mirrored = actions[m.twin]
+                .as_ref()
+                .map(|twin| m.reflect(twin, &spec.actions[i]));
+            actions[i] = mirrored;
+        }
     }
     let resets = spec
         .resets
@@ -495,8 +636,109 @@ fn walk(
             restart: r.restart.clone(),
         })
         .collect();
+    Network {
+        force_scale: spec.force_scale,
+        time_unit: spec.time_unit,
+        subnetworks,
+        actions: actions.into_iter().flatten().collect(),
+        resets,
+        vectors: walk_vectors(&spec.vectors, value),
+    }
+}
+
+/// One action's parameters: its type's, then priority and duration. `None` for a mirror.
+fn walk_action(a: &ActionSpec, params: &Params, value: &mut Value) -> Option<Action> {
+    let n = &a.name;
+    let owner = GeneOwner::Node(n.clone());
+    let kind = walk_kind(n, &owner, params, value)?;
+    let priority = a.priority.unwrap_or_else(default_priority);
+    let priority = value(&owner, format!("{n}.priority"), &priority, GeneKind::Real);
+    let duration = a
+        .duration
+        .as_ref()
+        .map(|d| value(&owner, format!("{n}.duration"), d, GeneKind::Real));
+    Some(Action {
+        name: n.clone(),
+        channel: a.channel.clone(),
+        priority,
+        duration,
+        subnetwork: a.subnetwork.clone(),
+        kind,
+    })
+}
+
+/// The parameters of action `n`'s type. `None` for a mirror.
+fn walk_kind(n: &str, owner: &GeneOwner, params: &Params, value: &mut Value) -> Option<ActionKind> {
+    let mut real = |key: &str, g: &GeneSpec| value(owner, format!("{n}.{key}"), g, GeneKind::Real);
+    Some(match params {
+        Params::Strategy {
+            input,
+            input_norm,
+            functions,
+            scale,
+        } => {
+            let function_gene = if functions.len() == 1 {
+                GeneSpec::Fixed(0.0)
+            } else {
+                GeneSpec::range(0.0, functions.len() as f64)
+            };
+            let f = value(
+                owner,
+                format!("{n}.function"),
+                &function_gene,
+                GeneKind::Discrete(functions.len()),
+            );
+            ActionKind::Strategy {
+                input: input.clone(),
+                input_norm: *input_norm,
+                function: functions[f as usize],
+                scale: value(owner, format!("{n}.scale"), scale, GeneKind::Real),
+            }
+        }
+        Params::Pid {
+            input,
+            setpoint,
+            kp,
+            ki,
+            kd,
+        } => ActionKind::Pid {
+            input: input.clone(),
+            setpoint: *setpoint,
+            kp: real("kp", kp),
+            ki: real("ki", ki),
+            kd: real("kd", kd),
+        },
+        Params::Boxes {
+            partition,
+            force,
+            genes,
+        } => ActionKind::Boxes {
+            partition: *partition,
+            force: *force,
+            right: (0..partition.boxes())
+                .map(|i| real(&format!("box{i}"), genes) >= 0.5)
+                .collect(),
+        },
+        Params::Hold {
+            target,
+            max_torque,
+            urgency,
+        } => ActionKind::Hold {
+            target: real("target", target),
+            max_torque: real("max_torque", max_torque),
+            urgency: real("urgency", urgency),
+        },
+        Params::Free { urgency } => ActionKind::Free {
+            urgency: real("urgency", urgency),
+        },
+        Params::Mirror(_) => return None,
+    })
+}
+
+/// Every vector's value and activation; the active ones with their sign resolved.
+fn walk_vectors(specs: &[VectorSpec], value: &mut Value) -> Vec<Vector> {
     let mut vectors = Vec::new();
-    for v in &spec.vectors {
+    for v in specs {
         let label = format!("{}->{}", v.from, v.to);
         let owner = GeneOwner::Vector {
             from: v.from.clone(),
@@ -518,14 +760,7 @@ fn walk(
             magnitude: signed.abs(),
         });
     }
-    Network {
-        force_scale: spec.force_scale,
-        time_unit: spec.time_unit,
-        subnetworks,
-        actions,
-        resets,
-        vectors,
-    }
+    vectors
 }
 
 /// Checks the node names, the nesting of subnetworks, the resets and the vectors' ends.
@@ -618,6 +853,54 @@ fn check_structure(spec: &NetworkSpec) -> Result<(), LayoutError> {
     Ok(())
 }
 
+/// Action `actions[index]`'s parameters, checked (a mirror against its twin), with its input
+/// and channel checked against the scene's sensors and channels.
+fn check_action(
+    actions: &[ActionSpec],
+    index: usize,
+    sensors: &[&str],
+    channels: &[(&str, ChannelKind)],
+) -> Result<Params, LayoutError> {
+    let a = &actions[index];
+    let name = a.name.as_str();
+    let p = match &a.mirror {
+        Some(m) => Params::Mirror(resolve_mirror(actions, index, m)?),
+        None => a.params().map_err(|reason| LayoutError::BadAction {
+            action: name.to_string(),
+            reason,
+        })?,
+    };
+    let input = match &p {
+        Params::Strategy { input, .. } | Params::Pid { input, .. } => Some(input),
+        Params::Mirror(m) => m.input.as_ref(),
+        _ => None,
+    };
+    if let Some(input) = input.filter(|i| !sensors.contains(&i.as_str())) {
+        return Err(LayoutError::UnknownSensor {
+            action: name.to_string(),
+            sensor: input.clone(),
+            known: sensors.join(", "),
+        });
+    }
+    let Some(&(_, channel_kind)) = channels.iter().find(|(c, _)| *c == a.channel) else {
+        return Err(LayoutError::unknown_channel(name, &a.channel, channels));
+    };
+    let needs = a.kind.channel_kind();
+    if channel_kind != needs {
+        return Err(LayoutError::BadAction {
+            action: name.to_string(),
+            reason: format!(
+                "channel `{}` takes {}; a {} action needs {} channel",
+                a.channel,
+                kind_name(channel_kind),
+                a.kind.name(),
+                kind_name(needs)
+            ),
+        });
+    }
+    Ok(p)
+}
+
 impl Layout {
     /// Checks the layout against the scene's sensors and channels (with their kinds) and
     /// derives the genome schema. An unguided layout is expanded first.
@@ -631,44 +914,9 @@ impl Layout {
             None => spec,
         };
         check_structure(&spec)?;
-        let mut params = Vec::with_capacity(spec.actions.len());
-        for a in &spec.actions {
-            let name = a.name.as_str();
-            let p = a.params().map_err(|reason| LayoutError::BadAction {
-                action: name.to_string(),
-                reason,
-            })?;
-            if let Params::Strategy { input, .. } | Params::Pid { input, .. } = &p {
-                if !sensors.contains(&input.as_str()) {
-                    return Err(LayoutError::UnknownSensor {
-                        action: name.to_string(),
-                        sensor: input.clone(),
-                        known: sensors.join(", "),
-                    });
-                }
-            }
-            let Some(&(_, channel_kind)) = channels.iter().find(|(c, _)| *c == a.channel) else {
-                return Err(LayoutError::unknown_channel(name, &a.channel, channels));
-            };
-            let (needs, kind) = match p {
-                Params::Hold { .. } | Params::Free { .. } => (ChannelKind::Target, "direct"),
-                Params::Strategy { .. } => (ChannelKind::Effort, "strategy"),
-                Params::Pid { .. } => (ChannelKind::Effort, "pid"),
-                Params::Boxes { .. } => (ChannelKind::Effort, "boxes"),
-            };
-            if channel_kind != needs {
-                return Err(LayoutError::BadAction {
-                    action: name.to_string(),
-                    reason: format!(
-                        "channel `{}` takes {}; a {kind} action needs {} channel",
-                        a.channel,
-                        kind_name(channel_kind),
-                        kind_name(needs)
-                    ),
-                });
-            }
-            params.push(p);
-        }
+        let params = (0..spec.actions.len())
+            .map(|i| check_action(&spec.actions, i, sensors, channels))
+            .collect::<Result<Vec<_>, _>>()?;
         let mut layout = Self {
             spec,
             params,
@@ -753,6 +1001,22 @@ impl Layout {
             .and_then(|a| a.subnetwork.as_deref())
     }
 
+    /// Action `index`'s type as `describe` lists it; a mirror's is its twin's, on its own input.
+    fn kind_text(&self, index: usize) -> String {
+        match &self.params[index] {
+            Params::Strategy { input, .. } => format!("strategy on {input}"),
+            Params::Pid { input, .. } => format!("pid on {input}"),
+            Params::Boxes { partition, .. } => format!("boxes ({} boxes)", partition.boxes()),
+            Params::Hold { .. } => "hold".to_string(),
+            Params::Free { .. } => "free".to_string(),
+            Params::Mirror(m) => match (&self.params[m.twin], &m.input) {
+                (Params::Strategy { .. }, Some(input)) => format!("strategy on {input}"),
+                (Params::Pid { .. }, Some(input)) => format!("pid on {input}"),
+                _ => self.kind_text(m.twin),
+            },
+        }
+    }
+
     /// A human-readable listing of the layout: subnetworks, nodes, vectors, and every gene
     /// with its intervals, ending with `genes: N`.
     pub fn describe(&self) -> String {
@@ -812,22 +1076,23 @@ impl Layout {
                 genes_of(&format!("{n}.priority"))
             );
         }
-        for (a, p) in spec.actions.iter().zip(&self.params) {
-            let kind = match p {
-                Params::Strategy { input, .. } => format!("strategy on {input}"),
-                Params::Pid { input, .. } => format!("pid on {input}"),
-                Params::Boxes { partition, .. } => format!("boxes ({} boxes)", partition.boxes()),
-                Params::Hold { .. } => "hold".to_string(),
-                Params::Free { .. } => "free".to_string(),
-            };
+        for (i, a) in spec.actions.iter().enumerate() {
             let within = a
                 .subnetwork
                 .as_ref()
                 .map_or(String::new(), |s| format!(" (in {s})"));
+            let mirror = match &self.params[i] {
+                Params::Mirror(m) => {
+                    format!(", mirror of {}, sign {}", spec.actions[m.twin].name, m.sign)
+                }
+                _ => String::new(),
+            };
             let _ = writeln!(
                 out,
-                "  action {:<12} {kind} -> {}{within}",
-                a.name, a.channel
+                "  action {:<12} {} -> {}{within}{mirror}",
+                a.name,
+                self.kind_text(i),
+                a.channel
             );
         }
         for r in &spec.resets {

@@ -3,7 +3,8 @@
 //!
 //! From `unguided = { subnetworks = N }` and the job's list of actions it generates:
 //! - subnetworks `b1` … `bN`, each headed by its relay `bK`, with priority `unguided.priority`;
-//! - in each, a copy `bK.<action>` of every listed action;
+//! - in each, a copy `bK.<action>` of every listed action (a mirror's copy mirrors the copy of
+//!   its twin in the same subnetwork);
 //! - inside each subnetwork, one vector for every unordered pair of its nodes (the relay and
 //!   its actions), with the evolved signed value `unguided.value` and activation
 //!   `unguided.active`: the sign chooses the direction, so one signed vector covers both
@@ -89,6 +90,9 @@ pub fn expand(spec: &NetworkSpec, u: &UnguidedSpec) -> Result<NetworkSpec, Layou
             let mut copy = a.clone();
             copy.name = format!("{b}.{}", a.name);
             copy.subnetwork = Some(b.clone());
+            if let Some(m) = &mut copy.mirror {
+                m.of = format!("{b}.{}", m.of);
+            }
             nodes.push(copy.name.clone());
             out.actions.push(copy);
         }
