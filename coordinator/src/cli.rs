@@ -33,6 +33,9 @@ pub enum Command {
         /// Where to write the CSV (default: `replay.csv` beside `best.toml`).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Control steps to replay (default: the phase's episode length, as evaluated).
+        #[arg(long)]
+        steps: Option<u32>,
     },
     /// Run the jobs of a comparison file over its seeds and tabulate their final fitness.
     Compare(crate::compare::CompareArgs),

@@ -30,10 +30,15 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 report.out.display()
             );
         }
-        Some(Command::Replay { job, best, out }) => {
+        Some(Command::Replay {
+            job,
+            best,
+            out,
+            steps,
+        }) => {
             let job = protocol::Job::load(&job)?;
             let out = out.unwrap_or_else(|| best.with_file_name("replay.csv"));
-            let (fitness, rows) = coordinator::replay::replay_to_csv(&job, &best, &out)?;
+            let (fitness, rows) = coordinator::replay::replay_to_csv(&job, &best, &out, steps)?;
             println!(
                 "replayed {rows} steps, fitness {fitness}: {}",
                 out.display()

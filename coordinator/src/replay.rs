@@ -20,9 +20,15 @@ pub enum ReplayError {
     Csv { path: String, source: csv::Error },
 }
 
-/// Replays `best` on `job`, in the phase it was evaluated in, and writes one row per step to
-/// `out`; returns the replayed fitness and the number of rows.
-pub fn replay_to_csv(job: &Job, best_path: &Path, out: &Path) -> Result<(f64, usize), ReplayError> {
+/// Replays `best` on `job`, in the phase it was evaluated in, for `steps` control steps (default:
+/// the phase's), and writes one row per step to `out`; returns the replayed fitness and the
+/// number of rows.
+pub fn replay_to_csv(
+    job: &Job,
+    best_path: &Path,
+    out: &Path,
+    steps: Option<u32>,
+) -> Result<(f64, usize), ReplayError> {
     let best = Best::load(best_path)?;
     let mismatch = |reason: String| ReplayError::Mismatch {
         path: best_path.display().to_string(),
@@ -36,10 +42,18 @@ pub fn replay_to_csv(job: &Job, best_path: &Path, out: &Path) -> Result<(f64, us
     let network = job
         .network(&best.genome, phase)
         .map_err(|e| mismatch(e.to_string()))?;
-    let episode = worker::replay_phase(job, &network, best.seed, phase)
+    let evaluated = job.steps_of(phase);
+    let steps = steps.unwrap_or(evaluated);
+    let episode = worker::replay_phase_for(job, &network, best.seed, phase, steps)
         .map_err(|e| ReplayError::Evaluation(e.to_string()))?;
     let replayed = episode.evaluation.fitness;
-    if replayed.to_bits() != best.fitness.to_bits() {
+    if steps != evaluated {
+        tracing::info!(
+            steps,
+            evaluated,
+            "replaying for another episode length than evaluated: the fitness is not compared with the recorded one"
+        );
+    } else if replayed.to_bits() != best.fitness.to_bits() {
         tracing::warn!(
             recorded = best.fitness,
             replayed,

@@ -13,6 +13,7 @@
 //! generations = 50
 //! earlier = "freeze"         # or "evolve" (default): genes evolved in earlier phases
 //! new_genes = "draw"         # or "keep" (default): genes this phase is the first to evolve
+//! steps = 600                # optional: control steps per episode; default [simulation] steps
 //! ```
 //!
 //! - A relay is active in a phase when it and every relay enclosing it are listed; an action when
@@ -32,6 +33,8 @@
 //!   generation 0 was placed non-clustering). `"keep"`: they start from the values their lineages carried, which are few once the
 //!   earlier phases have converged (the carried genes ride along with the winners). A first
 //!   phase has nothing to draw afresh (generation 0 is drawn), so `draw` is refused there.
+//! - `steps`: each episode of the phase lasts this many control steps (at least 1; for a
+//!   cart-pole, the balancing limit), e.g. a longer walk once standing has been learnt.
 //! - `ga.generations` must equal the sum of the phases' generations.
 
 use crate::fitness::{Formula, FormulaError};
@@ -84,6 +87,9 @@ pub struct PhaseSpec {
     /// What happens to the genes this phase is the first to evolve: `keep` (default) or `draw`.
     #[serde(default)]
     pub new_genes: Option<Spanned<NewGenes>>,
+    /// Control steps of each episode in this phase (at least 1); absent: `[simulation] steps`.
+    #[serde(default)]
+    pub steps: Option<Spanned<u32>>,
 }
 
 /// A phase of a loaded job.
@@ -98,6 +104,8 @@ pub struct Phase {
     pub formula: Option<Formula>,
     pub earlier: Earlier,
     pub new_genes: NewGenes,
+    /// The phase's episode length in control steps; `None`: `[simulation] steps`.
+    pub steps: Option<u32>,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -114,6 +122,8 @@ pub enum PhaseError {
     },
     #[error("phase `{0}` needs at least 1 generation")]
     NoGenerations(String),
+    #[error("phase `{0}`: steps must be at least 1, found 0")]
+    NoSteps(String),
     #[error("the phases' generations add up to {sum} ({parts}), but ga.generations is {generations}; the two must be equal")]
     GenerationSum {
         sum: u64,
@@ -142,75 +152,13 @@ pub(crate) fn compile(file: &JobFile, layout: &Layout) -> Result<Vec<Phase>, (us
     let mut start = 0u32;
     for (i, spec) in file.phases.iter().enumerate() {
         let name = spec.name.get_ref();
-        let at = spec.name.span().start;
         if phases.iter().any(|p| &p.name == name) {
+            let at = spec.name.span().start;
             return Err((at, PhaseError::DuplicateName(name.clone())));
         }
-        if let Some(s) = spec
-            .subnetworks
-            .iter()
-            .find(|s| !known.contains(&s.get_ref().as_str()))
-        {
-            return Err((
-                s.span().start,
-                PhaseError::UnknownSubnetwork {
-                    phase: name.clone(),
-                    name: s.get_ref().clone(),
-                    known: known.join(", "),
-                },
-            ));
-        }
-        let generations = *spec.generations.get_ref();
-        if generations == 0 {
-            return Err((
-                spec.generations.span().start,
-                PhaseError::NoGenerations(name.clone()),
-            ));
-        }
-        let earlier = spec
-            .earlier
-            .as_ref()
-            .map_or(Earlier::Evolve, |e| *e.get_ref());
-        if i == 0 && earlier == Earlier::Freeze {
-            let at = spec.earlier.as_ref().map_or(at, |e| e.span().start);
-            return Err((at, PhaseError::FreezeFirst(name.clone())));
-        }
-        let new_genes = spec
-            .new_genes
-            .as_ref()
-            .map_or(NewGenes::Keep, |e| *e.get_ref());
-        if i == 0 && new_genes == NewGenes::Draw {
-            let at = spec.new_genes.as_ref().map_or(at, |e| e.span().start);
-            return Err((at, PhaseError::DrawFirst(name.clone())));
-        }
-        let formula = match &spec.formula {
-            None => None,
-            Some(f) => Some(
-                Formula::parse(f.get_ref(), &measurements).map_err(|source| {
-                    (
-                        f.span().start,
-                        PhaseError::Formula {
-                            phase: name.clone(),
-                            source,
-                        },
-                    )
-                })?,
-            ),
-        };
-        phases.push(Phase {
-            name: name.clone(),
-            subnetworks: spec
-                .subnetworks
-                .iter()
-                .map(|s| s.get_ref().clone())
-                .collect(),
-            start,
-            generations,
-            formula,
-            earlier,
-            new_genes,
-        });
-        start = start.saturating_add(generations);
+        let phase = compile_one(spec, i == 0, start, &known, &measurements)?;
+        start = start.saturating_add(phase.generations);
+        phases.push(phase);
     }
     let sum: u64 = phases.iter().map(|p| u64::from(p.generations)).sum();
     if let Some(first) = file.phases.first() {
@@ -230,6 +178,80 @@ pub(crate) fn compile(file: &JobFile, layout: &Layout) -> Result<Vec<Phase>, (us
         }
     }
     Ok(phases)
+}
+
+/// One phase, checked on its own: the job's subnetworks `known`, the scene's `measurements`;
+/// `first` for the first phase, `start` its first generation.
+fn compile_one(
+    spec: &PhaseSpec,
+    first: bool,
+    start: u32,
+    known: &[&str],
+    measurements: &[&str],
+) -> Result<Phase, (usize, PhaseError)> {
+    let name = spec.name.get_ref();
+    let at = spec.name.span().start;
+    if let Some(s) = spec
+        .subnetworks
+        .iter()
+        .find(|s| !known.contains(&s.get_ref().as_str()))
+    {
+        return Err((
+            s.span().start,
+            PhaseError::UnknownSubnetwork {
+                phase: name.clone(),
+                name: s.get_ref().clone(),
+                known: known.join(", "),
+            },
+        ));
+    }
+    let generations = *spec.generations.get_ref();
+    if generations == 0 {
+        return Err((
+            spec.generations.span().start,
+            PhaseError::NoGenerations(name.clone()),
+        ));
+    }
+    let earlier = spec
+        .earlier
+        .as_ref()
+        .map_or(Earlier::Evolve, |e| *e.get_ref());
+    if first && earlier == Earlier::Freeze {
+        let at = spec.earlier.as_ref().map_or(at, |e| e.span().start);
+        return Err((at, PhaseError::FreezeFirst(name.clone())));
+    }
+    let new_genes = spec
+        .new_genes
+        .as_ref()
+        .map_or(NewGenes::Keep, |e| *e.get_ref());
+    if first && new_genes == NewGenes::Draw {
+        let at = spec.new_genes.as_ref().map_or(at, |e| e.span().start);
+        return Err((at, PhaseError::DrawFirst(name.clone())));
+    }
+    if let Some(steps) = spec.steps.as_ref().filter(|s| *s.get_ref() == 0) {
+        return Err((steps.span().start, PhaseError::NoSteps(name.clone())));
+    }
+    let formula = match &spec.formula {
+        None => None,
+        Some(f) => Some(Formula::parse(f.get_ref(), measurements).map_err(|source| {
+            let phase = name.clone();
+            (f.span().start, PhaseError::Formula { phase, source })
+        })?),
+    };
+    Ok(Phase {
+        name: name.clone(),
+        subnetworks: spec
+            .subnetworks
+            .iter()
+            .map(|s| s.get_ref().clone())
+            .collect(),
+        start,
+        generations,
+        formula,
+        earlier,
+        new_genes,
+        steps: spec.steps.as_ref().map(|s| *s.get_ref()),
+    })
 }
 
 /// What the GA needs of a phase: its length, and which genes it evolves and freezes.
@@ -357,6 +379,14 @@ impl Job {
             .unwrap_or(&self.formula)
     }
 
+    /// The control steps of an episode in phase `phase`: its own `steps`, or `[simulation] steps`.
+    pub fn steps_of(&self, phase: usize) -> u32 {
+        self.phases
+            .get(phase)
+            .and_then(|p| p.steps)
+            .unwrap_or(self.file.simulation.steps)
+    }
+
     /// The phases as the GA sees them (see the module doc); one [`GenePhase::whole_run`] for a
     /// job without phases.
     pub fn gene_phases(&self) -> Vec<GenePhase> {
@@ -400,7 +430,7 @@ impl Job {
             let active = count(&self.layout.active_genes(&p.subnetworks));
             let _ = writeln!(
                 out,
-                "phase {}: generations {}-{} ({}), subnetworks [{}], formula `{}`, earlier {:?}, new genes {:?}; genes: {active} active, {} evolving, {} frozen and {} drawn afresh at its start",
+                "phase {}: generations {}-{} ({}), subnetworks [{}], formula `{}`, earlier {:?}, new genes {:?}, steps {}; genes: {active} active, {} evolving, {} frozen and {} drawn afresh at its start",
                 p.name,
                 p.start,
                 p.start + p.generations - 1,
@@ -409,6 +439,7 @@ impl Job {
                 self.formula_of(i).text(),
                 p.earlier,
                 p.new_genes,
+                self.steps_of(i),
                 count(&g.evolving),
                 count(&g.freeze),
                 count(&g.draw),

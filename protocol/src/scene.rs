@@ -162,25 +162,85 @@ pub enum Reduce {
     Min,
 }
 
-/// A named measurement a fitness formula may use: a sensor reduced over the episode.
+fn default_scale() -> f64 {
+    1.0
+}
+
+/// A named measurement a fitness formula may use: a sensor reduced over the episode from time
+/// `from` on, times `scale`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MeasurementSpec {
     pub sensor: String,
     #[serde(default)]
     pub reduce: Reduce,
+    /// Multiplies the reduced value (e.g. metres into another length unit); finite, non-zero.
+    #[serde(default = "default_scale")]
+    pub scale: f64,
+    /// Seconds: the reduction starts at the first state at time >= `from` (that state is its
+    /// start); an episode that ends before is reduced over its last state alone.
+    #[serde(default)]
+    pub from: f64,
 }
 
-/// When the robot has fallen: `body`'s centre below `below` m, or its tilt above `tilt` rad.
+impl MeasurementSpec {
+    /// The first state (0: the start state, k: the state after step k) at time k·dt >= `from`,
+    /// to within 1e-9 of a step: `from = 8.3` at dt = 1/30 is state 249, although 8.3 / dt is
+    /// 249.00000000000003 in f64.
+    pub fn from_step(&self, dt: f64) -> u32 {
+        // Saturating: a `from` beyond u32::MAX steps is never reached.
+        (self.from / dt - 1e-9).ceil().max(0.0) as u32
+    }
+
+    fn validate(&self, name: &str) -> Result<(), String> {
+        if !(self.scale.is_finite() && self.scale != 0.0) {
+            return Err(format!(
+                "measurement `{name}`: scale must be a finite, non-zero number, found {}",
+                self.scale
+            ));
+        }
+        if !(self.from.is_finite() && self.from >= 0.0) {
+            return Err(format!(
+                "measurement `{name}`: from must be a finite number of seconds >= 0, found {}",
+                self.from
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// When the robot has fallen: `body`'s centre below `below` m, its tilt above `tilt` rad, or a
+/// body not in `may_touch` touching the ground (each criterion may be absent).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Fall {
     pub body: String,
     pub below: Option<f64>,
     pub tilt: Option<f64>,
+    /// The bodies that may touch the ground (e.g. the feet); any other body touching it during
+    /// a control step is a fall. Absent: contacts are no criterion.
+    #[serde(default)]
+    pub may_touch: Option<Vec<String>>,
     /// End the episode at the fall (default: keep simulating).
     #[serde(default)]
     pub stop: bool,
+}
+
+fn default_airborne() -> f64 {
+    0.1
+}
+
+/// Walking measurements (`[scene.gait]`): `distance` and `drift` of `body` (its x and y at the
+/// end minus at the start), and `footsteps`, the alternating touch-downs of the two `feet`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gait {
+    pub body: String,
+    /// Exactly two bodies.
+    pub feet: Vec<String>,
+    /// Seconds a foot must have been off the ground before a contact is a touch-down.
+    #[serde(default = "default_airborne")]
+    pub airborne: f64,
 }
 
 fn default_substeps() -> u32 {
@@ -213,11 +273,14 @@ pub struct RobotScene {
     #[serde(default = "default_friction_correction")]
     pub friction_correction: bool,
     pub fall: Option<Fall>,
+    /// Walking measurements: `distance`, `drift`, `footsteps` (see [`Gait`]).
+    #[serde(default)]
+    pub gait: Option<Gait>,
     /// End the episode when a body touches one of these (ground, obstacles, free bodies), e.g. a wall.
     #[serde(default)]
     pub stop_on_touch: Vec<String>,
     /// Named measurements for the fitness formula, besides `time`, `steps`, `fallen`,
-    /// `fall_time` and `touched`.
+    /// `fall_time`, `touched` and, with a gait, `distance`, `drift` and `footsteps`.
     #[serde(default)]
     pub measurements: BTreeMap<String, MeasurementSpec>,
     /// The loaded description (filled by `Job::load`, shipped to workers with the job).
@@ -238,6 +301,69 @@ pub struct RobotNames {
 /// Measurements every robot scene reports.
 pub const ROBOT_MEASUREMENTS: [&str; 5] = ["time", "steps", "fallen", "fall_time", "touched"];
 
+/// Measurements a robot scene with a `[scene.gait]` reports, after [`ROBOT_MEASUREMENTS`].
+pub const GAIT_MEASUREMENTS: [&str; 3] = ["distance", "drift", "footsteps"];
+
+/// `name` is a body of `model`, or the error `what` names it with the bodies there are.
+fn check_body(model: &Robot, what: &str, name: &str) -> Result<(), String> {
+    if model.bodies.iter().any(|b| b.name == name) {
+        return Ok(());
+    }
+    let bodies: Vec<&str> = model.bodies.iter().map(|b| b.name.as_str()).collect();
+    Err(format!(
+        "{what} `{name}` is not a body of robot `{}` (bodies: {})",
+        model.name,
+        bodies.join(", ")
+    ))
+}
+
+/// The ground contacts `what` reads exist: the ground is enabled.
+fn check_ground(model: &Robot, what: &str) -> Result<(), String> {
+    if model.ground.enabled {
+        Ok(())
+    } else {
+        Err(format!(
+            "{what} reads ground contacts, but robot `{}` has no ground ([ground] enabled = false)",
+            model.name
+        ))
+    }
+}
+
+impl Fall {
+    fn check(&self, model: &Robot) -> Result<(), String> {
+        check_body(model, "scene.fall.body", &self.body)?;
+        if let Some(may) = &self.may_touch {
+            for name in may {
+                check_body(model, "scene.fall.may_touch:", name)?;
+            }
+            check_ground(model, "scene.fall.may_touch")?;
+        }
+        Ok(())
+    }
+}
+
+impl Gait {
+    fn check(&self, model: &Robot) -> Result<(), String> {
+        check_body(model, "scene.gait.body", &self.body)?;
+        if self.feet.len() != 2 || self.feet[0] == self.feet[1] {
+            return Err(format!(
+                "scene.gait.feet must name exactly two different bodies, found [{}]",
+                self.feet.join(", ")
+            ));
+        }
+        for foot in &self.feet {
+            check_body(model, "scene.gait.feet:", foot)?;
+        }
+        if !(self.airborne.is_finite() && self.airborne >= 0.0) {
+            return Err(format!(
+                "scene.gait.airborne must be a number of seconds >= 0, found {}",
+                self.airborne
+            ));
+        }
+        check_ground(model, "scene.gait")
+    }
+}
+
 impl RobotScene {
     /// Installs the loaded description and checks the scene against it.
     pub fn attach(&mut self, model: Robot) -> Result<(), String> {
@@ -245,16 +371,11 @@ impl RobotScene {
             sensors: model.sensors(),
             channels: model.channels(),
         };
-        let bodies: Vec<&str> = model.bodies.iter().map(|b| b.name.as_str()).collect();
         if let Some(f) = &self.fall {
-            if !bodies.contains(&f.body.as_str()) {
-                return Err(format!(
-                    "scene.fall.body `{}` is not a body of robot `{}` (bodies: {})",
-                    f.body,
-                    model.name,
-                    bodies.join(", ")
-                ));
-            }
+            f.check(&model)?;
+        }
+        if let Some(g) = &self.gait {
+            g.check(&model)?;
         }
         let around = model.surroundings();
         if let Some(s) = self
@@ -267,10 +388,12 @@ impl RobotScene {
                 around.join(", ")
             ));
         }
+        let built_in = self.built_in();
         for (name, m) in &self.measurements {
-            if ROBOT_MEASUREMENTS.contains(&name.as_str()) {
+            if built_in.contains(&name.as_str()) {
                 return Err(format!(
-                    "measurement `{name}` is built in; choose another name"
+                    "measurement `{name}` is built in ({}); choose another name",
+                    built_in.join(", ")
                 ));
             }
             if !self.names.sensors.contains(&m.sensor) {
@@ -286,6 +409,17 @@ impl RobotScene {
         Ok(())
     }
 
+    /// The built-in measurements, in the order an evaluation reports them: the
+    /// [`ROBOT_MEASUREMENTS`], then with a gait the [`GAIT_MEASUREMENTS`].
+    pub fn built_in(&self) -> Vec<&'static str> {
+        let gait: &[&'static str] = if self.gait.is_some() {
+            &GAIT_MEASUREMENTS
+        } else {
+            &[]
+        };
+        ROBOT_MEASUREMENTS.iter().chain(gait).copied().collect()
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         if !(self.gravity.is_finite() && self.gravity >= 0.0) {
             return Err(format!(
@@ -298,6 +432,9 @@ impl RobotScene {
                 "scene.substeps and scene.solver_iterations must be in 1..=100, found {} and {}",
                 self.substeps, self.solver_iterations
             ));
+        }
+        for (name, m) in &self.measurements {
+            m.validate(name)?;
         }
         Ok(())
     }
@@ -366,9 +503,9 @@ impl Scene {
                 "mean_abs_x",
                 "mean_abs_theta",
             ],
-            Scene::Robot(r) => ROBOT_MEASUREMENTS
-                .iter()
-                .copied()
+            Scene::Robot(r) => r
+                .built_in()
+                .into_iter()
                 .chain(r.measurements.keys().map(String::as_str))
                 .collect(),
             Scene::Channels(c) => c.measurements.iter().map(String::as_str).collect(),

@@ -207,6 +207,23 @@ fn phases_parse_with_their_boundaries_formulas_and_policies() {
         described.contains("phase two: generations 2-4 (3), subnetworks [b1, b2], formula `t - d`"),
         "{described}"
     );
+    // Every phase's episodes last `[simulation] steps` (default 3000) unless it says otherwise.
+    assert_eq!(
+        (0..3).map(|i| job.steps_of(i)).collect::<Vec<_>>(),
+        [3000; 3]
+    );
+    let text = format!("{NESTED}{PHASES}")
+        .replace("formula = \"t - d\"\n", "formula = \"t - d\"\nsteps = 7\n");
+    let longer = self::job(&text);
+    assert_eq!(longer.phases[1].steps, Some(7));
+    let steps: Vec<u32> = (0..3).map(|i| longer.steps_of(i)).collect();
+    assert_eq!(steps, [3000, 7, 3000]);
+    let described = longer.describe_phases();
+    assert!(
+        described.contains("new genes Keep, steps 7; genes:")
+            && described.contains("new genes Keep, steps 3000; genes:"),
+        "{described}"
+    );
     // A job without phases has one phase, 0, of its whole network.
     let plain = self::job(NESTED);
     assert!(plain.phases.is_empty() && plain.describe_phases().is_empty());
@@ -305,6 +322,14 @@ fn bad_phases_are_refused_with_line_and_values() {
     );
     let e = refused(&text.replace("formula = \"t - d\"", "new_genes = \"fresh\""));
     assert!(e.contains("fresh") && e.contains("draw"), "{e}");
+
+    let bad = text.replace("formula = \"t - d\"", "steps = 0");
+    let e = refused(&bad);
+    let line = line_of(&bad, "steps = 0");
+    assert_eq!(
+        e,
+        format!("nested.toml:{line}: phase `two`: steps must be at least 1, found 0")
+    );
 }
 
 #[test]

@@ -2,6 +2,7 @@
 //! that names a body, joint, axis or sensor the robot does not have is refused with the file,
 //! the line and what is known.
 
+use protocol::scene::Scene;
 use protocol::{Includes, Job};
 use std::path::{Path, PathBuf};
 
@@ -118,4 +119,222 @@ fn a_missing_robot_file_names_the_path() {
         "{err}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The quadruped stand job's `[scene.gait]` table on the torso and two feet, before its
+/// measurements (`airborne` as given, e.g. "" for the default).
+fn with_gait(job: String, feet: &str, airborne: &str) -> String {
+    job.replace(
+        "[scene.measurements]",
+        &format!("[scene.gait]\nbody = \"torso\"\nfeet = {feet}\n{airborne}\n[scene.measurements]"),
+    )
+}
+
+fn accepted(job: impl Fn(String) -> String) -> Job {
+    let text = job(read("tests/jobs/quadruped-stand.toml"));
+    Job::parse_with(
+        &text,
+        "tests/jobs/quadruped-stand.toml",
+        [(
+            "../../scenarios/robots/quadruped.toml".to_string(),
+            read("scenarios/robots/quadruped.toml"),
+        )]
+        .into_iter()
+        .collect(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+}
+
+const FALL: &str = "fall = { body = \"torso\", below = 0.1, tilt = 0.5 }";
+const BODIES: &str = "(bodies: torso, leg1, foot1, leg2, foot2, leg3, foot3, leg4, foot4)";
+
+#[test]
+fn may_touch_and_gait_bodies_must_be_bodies_of_the_robot_on_a_ground() {
+    let line = line_of(&read("tests/jobs/quadruped-stand.toml"), "[scene]");
+    fn may_touch(list: &'static str) -> impl Fn(String) -> String {
+        move |j: String| {
+            j.replace(
+                FALL,
+                &format!("fall = {{ body = \"torso\", may_touch = {list} }}"),
+            )
+        }
+    }
+    let err = edited(may_touch("[\"foot1\", \"paw\"]"), |r| r);
+    assert_eq!(
+        err,
+        format!("tests/jobs/quadruped-stand.toml:{line}: scene.fall.may_touch: `paw` is not a body of robot `quadruped` {BODIES}")
+    );
+    let no_ground = |r: String| r.replace("[ground]\nfriction = 1.0", "[ground]\nenabled = false");
+    let err = edited(may_touch("[\"foot1\"]"), no_ground);
+    assert!(
+        err.ends_with("scene.fall.may_touch reads ground contacts, but robot `quadruped` has no ground ([ground] enabled = false)"),
+        "{err}"
+    );
+    let job = accepted(may_touch("[]"));
+    let Scene::Robot(scene) = &job.file.scene else {
+        panic!("a robot job")
+    };
+    assert_eq!(scene.fall.as_ref().unwrap().may_touch, Some(vec![]));
+
+    let err = edited(|j| with_gait(j, "[\"foot1\", \"hoof\"]", ""), |r| r);
+    assert!(
+        err.ends_with(&format!(
+            "scene.gait.feet: `hoof` is not a body of robot `quadruped` {BODIES}"
+        )),
+        "{err}"
+    );
+    let err = edited(
+        |j| {
+            with_gait(j, "[\"foot1\", \"foot2\"]", "")
+                .replace("body = \"torso\"\nfeet", "body = \"hip\"\nfeet")
+        },
+        |r| r,
+    );
+    assert!(
+        err.ends_with(&format!(
+            "scene.gait.body `hip` is not a body of robot `quadruped` {BODIES}"
+        )),
+        "{err}"
+    );
+    for (feet, shown) in [
+        ("[\"foot1\"]", "[foot1]"),
+        ("[\"foot1\", \"foot2\", \"foot3\"]", "[foot1, foot2, foot3]"),
+        ("[\"foot1\", \"foot1\"]", "[foot1, foot1]"),
+    ] {
+        let err = edited(|j| with_gait(j, feet, ""), |r| r);
+        assert!(
+            err.ends_with(&format!(
+                "scene.gait.feet must name exactly two different bodies, found {shown}"
+            )),
+            "{err}"
+        );
+    }
+    let err = edited(
+        |j| with_gait(j, "[\"foot1\", \"foot2\"]", "airborne = -0.5"),
+        |r| r,
+    );
+    assert!(
+        err.ends_with("scene.gait.airborne must be a number of seconds >= 0, found -0.5"),
+        "{err}"
+    );
+    let err = edited(|j| with_gait(j, "[\"foot1\", \"foot2\"]", ""), no_ground);
+    assert!(
+        err.ends_with("scene.gait reads ground contacts, but robot `quadruped` has no ground ([ground] enabled = false)"),
+        "{err}"
+    );
+    let job = accepted(|j| with_gait(j, "[\"foot1\", \"foot2\"]", ""));
+    let Scene::Robot(scene) = &job.file.scene else {
+        panic!("a robot job")
+    };
+    assert_eq!(scene.gait.as_ref().unwrap().airborne, 0.1, "the default");
+}
+
+#[test]
+fn bad_measurement_scales_and_starts_are_refused_with_the_values() {
+    let line = line_of(&read("tests/jobs/quadruped-stand.toml"), "[scene]");
+    let x = "x = { sensor = \"torso.x\", reduce = \"delta\" }";
+    for (keys, message) in [
+        (
+            "scale = 0.0",
+            "measurement `x`: scale must be a finite, non-zero number, found 0",
+        ),
+        (
+            "scale = inf",
+            "measurement `x`: scale must be a finite, non-zero number, found inf",
+        ),
+        (
+            "from = -1.5",
+            "measurement `x`: from must be a finite number of seconds >= 0, found -1.5",
+        ),
+        (
+            "from = nan",
+            "measurement `x`: from must be a finite number of seconds >= 0, found NaN",
+        ),
+    ] {
+        let err = edited(
+            |j| {
+                j.replace(
+                    x,
+                    &format!("x = {{ sensor = \"torso.x\", reduce = \"delta\", {keys} }}"),
+                )
+            },
+            |r| r,
+        );
+        assert_eq!(
+            err,
+            format!("tests/jobs/quadruped-stand.toml:{line}: {message}")
+        );
+    }
+    let job = accepted(|j| {
+        j.replace(
+            x,
+            "x = { sensor = \"torso.x\", reduce = \"delta\", scale = -15.625, from = 2.5 }",
+        )
+    });
+    let Scene::Robot(scene) = &job.file.scene else {
+        panic!("a robot job")
+    };
+    let m = &scene.measurements["x"];
+    assert_eq!((m.scale, m.from), (-15.625, 2.5));
+    // 2.5 s at 1/30 s is state 75; 2.51 s is state 76.
+    assert_eq!(m.from_step(1.0 / 30.0), 75);
+    assert_eq!(scene.measurements["y"].from_step(1.0 / 30.0), 0);
+    let at = |from: f64| {
+        let mut m = m.clone();
+        m.from = from;
+        m.from_step(1.0 / 30.0)
+    };
+    assert_eq!(at(2.51), 76);
+    // 8.3 / dt is 249.00000000000003 in f64: within 1e-9 of a step, that is state 249.
+    assert_eq!(at(8.3), 249);
+}
+
+#[test]
+fn gait_measurement_names_are_built_in_only_with_a_gait() {
+    let distance = |j: String| {
+        j.replace(
+            "[scene.measurements]\n",
+            "[scene.measurements]\ndistance = { sensor = \"torso.x\", reduce = \"delta\" }\n",
+        )
+    };
+    // Without a gait, `distance` is the job's own.
+    let job = accepted(distance);
+    assert!(job.file.scene.measurements().contains(&"distance"));
+    let err = edited(
+        |j| with_gait(distance(j), "[\"foot1\", \"foot2\"]", ""),
+        |r| r,
+    );
+    assert!(
+        err.ends_with("measurement `distance` is built in (time, steps, fallen, fall_time, touched, distance, drift, footsteps); choose another name"),
+        "{err}"
+    );
+    let err = edited(
+        |j| j.replace("formula = \"z_low\"", "formula = \"footsteps\""),
+        |r| r,
+    );
+    assert!(err.contains("footsteps"), "{err}");
+    let job = accepted(|j| {
+        with_gait(j, "[\"foot1\", \"foot2\"]", "airborne = 0.2").replace(
+            "formula = \"z_low\"",
+            "formula = \"footsteps + distance - abs(drift)\"",
+        )
+    });
+    assert_eq!(
+        job.file.scene.measurements(),
+        [
+            "time",
+            "steps",
+            "fallen",
+            "fall_time",
+            "touched",
+            "distance",
+            "drift",
+            "footsteps",
+            "theta",
+            "tilt_high",
+            "x",
+            "y",
+            "z_low"
+        ]
+    );
 }

@@ -3,9 +3,10 @@
 
 use crate::cartpole::{failed, CartPoleSim, State};
 use crate::executor::{Executor, NetworkError};
+use crate::measure::Meters;
 use crate::robot::RobotSim;
 use protocol::message::Evaluation;
-use protocol::scene::{CartPole, Reduce, RobotScene, Scene};
+use protocol::scene::{CartPole, RobotScene, Scene};
 use protocol::{FormulaError, Job, LayoutError, Network};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -45,8 +46,8 @@ pub fn evaluate(job: &Job, genome: &[f64], seed: u64) -> Result<Evaluation, Eval
     evaluate_phase(job, genome, seed, 0)
 }
 
-/// Evaluates `genome` in phase `phase` of `job`: the phase's pruned network, scored with the
-/// phase's formula.
+/// Evaluates `genome` in phase `phase` of `job`: the phase's pruned network, episodes of the
+/// phase's steps ([`Job::steps_of`]), scored with the phase's formula.
 pub fn evaluate_phase(
     job: &Job,
     genome: &[f64],
@@ -54,17 +55,35 @@ pub fn evaluate_phase(
     phase: usize,
 ) -> Result<Evaluation, EvalError> {
     let network = job.network(genome, phase)?;
-    rescore(job, phase, run(job, &network, seed, None)?)
+    rescore(
+        job,
+        phase,
+        run(job, &network, seed, job.steps_of(phase), None)?,
+    )
 }
 
-/// [`replay`] of a phase's network (see [`Job::network`]), scored with the phase's formula.
+/// [`replay`] of a phase's network (see [`Job::network`]) for the phase's steps, scored with
+/// the phase's formula: the episode [`evaluate_phase`] scores.
 pub fn replay_phase(
     job: &Job,
     network: &Network,
     seed: u64,
     phase: usize,
 ) -> Result<Episode, EvalError> {
-    let mut episode = replay(job, network, seed)?;
+    replay_phase_for(job, network, seed, phase, job.steps_of(phase))
+}
+
+/// [`replay_phase`] for `steps` control steps instead of the phase's (e.g. to watch a walk go
+/// on past the evaluated episode; for a cart-pole, the balancing limit). 0 gives the start
+/// state alone.
+pub fn replay_phase_for(
+    job: &Job,
+    network: &Network,
+    seed: u64,
+    phase: usize,
+    steps: u32,
+) -> Result<Episode, EvalError> {
+    let mut episode = record(job, network, seed, steps)?;
     episode.evaluation = rescore(job, phase, episode.evaluation)?;
     Ok(episode)
 }
@@ -88,10 +107,17 @@ fn rescore(job: &Job, phase: usize, e: Evaluation) -> Result<Evaluation, EvalErr
     })
 }
 
-/// The same episode as [`evaluate`] for the genome that decodes to `network`, recorded.
+/// The episode of `network` for `[simulation] steps`, scored with the `[fitness]` formula,
+/// recorded: for a job without phases, the episode [`evaluate`] scores for the genome that
+/// decodes to `network`.
 pub fn replay(job: &Job, network: &Network, seed: u64) -> Result<Episode, EvalError> {
+    record(job, network, seed, job.file.simulation.steps)
+}
+
+/// The episode of `network` for `steps` control steps, recorded, scored with `[fitness]`.
+fn record(job: &Job, network: &Network, seed: u64, steps: u32) -> Result<Episode, EvalError> {
     let mut rows = Vec::new();
-    let evaluation = run(job, network, seed, Some(&mut rows))?;
+    let evaluation = run(job, network, seed, steps, Some(&mut rows))?;
     let mut columns = vec!["time".to_string()];
     columns.extend(job.file.scene.sensors().iter().map(|s| s.to_string()));
     if let Scene::CartPole(_) = job.file.scene {
@@ -118,7 +144,7 @@ pub fn initial_state(scene: &CartPole, seed: u64) -> State {
     }))
 }
 
-/// Runs the episode: up to `simulation.steps` steps, stopping at the first failed state.
+/// Runs the episode: up to `max_steps` steps, stopping at the first failed state.
 ///
 /// Measurements: `steps` balanced (steps after which the state has not failed), `time` =
 /// steps·dt, `max_steps`, `final_x`/`final_theta` of the last state (the failing one, if it
@@ -128,16 +154,16 @@ fn run(
     job: &Job,
     network: &Network,
     seed: u64,
+    max_steps: u32,
     mut record: Option<&mut Vec<Vec<f64>>>,
 ) -> Result<Evaluation, EvalError> {
     let scene = &job.file.scene;
     let cp = match scene {
         Scene::CartPole(cp) => cp,
-        Scene::Robot(r) => return run_robot(job, r, network, record),
+        Scene::Robot(r) => return run_robot(job, r, network, max_steps, record),
         Scene::Channels(_) => return Err(EvalError::NoDynamics(scene.kind())),
     };
     let dt = job.dt();
-    let max_steps = job.file.simulation.steps;
     let mut executor = Executor::new(network, &scene.sensors(), &scene.channels())?;
     let force_channel = scene
         .channels()
@@ -218,43 +244,18 @@ fn fitness_of(
     })
 }
 
-/// A measurement's running reduction over the states after each step.
-struct Reduction {
-    sensor: usize,
-    reduce: Reduce,
-    start: f64,
-    sum: f64,
-    max: f64,
-    min: f64,
-}
-
-impl Reduction {
-    fn value(&self, end: &[f64], taken: u32) -> f64 {
-        let end = end[self.sensor];
-        match self.reduce {
-            Reduce::End => end,
-            Reduce::Start => self.start,
-            Reduce::Delta => end - self.start,
-            Reduce::Sum => self.sum,
-            Reduce::Mean if taken == 0 => self.start,
-            Reduce::Mean => self.sum / f64::from(taken),
-            Reduce::Max => self.max,
-            Reduce::Min => self.min,
-        }
-    }
-}
-
-/// A robot episode: `simulation.steps` control steps, or fewer when the robot falls with
-/// `fall.stop`, touches one of `stop_on_touch`, or the simulation blows up.
+/// A robot episode: `steps` control steps, or fewer when the robot falls with `fall.stop`,
+/// touches one of `stop_on_touch`, or the simulation blows up.
 ///
-/// Measurements: `time` and `steps` simulated, `fallen` (0/1), `fall_time` (s until the fall;
-/// the episode's length if none), `touched` (1 if a `stop_on_touch` contact ended it), and the
-/// scene's named ones (max/min/sum/mean over the states after each step; the start state when
-/// no step was taken). The evaluation seed is not used: robot episodes have no noise yet.
+/// Measurements (`measure.rs`): `time` and `steps` simulated, `fallen` (0/1), `fall_time` (s
+/// until the fall; the episode's length if none), `touched` (1 if a `stop_on_touch` contact
+/// ended it), with a gait `distance`, `drift` and `footsteps`, and the scene's named ones. The
+/// evaluation seed is not used: robot episodes have no noise yet.
 fn run_robot(
     job: &Job,
     scene: &RobotScene,
     network: &Network,
+    steps: u32,
     mut record: Option<&mut Vec<Vec<f64>>>,
 ) -> Result<Evaluation, EvalError> {
     let model = scene
@@ -262,44 +263,20 @@ fn run_robot(
         .as_ref()
         .expect("Job::parse_with attaches the robot description");
     let names = job.file.scene.sensors();
-    let index = |name: &str| names.iter().position(|n| *n == name);
     let dt = job.dt();
-    let max_steps = job.file.simulation.steps;
     let mut executor = Executor::new(network, &names, &job.file.scene.channels())?;
     let mut sim = RobotSim::new(model, scene, dt);
     let mut values = Vec::with_capacity(names.len());
     sim.sensors(&mut values);
-    let mut reductions: Vec<(&str, Reduction)> = scene
-        .measurements
-        .iter()
-        .map(|(name, m)| {
-            let sensor = index(&m.sensor).expect("validated: measurements name sensors");
-            let v = values[sensor];
-            let r = Reduction {
-                sensor,
-                reduce: m.reduce,
-                start: v,
-                sum: 0.0,
-                max: v,
-                min: v,
-            };
-            (name.as_str(), r)
-        })
-        .collect();
-    let fall = scene.fall.as_ref().map(|f| {
-        let z = index(&format!("{}.z", f.body)).expect("validated fall body");
-        let tilt = index(&format!("{}.tilt", f.body)).expect("validated fall body");
-        (f, z, tilt)
-    });
+    let mut meters = Meters::new(scene, model, &names, dt, &values);
     let surroundings = model.surroundings();
     let stops: Vec<usize> = scene
         .stop_on_touch
         .iter()
         .map(|s| surroundings.iter().position(|n| n == s).expect("validated"))
         .collect();
-    let (mut taken, mut exploded, mut fallen, mut touched) = (0u32, false, false, false);
-    let mut fall_time = f64::from(max_steps) * dt;
-    while taken < max_steps {
+    let (mut taken, mut exploded, mut touched) = (0u32, false, false);
+    while taken < steps {
         let t = f64::from(taken) * dt;
         let outputs = executor.step(t, dt, &values);
         if let Some(rows) = record.as_deref_mut() {
@@ -311,22 +288,8 @@ fn run_robot(
         }
         taken += 1;
         sim.sensors(&mut values);
-        for (_, r) in &mut reductions {
-            let v = values[r.sensor];
-            r.sum += v;
-            r.max = r.max.max(v);
-            r.min = r.min.min(v);
-        }
-        if let Some((f, z, tilt)) = fall {
-            let down =
-                f.below.is_some_and(|b| values[z] < b) || f.tilt.is_some_and(|a| values[tilt] > a);
-            if down && !fallen {
-                fallen = true;
-                fall_time = f64::from(taken) * dt;
-                if f.stop {
-                    break;
-                }
-            }
+        if meters.update(taken, &values) {
+            break;
         }
         if stops.iter().any(|s| sim.touched(*s)) {
             touched = true;
@@ -336,18 +299,6 @@ fn run_robot(
     if let Some(rows) = record {
         rows.push([&[f64::from(taken) * dt][..], &values].concat());
     }
-    let flag = |b: bool| if b { 1.0 } else { 0.0 };
-    let mut measurements: Vec<(String, f64)> = vec![
-        ("time".into(), f64::from(taken) * dt),
-        ("steps".into(), f64::from(taken)),
-        ("fallen".into(), flag(fallen)),
-        ("fall_time".into(), fall_time.min(f64::from(taken) * dt)),
-        ("touched".into(), flag(touched)),
-    ];
-    measurements.extend(
-        reductions
-            .iter()
-            .map(|(name, r)| (name.to_string(), r.value(&values, taken))),
-    );
+    let measurements = meters.measurements(&values, taken, dt, touched);
     fitness_of(job, measurements, exploded, taken)
 }

@@ -4,9 +4,12 @@ pub mod boxes;
 pub mod cartpole;
 pub mod evaluate;
 pub mod executor;
+pub mod measure;
 pub mod robot;
 
-pub use evaluate::{evaluate, evaluate_phase, replay, replay_phase, Episode, EvalError, SIMULATOR};
+pub use evaluate::{
+    evaluate, evaluate_phase, replay, replay_phase, replay_phase_for, Episode, EvalError, SIMULATOR,
+};
 // The Zenoh side.
 pub mod bus;
 pub mod cli;

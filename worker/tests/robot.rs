@@ -144,3 +144,83 @@ fn a_robot_whose_motors_are_off_falls() {
     assert!(measurement(&e, "fall_time") < 1.0, "{:?}", e.measurements);
     assert!(measurement(&e, "z_low") < 0.11, "{:?}", e.measurements);
 }
+
+#[test]
+fn measurements_scale_and_reduce_the_states_from_their_start_time() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/jobs/quadruped-stand.toml");
+    let robot_path = "../../scenarios/robots/quadruped.toml";
+    let robot = std::fs::read_to_string(path.parent().unwrap().join(robot_path)).unwrap();
+    let includes = [(robot_path.to_string(), robot)].into_iter().collect();
+    let extra = [
+        (
+            "x_units",
+            "reduce = \"delta\", sensor = \"torso.x\", scale = 15.625",
+        ),
+        ("z_end", "reduce = \"end\""),
+        ("z_start5", "reduce = \"start\", from = 5.0"),
+        ("z_start501", "reduce = \"start\", from = 5.01"),
+        ("z_delta5", "reduce = \"delta\", from = 5.0"),
+        ("z_sum5", "reduce = \"sum\", from = 5.0"),
+        ("z_mean5", "reduce = \"mean\", from = 5.0, scale = -2.0"),
+        ("z_max5", "reduce = \"max\", from = 5.0"),
+        ("z_min5", "reduce = \"min\", from = 5.0"),
+        ("z_sum0", "reduce = \"sum\""),
+        ("z_max0", "reduce = \"max\""),
+        ("z_late_start", "reduce = \"start\", from = 20.0"),
+        ("z_late_delta", "reduce = \"delta\", from = 20.0"),
+        ("z_late_sum", "reduce = \"sum\", from = 20.0, scale = 3.0"),
+        ("z_late_mean", "reduce = \"mean\", from = 20.0"),
+        ("z_late_min", "reduce = \"min\", from = 20.0"),
+        ("z_last", "reduce = \"mean\", from = 10.0"),
+    ];
+    let lines: String = extra
+        .iter()
+        .map(|(name, keys)| {
+            let sensor = if keys.contains("sensor") {
+                ""
+            } else {
+                "sensor = \"torso.z\", "
+            };
+            format!("{name} = {{ {sensor}{keys} }}\n")
+        })
+        .collect();
+    let text = std::fs::read_to_string(&path).unwrap().replace(
+        "[scene.measurements]\n",
+        &format!("[scene.measurements]\n{lines}"),
+    );
+    let job = Job::parse_with(&text, "stand.toml", includes).unwrap_or_else(|e| panic!("{e}"));
+    let e = replay(&job, &job.layout.decode(&[]).unwrap(), 0).unwrap();
+    let m = |name: &str| measurement(&e.evaluation, name);
+    // Row k is the state at k/30 s: the start state, then the state after each of 300 steps.
+    let (z, x) = (column(&e, "torso.z"), column(&e, "torso.x"));
+    assert_eq!(z.len(), 301);
+    let bits = |v: f64| v.to_bits();
+    let sum = |from: usize| z[from..].iter().fold(0.0, |s, v| s + v);
+    let max = |from: usize| z[from..].iter().copied().fold(f64::MIN, f64::max);
+    let min = |from: usize| z[from..].iter().copied().fold(f64::MAX, f64::min);
+    assert_eq!(bits(m("x_units")), bits((x[300] - x[0]) * 15.625));
+    assert_eq!(bits(m("x_units")), bits(m("x") * 15.625));
+    assert_eq!(bits(m("z_end")), bits(z[300]));
+    // From 5 s: state 150 is the start; 5.01 s: the first state at or after it, 151.
+    assert_eq!(bits(m("z_start5")), bits(z[150]));
+    assert_eq!(bits(m("z_start501")), bits(z[151]));
+    assert_eq!(bits(m("z_delta5")), bits(z[300] - z[150]));
+    assert_eq!(bits(m("z_sum5")), bits(sum(150)));
+    assert_eq!(bits(m("z_mean5")), bits(sum(150) / 151.0 * -2.0));
+    assert_eq!(bits(m("z_max5")), bits(max(150)));
+    assert_eq!(bits(m("z_min5")), bits(min(150)));
+    // From 0: the sum and the mean are over the states after each step, max and min include
+    // the start state, as before.
+    assert_eq!(bits(m("z_sum0")), bits(sum(1)));
+    assert_eq!(bits(m("z_max0")), bits(max(0)));
+    assert_eq!(bits(m("z_low")), bits(min(0)));
+    assert_ne!(max(150), max(0), "the start is the highest state");
+    // After the end (20 s of a 10 s episode): the last state alone.
+    assert_eq!(bits(m("z_late_start")), bits(z[300]));
+    assert_eq!(m("z_late_delta"), 0.0);
+    assert_eq!(bits(m("z_late_sum")), bits(z[300] * 3.0));
+    assert_eq!(bits(m("z_late_mean")), bits(z[300]));
+    assert_eq!(bits(m("z_late_min")), bits(z[300]));
+    // Exactly at the end (10 s): the last state too.
+    assert_eq!(bits(m("z_last")), bits(z[300]));
+}
