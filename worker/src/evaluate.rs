@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 /// The last part is our own physics revision: bump it with every change that alters an episode
 /// (scene building, motors, solver settings, the executor's rules), so workers of two builds
 /// never mix in one run.
-pub const SIMULATOR: &str = "rapier3d-0.36.1/f32/enhanced-determinism/gge-physics-4";
+pub const SIMULATOR: &str = "rapier3d-0.36.1/f32/enhanced-determinism/gge-physics-5";
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum EvalError {

@@ -70,6 +70,10 @@ fn collision_groups(model: &Robot) -> Vec<InteractionGroups> {
         .collect()
 }
 
+/// Two colliders closer than this (m) touch: rapier's resting contacts sit within its 1 mm
+/// allowed penetration, its predicted contacts up to 2 cm apart.
+const TOUCH_GAP: f32 = 1.0e-3;
+
 /// Speed (m/s, rad/s) above which a body is taken to have blown up.
 const EXPLODED_SPEED: f32 = 1.0e3;
 
@@ -510,7 +514,11 @@ impl RobotSim {
     fn record_contacts(&mut self) {
         let n = self.bodies.len();
         for pair in self.world.narrow_phase.contact_pairs() {
-            if !pair.has_any_active_contact() {
+            // rapier also keeps predicted contacts, up to 2 cm apart, and recycles a pair's
+            // points while it barely moves (their `dist` then goes stale): the pair touches when
+            // the colliders' distance, measured now, is below TOUCH_GAP.
+            if !pair.has_any_active_contact() || !self.touching_now(pair.collider1, pair.collider2)
+            {
                 continue;
             }
             let owners = (
@@ -533,6 +541,13 @@ impl RobotSim {
                 self.touching[s * (n + 1) + n] = true;
             }
         }
+    }
+
+    /// Whether two colliders are closer than [`TOUCH_GAP`] (0 when they overlap).
+    fn touching_now(&self, a: ColliderHandle, b: ColliderHandle) -> bool {
+        let (a, b) = (&self.world.colliders[a], &self.world.colliders[b]);
+        rapier3d::parry::query::distance(a.position(), a.shape(), b.position(), b.shape())
+            .is_ok_and(|d| d.distance < TOUCH_GAP)
     }
 
     /// Whether any body touched surrounding `s` during the last control step.

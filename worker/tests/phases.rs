@@ -99,8 +99,9 @@ fn a_phase_with_steps_gives_robot_episodes_of_that_length() {
     let walk = evaluate_phase(&job, &[], 0, 1).unwrap();
     assert_eq!((walk.steps, measured(&walk, "steps")), (30, 30.0));
     assert_eq!(measured(&walk, "time"), 30.0 / 30.0);
-    // fa's first touch-down is at about 0.6 s, the last at 2.4 s.
-    assert_eq!(measured(&walk, "footsteps"), 1.0);
+    // fa lifts on step 1, before any contact is recorded: its landing at about 0.6 s is its
+    // first contact, not a footstep; the stand phase's 90 steps see fa, fb, fa land after that.
+    assert_eq!(measured(&walk, "footsteps"), 0.0);
     assert_eq!(measured(&stand, "footsteps"), 3.0);
     let network = job.network(&[], 1).unwrap();
     let replayed = replay_phase(&job, &network, 0, 1).unwrap();
