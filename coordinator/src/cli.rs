@@ -34,8 +34,11 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         /// Control steps to replay (default: the phase's episode length, as evaluated).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "seconds")]
         steps: Option<u32>,
+        /// Seconds of simulated time to replay, e.g. longer than the champion was trained for.
+        #[arg(long)]
+        seconds: Option<f64>,
     },
     /// Run the jobs of a comparison file over its seeds and tabulate their final fitness.
     Compare(crate::compare::CompareArgs),

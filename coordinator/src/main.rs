@@ -35,14 +35,21 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             best,
             out,
             steps,
+            seconds,
         }) => {
             let job = protocol::Job::load(&job)?;
             let out = out.unwrap_or_else(|| best.with_file_name("replay.csv"));
-            let (fitness, rows) = coordinator::replay::replay_to_csv(&job, &best, &out, steps)?;
+            let steps = steps.or(seconds.map(|s| job.steps_in(s)));
+            let r = coordinator::replay::replay_to_csv(&job, &best, &out, steps)?;
             println!(
-                "replayed {rows} steps, fitness {fitness}: {}",
+                "replayed {} steps, fitness {}: {}",
+                r.evaluation.steps,
+                r.evaluation.fitness,
                 out.display()
             );
+            if let Some(line) = coordinator::replay::walk_line(&job, &r.evaluation) {
+                println!("{line}");
+            }
         }
         None => {
             let (job, resume) = cli.run.load_job()?;

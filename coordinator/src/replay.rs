@@ -1,6 +1,8 @@
-//! Replaying a run's best individual: the episode, step by step, as CSV.
+//! Replaying a run's best individual: the episode, step by step, as CSV, and for a walking
+//! robot the line that says how far it walked.
 
 use crate::output::{Best, OutputError};
+use protocol::message::Evaluation;
 use protocol::Job;
 use std::path::Path;
 
@@ -20,28 +22,45 @@ pub enum ReplayError {
     Csv { path: String, source: csv::Error },
 }
 
-/// Replays `best` on `job`, in the phase it was evaluated in, for `steps` control steps (default:
-/// the phase's), and writes one row per step to `out`; returns the replayed fitness and the
-/// number of rows.
+/// What a replay wrote and measured.
+#[derive(Debug, Clone)]
+pub struct Replayed {
+    /// Rows written: one per control step, and the final state.
+    pub rows: usize,
+    pub evaluation: Evaluation,
+}
+
+/// Replays the best individual in `best_path` (see [`replay_best`]).
 pub fn replay_to_csv(
     job: &Job,
     best_path: &Path,
     out: &Path,
     steps: Option<u32>,
-) -> Result<(f64, usize), ReplayError> {
+) -> Result<Replayed, ReplayError> {
     let best = Best::load(best_path)?;
-    let mismatch = |reason: String| ReplayError::Mismatch {
-        path: best_path.display().to_string(),
-        job: job.file.name.clone(),
-        reason,
-    };
+    replay_best(job, &best, &best_path.display().to_string(), out, steps)
+}
+
+/// Replays `best` on `job`, in the phase it was evaluated in, for `steps` control steps
+/// (default: the phase's), and writes one row per step to `out`. `origin` names `best` in errors.
+pub fn replay_best(
+    job: &Job,
+    best: &Best,
+    origin: &str,
+    out: &Path,
+    steps: Option<u32>,
+) -> Result<Replayed, ReplayError> {
     if best.digest != job.digest {
         tracing::warn!(theirs = %best.digest, ours = %job.digest, "best.toml was evolved on another version of this job file");
     }
     let phase = best.phase as usize;
     let network = job
         .network(&best.genome, phase)
-        .map_err(|e| mismatch(e.to_string()))?;
+        .map_err(|e| ReplayError::Mismatch {
+            path: origin.to_string(),
+            job: job.file.name.clone(),
+            reason: e.to_string(),
+        })?;
     let evaluated = job.steps_of(phase);
     let steps = steps.unwrap_or(evaluated);
     let episode = worker::replay_phase_for(job, &network, best.seed, phase, steps)
@@ -72,5 +91,30 @@ pub fn replay_to_csv(
             .map_err(csv_err)?;
     }
     w.flush().map_err(|e| csv_err(e.into()))?;
-    Ok((episode.evaluation.fitness, episode.rows.len()))
+    Ok(Replayed {
+        rows: episode.rows.len(),
+        evaluation: episode.evaluation,
+    })
+}
+
+/// For a scene with a gait: `walked D m in T s, S steps, fell: yes|no`, the gait body's forward
+/// distance, the time simulated, the alternating footsteps and whether the robot fell.
+pub fn walk_line(job: &Job, e: &Evaluation) -> Option<String> {
+    match &job.file.scene {
+        protocol::scene::Scene::Robot(r) if r.gait.is_some() => {}
+        _ => return None,
+    }
+    let get = |name: &str| {
+        e.measurements
+            .iter()
+            .find(|(n, _)| n == name)
+            .map_or(f64::NAN, |(_, v)| *v)
+    };
+    let fell = if get("fallen") > 0.5 { "yes" } else { "no" };
+    Some(format!(
+        "walked {:.2} m in {:.1} s, {} steps, fell: {fell}",
+        get("distance"),
+        get("time"),
+        get("footsteps")
+    ))
 }

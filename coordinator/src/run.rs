@@ -9,7 +9,7 @@ use crate::output::{generation_line, Best, OutputError, RunDir};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use protocol::message::{Evaluation, JobBundle};
 use protocol::{keys, Envelope, Job, Message};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use tokio_util::sync::CancellationToken;
 use tracing::{info, instrument, warn};
@@ -60,6 +60,8 @@ pub enum RunError {
     },
     #[error("in-process evaluation of individual {index} failed: {reason}")]
     Evaluation { index: usize, reason: String },
+    #[error("replaying the champion: {0}")]
+    Replay(#[from] crate::replay::ReplayError),
 }
 
 /// What a finished run reports (also written to `summary.toml`).
@@ -83,6 +85,10 @@ pub struct Summary {
     pub wall_seconds: f64,
     pub evaluations_per_second: f64,
     pub dispatch: Counters,
+    /// For a walking robot, the champion's replay (`replay.csv`, `[simulation] replay_seconds`):
+    /// `walked D m in T s, S steps, fell: yes|no`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub walk: Option<String>,
 }
 
 /// Evaluations of one generation that the worker flagged.
@@ -254,6 +260,10 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
     };
     let wall = started.elapsed().as_secs_f64();
     let evaluated = last.evaluations - evaluations_before;
+    let walk = match &state.champion {
+        Some(c) => replay_champion(job, &Best::new(job, c), &dir.path)?,
+        None => None,
+    };
     let summary = Summary {
         job: job.file.name.clone(),
         run_id: config.run_id.clone(),
@@ -273,6 +283,7 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
             .as_ref()
             .map(|(_, d, _)| d.counters.clone())
             .unwrap_or_default(),
+        walk,
     };
     dir.write_summary(&summary)?;
     dir.write_plot(&format!("{} (seed {})", job.file.name, config.seed))?;
@@ -282,6 +293,20 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         session.close().await?;
     }
     Ok(summary)
+}
+
+/// Replays the champion into `replay.csv` in the run directory, for `[simulation]
+/// replay_seconds` (default its phase's episode); for a walking robot, prints and returns how
+/// far it walked.
+fn replay_champion(job: &Job, best: &Best, dir: &Path) -> Result<Option<String>, RunError> {
+    let out = dir.join("replay.csv");
+    let steps = job.replay_steps(best.phase as usize);
+    let r = crate::replay::replay_best(job, best, "the champion", &out, Some(steps))?;
+    let line = crate::replay::walk_line(job, &r.evaluation);
+    if let Some(l) = &line {
+        println!("champion, replayed for {} steps: {l}", r.evaluation.steps);
+    }
+    Ok(line)
 }
 
 /// Answers workers' requests for the job text under its digest until `shutdown`.

@@ -246,6 +246,10 @@ pub struct SimulationSpec {
     /// Episode horizon in steps.
     #[serde(default = "default_steps")]
     pub steps: u32,
+    /// Seconds the run's champion is replayed for at the end of a run (`replay.csv` in the run
+    /// directory), e.g. longer than it was trained; absent: its phase's episode length.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay_seconds: Option<f64>,
 }
 
 /// A job file as written.
@@ -273,6 +277,7 @@ fn default_simulation() -> SimulationSpec {
     SimulationSpec {
         dt: None,
         steps: default_steps(),
+        replay_seconds: None,
     }
 }
 
@@ -372,6 +377,16 @@ impl Job {
                 "[simulation]",
                 "simulation.steps must be at least 1".into(),
             ));
+        }
+        if let Some(s) = file.simulation.replay_seconds {
+            if !(s.is_finite() && s >= dt) {
+                return Err(invalid(
+                    "[simulation]",
+                    format!(
+                        "simulation.replay_seconds must be at least one step ({dt} s), found {s}"
+                    ),
+                ));
+            }
         }
         let layout = Layout::new(
             file.network.clone(),

@@ -380,6 +380,20 @@ impl Job {
     }
 
     /// The control steps of an episode in phase `phase`: its own `steps`, or `[simulation] steps`.
+    /// Control steps in `seconds` of simulated time (rounded to the nearest step).
+    pub fn steps_in(&self, seconds: f64) -> u32 {
+        (seconds / self.dt()).round().max(1.0) as u32
+    }
+
+    /// Control steps of the champion's replay at the end of a run in `phase`:
+    /// `[simulation] replay_seconds`, or the phase's episode length.
+    pub fn replay_steps(&self, phase: usize) -> u32 {
+        self.file
+            .simulation
+            .replay_seconds
+            .map_or(self.steps_of(phase), |s| self.steps_in(s))
+    }
+
     pub fn steps_of(&self, phase: usize) -> u32 {
         self.phases
             .get(phase)

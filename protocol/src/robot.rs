@@ -172,6 +172,46 @@ pub struct Joint {
     pub armature: f64,
     #[serde(default)]
     pub start: StartMode,
+    /// `true` (default): a reduced-coordinate multibody joint, exact and stiff. `false`: an
+    /// impulse (constraint) joint, for a hinge or a ball: its child's subtree becomes a
+    /// separate articulation, which makes the mass matrices much smaller (the biped's arms and
+    /// head: 3× faster) at the price of a joint that may stretch slightly, and, for a ball, of
+    /// per-axis angles measured as the relative rotation's quaternion components (docs/robots.md).
+    #[serde(default = "default_multibody")]
+    pub multibody: bool,
+}
+
+fn default_multibody() -> bool {
+    true
+}
+
+/// What an impulse joint (`multibody = false`) must be: a hinge or a ball (a ball's axes at
+/// right angles, forming its frame), with no passive damping or armature (those act on
+/// multibody degrees of freedom).
+fn check_impulse_joint(j: &Joint) -> Result<(), String> {
+    if !matches!(j.kind, JointType::Hinge | JointType::Ball) {
+        return Err(format!(
+            "`multibody = false` is for hinge and ball joints, not {}",
+            j.kind.name()
+        ));
+    }
+    if j.damping != 0.0 || j.armature != 0.0 {
+        return Err(format!(
+            "an impulse joint (`multibody = false`) has no `damping` or `armature`, found {} and {}",
+            j.damping, j.armature
+        ));
+    }
+    let dot = |a: &[f64; 3], b: &[f64; 3]| {
+        (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) / (norm(*a) * norm(*b))
+    };
+    for (i, a) in j.axes.iter().enumerate() {
+        if let Some(b) = j.axes[i + 1..].iter().find(|b| dot(a, b).abs() > 1e-6) {
+            return Err(format!(
+                "an impulse ball joint's axes must be at right angles; {a:?} and {b:?} are not"
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// A point on a body measured in the frame of a reference (a body, a target, or the world):
@@ -491,6 +531,9 @@ impl Robot {
             }
             if !finite(&j.anchor) {
                 return Err(bad("`anchor` must be finite".into()));
+            }
+            if !j.multibody {
+                check_impulse_joint(j).map_err(bad)?;
             }
         }
         // A body's chain of parents must end at the world or at a root body.

@@ -253,6 +253,18 @@ fn default_iterations() -> usize {
     4
 }
 
+/// How `hold` moves a joint axis's set point from where it stands to the target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum HoldProfile {
+    /// At constant speed, arriving when the urgency runs out (then it stops at once).
+    #[default]
+    Linear,
+    /// Along a cubic ease-in-ease-out (3s² − 2s³ of the way at fraction s of the urgency): it
+    /// starts and arrives at rest, so a robot's body is not jerked at either end.
+    Smooth,
+}
+
 /// An articulated robot from a description file (`robot.rs`), simulated in rapier3d.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -272,6 +284,9 @@ pub struct RobotScene {
     /// sideways with it (1.7 cm in the sphere-plate job), so that job turns it off.
     #[serde(default = "default_friction_correction")]
     pub friction_correction: bool,
+    /// How a direct action's `hold` moves its axis's set point to the target over the urgency.
+    #[serde(default)]
+    pub hold_profile: HoldProfile,
     pub fall: Option<Fall>,
     /// Walking measurements: `distance`, `drift`, `footsteps` (see [`Gait`]).
     #[serde(default)]

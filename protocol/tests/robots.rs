@@ -338,3 +338,70 @@ fn gait_measurement_names_are_built_in_only_with_a_gait() {
         ]
     );
 }
+
+#[test]
+fn impulse_joints_are_hinges_or_balls_with_right_angled_axes_and_no_passive_dynamics() {
+    // The quadruped's hips are universal joints; its j1 block ends with `armature = 0.002`.
+    let on_j1 = |extra: &'static str| move |r: String| r.replacen("armature = 0.002", extra, 1);
+    let universal = edited(|j| j, on_j1("multibody = false"));
+    assert!(
+        universal.contains(
+            "joint `j1`: `multibody = false` is for hinge and ball joints, not universal"
+        ),
+        "{universal}"
+    );
+    let ball = |axes: &'static str, extra: &'static str| {
+        move |r: String| {
+            r.replacen("type = \"universal\"", "type = \"ball\"", 1)
+                .replacen("axes = [[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]", axes, 1)
+                .replacen("limits = [[-1.0, 1.0], [-1.0, 1.0]]", "", 1)
+                .replacen("armature = 0.002", extra, 1)
+        }
+    };
+    let skew = edited(
+        |j| j,
+        ball(
+            "axes = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 1.0, 1.0]]",
+            "multibody = false",
+        ),
+    );
+    assert!(skew.contains("axes must be at right angles"), "{skew}");
+    let damped = edited(
+        |j| j,
+        ball(
+            "axes = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]",
+            "multibody = false\ndamping = 0.5",
+        ),
+    );
+    assert!(
+        damped.contains("has no `damping` or `armature`, found 0.5 and 0"),
+        "{damped}"
+    );
+    // The biped's neck and shoulders are impulse balls, its elbows multibody hinges.
+    let biped = Job::load(&repo("scenarios/biped.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let Scene::Robot(scene) = &biped.file.scene else {
+        panic!()
+    };
+    let impulse: Vec<&str> = scene
+        .model
+        .as_ref()
+        .unwrap()
+        .joints
+        .iter()
+        .filter(|j| !j.multibody)
+        .map(|j| j.name.as_str())
+        .collect();
+    assert_eq!(impulse, ["neck", "l_shoulder", "r_shoulder"]);
+}
+
+#[test]
+fn replay_seconds_must_be_at_least_one_step() {
+    let err = edited(
+        |j| j.replace("steps = 300", "steps = 300\nreplay_seconds = 0.01"),
+        |r| r,
+    );
+    assert!(
+        err.contains("simulation.replay_seconds must be at least one step (0.03333333333333333 s), found 0.01"),
+        "{err}"
+    );
+}

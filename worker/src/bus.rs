@@ -55,7 +55,7 @@ impl BusArgs {
             c.insert_json5("scouting/multicast/enabled", on)
                 .map_err(err)?;
         }
-        // Measured: without this, session opens occasionally take 500 ms (FACTS.md).
+        // Measured: without this, session opens occasionally take 500 ms.
         c.insert_json5("open/return_conditions/declares", "false")
             .map_err(err)?;
         Ok(c)

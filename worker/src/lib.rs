@@ -4,6 +4,7 @@ pub mod boxes;
 pub mod cartpole;
 pub mod evaluate;
 pub mod executor;
+mod joints;
 pub mod measure;
 pub mod robot;
 

@@ -1,30 +1,26 @@
 //! An articulated robot from its description in rapier3d: building the world, driving the joint
 //! axes from the executor's outputs, and reading the sensors.
 //!
-//! Every joint is a multibody (reduced-coordinate) joint, so chains never stretch or drift
-//! whatever the mass ratios (FACTS.md: impulse joints let a light-footed robot collapse). Each
-//! axis is its own one-degree-of-freedom link: a universal joint is two hinges through a small
-//! gimbal body at the anchor, a ball joint three (rapier's multibody joint with exactly two
-//! free angular axes is unimplemented). The bodies of one articulation do not collide with each
-//! other; they collide with the ground, the obstacles, free bodies and other articulations.
-//! Contacts with the ground, obstacles and free bodies are sensed (`touches`); contacts between
-//! two articulations are not.
+//! Joints are multibody (reduced-coordinate) joints unless the description says
+//! `multibody = false` (`joints.rs`): chains of multibody joints never stretch or drift whatever
+//! the mass ratios, where impulse joints let a light-footed robot collapse. The bodies of one
+//! articulation do not collide with each other; they collide with the ground, the obstacles,
+//! free bodies and other articulations. Contacts with the ground, obstacles and free bodies are
+//! sensed (`touches`); contacts between two articulations are not.
 //!
 //! An axis's motor is rapier's force-based position motor (stiffness, damping, bounded by the
-//! maximum torque). `hold` moves the motor's set point linearly from where it stands to the
-//! target over the time left (the urgency), then keeps it there; `free` turns the motor off.
-//! Effort channels add a torque (`.torque`) or shift the set point (`.adjust`).
+//! maximum torque). `hold` moves the motor's set point from where it stands to the target over
+//! the time left (the urgency; linearly, or along the scene's smooth profile), then keeps it
+//! there; `free` turns the motor off. Effort channels add a torque (`.torque`) or shift the set
+//! point (`.adjust`).
 
 use crate::executor::{Command, Output};
-use protocol::robot::{Body, JointType, Robot, Shape, StartMode, WORLD};
-use protocol::scene::RobotScene;
+use crate::joints::{self, Axis};
+use protocol::robot::{Body, JointType, Robot, Shape, WORLD};
+use protocol::scene::{HoldProfile, RobotScene};
 use rapier3d::glamx::EulerRot;
 use rapier3d::prelude::*;
 use std::collections::HashMap;
-
-/// Mass of a gimbal body, as a fraction of the child's (small, but not so small that the
-/// solver sees an extreme mass ratio).
-const GIMBAL_MASS_FRACTION: f32 = 0.02;
 
 /// Collision groups per body: the bodies of one articulation (bodies linked by joints) share a
 /// group and touch every group but it, so they never touch each other but do touch the ground,
@@ -77,26 +73,6 @@ const TOUCH_GAP: f32 = 1.0e-3;
 /// Speed (m/s, rad/s) above which a body is taken to have blown up.
 const EXPLODED_SPEED: f32 = 1.0e3;
 
-/// One driven axis: its multibody link and how it is commanded.
-struct Axis {
-    link: MultibodyJointHandle,
-    /// rapier's free axis of the link (AngX for rotation, LinX for sliding).
-    axis: JointAxis,
-    /// The axis direction's body pair, for `.torque`: (parent body, child body, axis in child's frame).
-    parent: RigidBodyHandle,
-    child: RigidBodyHandle,
-    local_axis: Vector,
-    angular: bool,
-    stiffness: f32,
-    damping: f32,
-    max_torque: f32,
-    /// The motor's current set point, and whether the motor is on.
-    setpoint: f32,
-    on: bool,
-    /// Whether an action has commanded the axis yet (before that, the joint's `start` applies).
-    commanded: bool,
-}
-
 /// What a collider belongs to, for contact sensors.
 #[derive(Clone, Copy)]
 enum Owner {
@@ -135,6 +111,7 @@ pub struct RobotSim {
     yaw: Vec<f64>,
     substeps: u32,
     dt: f32,
+    profile: HoldProfile,
 }
 
 fn v3(a: [f64; 3]) -> Vector {
@@ -166,14 +143,6 @@ fn collider(body: &Body) -> ColliderBuilder {
     shape
         .mass(body.mass() as f32)
         .friction(body.friction as f32)
-}
-
-/// A joint frame at `anchor` whose x axis is `axis` (world).
-fn frame(anchor: Vector, axis: Vector) -> Pose {
-    Pose::from_parts(
-        anchor,
-        Rotation::from_rotation_arc(Vector::X, axis.normalize()),
-    )
 }
 
 impl RobotSim {
@@ -259,92 +228,17 @@ impl RobotSim {
         let mut axes = Vec::new();
         let mut passive = Vec::new();
         for j in &model.joints {
-            let parent = handle_of(&j.parent);
-            let child = handle_of(&j.child);
             let child_index = model.bodies.iter().position(|b| b.name == j.child);
             let child_mass = masses[child_index.expect("validated")];
-            let anchor = v3(j.anchor);
             let directions: Vec<Vector> = if j.kind == JointType::Ball && j.axes.is_empty() {
                 vec![Vector::X, Vector::Y, Vector::Z]
             } else {
                 j.axes.iter().map(|a| v3(*a).normalize()).collect()
             };
-            if j.kind == JointType::Fixed {
-                let pose1 = *world.bodies[parent].position();
-                let pose2 = *world.bodies[child].position();
-                let at = Pose::from_translation(anchor);
-                let joint = GenericJointBuilder::new(JointAxesMask::LOCKED_FIXED_AXES)
-                    .local_frame1(pose1.inv_mul(&at))
-                    .local_frame2(pose2.inv_mul(&at))
-                    .contacts_enabled(false);
-                world
-                    .insert_multibody_joint(parent, child, joint)
-                    .expect("validated: the joints form a tree");
-                continue;
-            }
-            // One link per axis: parent -> gimbal -> ... -> child.
-            let mut from = parent;
-            for (k, dir) in directions.iter().enumerate() {
-                let last = k + 1 == directions.len();
-                let to = if last {
-                    child
-                } else {
-                    let m = (child_mass * GIMBAL_MASS_FRACTION).max(1.0e-3);
-                    let r = 0.01_f32;
-                    let inertia = 0.4 * m * r * r;
-                    world.insert_body(
-                        RigidBodyBuilder::dynamic()
-                            .translation(anchor)
-                            .can_sleep(false)
-                            .additional_mass_properties(MassProperties::new(
-                                Vector::ZERO,
-                                m,
-                                Vector::splat(inertia),
-                            )),
-                    )
-                };
-                let f = frame(anchor, *dir);
-                let pose1 = *world.bodies[from].position();
-                let pose2 = *world.bodies[to].position();
-                let (locked, axis) = if j.kind == JointType::Prismatic {
-                    (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX)
-                } else {
-                    (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX)
-                };
-                let mut joint = GenericJointBuilder::new(locked)
-                    .local_frame1(pose1.inv_mul(&f))
-                    .local_frame2(pose2.inv_mul(&f))
-                    .motor_model(axis, MotorModel::ForceBased)
-                    .contacts_enabled(false);
-                if let Some(l) = j.limits.get(k) {
-                    joint = joint.limits(axis, [l[0] as f32, l[1] as f32]);
-                }
-                let on = j.start == StartMode::Hold;
-                if on {
-                    joint = joint
-                        .motor_position(axis, 0.0, j.stiffness as f32, j.motor_damping as f32)
-                        .motor_max_force(axis, j.max_torque as f32);
-                }
-                let link = world
-                    .insert_multibody_joint(from, to, joint)
-                    .expect("validated: the joints form a tree");
-                passive.push((link, j.damping as f32, j.armature as f32));
-                axes.push(Axis {
-                    link,
-                    axis,
-                    parent: from,
-                    child: to,
-                    local_axis: pose2.rotation.inverse() * *dir,
-                    angular: j.kind != JointType::Prismatic,
-                    stiffness: j.stiffness as f32,
-                    damping: j.motor_damping as f32,
-                    max_torque: j.max_torque as f32,
-                    setpoint: 0.0,
-                    on,
-                    commanded: false,
-                });
-                from = to;
-            }
+            let pair = (handle_of(&j.parent), handle_of(&j.child));
+            let (a, p) = joints::build(&mut world, j, pair, &directions, child_mass);
+            axes.extend(a);
+            passive.extend(p);
         }
         // Damping and armature once the trees are complete (rapier resets them as it links
         // bodies): none on the free-floating roots' six degrees of freedom (rapier's default
@@ -399,6 +293,7 @@ impl RobotSim {
             yaw: vec![0.0; n],
             substeps,
             dt: dt as f32,
+            profile: scene.hold_profile,
         };
         sim.yaw = (0..n).map(|i| sim.euler(i).2).collect();
         sim
@@ -414,11 +309,7 @@ impl RobotSim {
 
     /// The joint coordinate and rate of axis `a`.
     fn axis_state(&self, a: &Axis) -> (f32, f32) {
-        let (mb, id) = self.world.multibody_joints.get(a.link).expect("built");
-        let link = mb.link(id).expect("built");
-        let q = link.joint().coords()[a.axis as usize];
-        let v = mb.generalized_velocity()[link.assembly_id()];
-        (q, v)
+        a.state(&self.world)
     }
 
     /// Applies the channels' outputs (in the robot's channel order: per axis the target, the
@@ -451,14 +342,7 @@ impl RobotSim {
                         a.setpoint = q;
                         a.on = true;
                     }
-                    let angle = angle as f32;
-                    let remaining = remaining as f32;
-                    if remaining > dt {
-                        velocity = (angle - a.setpoint) / remaining;
-                        a.setpoint += velocity * dt;
-                    } else {
-                        a.setpoint = angle;
-                    }
+                    velocity = a.approach(angle as f32, remaining as f32, dt, self.profile);
                     max_torque = m as f32;
                 }
                 _ if a.commanded => a.on = false,
@@ -467,18 +351,15 @@ impl RobotSim {
             // An off motor gets no force at all: rapier's force-based motor with zero gains
             // is not off but rigid (its constraint softness divides by the gains).
             let driven = a.on || adjust != 0.0;
-            let (stiffness, damping) = (a.stiffness, a.damping);
             if !driven {
                 max_torque = 0.0;
             }
             let base = if a.on { a.setpoint } else { q };
-            let (axis, link, parent, child) = (a.axis, a.link, a.parent, a.child);
+            let (parent, child) = (a.parent, a.child);
             let local_axis = a.local_axis;
             let angular = a.angular;
-            let (mb, id) = self.world.multibody_joints.get_mut(link).expect("built");
-            let data = &mut mb.link_mut(id).expect("built").joint.data;
-            data.set_motor(axis, base + adjust, velocity, stiffness, damping);
-            data.set_motor_max_force(axis, max_torque.max(0.0));
+            let a = &self.axes[i];
+            a.set_motor(&mut self.world, base + adjust, velocity, max_torque);
             if torque != 0.0 {
                 let world_axis = *self.world.bodies[child].rotation() * local_axis;
                 let (on_child, on_parent) = (world_axis * torque, world_axis * -torque);

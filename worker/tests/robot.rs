@@ -224,3 +224,65 @@ fn measurements_scale_and_reduce_the_states_from_their_start_time() {
     // Exactly at the end (10 s): the last state too.
     assert_eq!(bits(m("z_last")), bits(z[300]));
 }
+
+/// The arm-reach job with `[scene]` extended by `line`.
+fn arm_reach_with(line: &str) -> Job {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let text = std::fs::read_to_string(dir.join("arm-reach.toml"))
+        .unwrap()
+        .replace(
+            "solver_iterations = 4\n",
+            &format!("solver_iterations = 4\n{line}\n"),
+        );
+    let robot = std::fs::read_to_string(dir.join("robots/arm.toml")).unwrap();
+    let includes = [("robots/arm.toml".to_string(), robot)]
+        .into_iter()
+        .collect();
+    Job::parse_with(&text, "scenarios/arm-reach.toml", includes).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn a_smooth_hold_starts_and_arrives_at_rest_and_is_halfway_at_half_time() {
+    // a1 to 0.6 rad over 2 s from t = 0, as in the linear test above.
+    let genome = [0.6, -0.8, 1.0];
+    let replay_of = |job: &Job| replay(job, &job.layout.decode(&genome).unwrap(), 0).unwrap();
+    let linear = replay_of(&arm_reach_with(""));
+    assert_eq!(
+        linear.rows,
+        replay_of(&arm_reach_with("hold_profile = \"linear\"")).rows,
+        "linear is the default"
+    );
+    let smooth = replay_of(&arm_reach_with("hold_profile = \"smooth\""));
+    let t = column(&smooth, "time");
+    let at = |s: f64| t.iter().position(|x| (x - s).abs() < 1e-6).unwrap();
+    let (q, rate) = (
+        column(&smooth, "j1.axis1.angle"),
+        column(&smooth, "j1.axis1.rate"),
+    );
+    let (ql, rate_l) = (
+        column(&linear, "j1.axis1.angle"),
+        column(&linear, "j1.axis1.rate"),
+    );
+    // 3s² - 2s³: 15.6 % of the way at a quarter of the urgency (linear: 25 %), half at half.
+    assert!(
+        (q[at(0.5)] - 0.094).abs() < 0.03,
+        "q(0.5 s) = {}",
+        q[at(0.5)]
+    );
+    assert!(
+        q[at(0.5)] < ql[at(0.5)] - 0.03,
+        "{} vs linear {}",
+        q[at(0.5)],
+        ql[at(0.5)]
+    );
+    assert!((q[at(1.0)] - 0.3).abs() < 0.06, "q(1 s) = {}", q[at(1.0)]);
+    // It leaves and arrives slowly: the linear hold starts at 0.3 rad/s and stops from it.
+    assert!(rate[at(0.1)].abs() < 0.1, "rate(0.1 s) = {}", rate[at(0.1)]);
+    assert!(
+        rate_l[at(0.1)] > 0.2,
+        "linear rate(0.1 s) = {}",
+        rate_l[at(0.1)]
+    );
+    assert!(rate[at(1.9)].abs() < 0.1, "rate(1.9 s) = {}", rate[at(1.9)]);
+    assert!((q[at(3.0)] - 0.6).abs() < 0.06, "q(3 s) = {}", q[at(3.0)]);
+}
