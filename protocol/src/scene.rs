@@ -181,6 +181,10 @@ pub struct MeasurementSpec {
     /// start); an episode that ends before is reduced over its last state alone.
     #[serde(default)]
     pub from: f64,
+    /// Seconds: the reduction stops after the last state at time <= `to` (that state is its
+    /// end); absent: the episode's end. Must not be before `from`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub to: Option<f64>,
 }
 
 impl MeasurementSpec {
@@ -192,7 +196,22 @@ impl MeasurementSpec {
         (self.from / dt - 1e-9).ceil().max(0.0) as u32
     }
 
+    /// The last state reduced (see [`Self::from_step`]): the last at time <= `to`, to within
+    /// 1e-9 of a step; `u32::MAX` without `to`.
+    pub fn to_step(&self, dt: f64) -> u32 {
+        self.to
+            .map_or(u32::MAX, |to| (to / dt + 1e-9).floor().max(0.0) as u32)
+    }
+
     fn validate(&self, name: &str) -> Result<(), String> {
+        if let Some(to) = self.to {
+            if !(to.is_finite() && to >= self.from) {
+                return Err(format!(
+                    "measurement `{name}`: to must be a finite number of seconds >= from ({}), found {to}",
+                    self.from
+                ));
+            }
+        }
         if !(self.scale.is_finite() && self.scale != 0.0) {
             return Err(format!(
                 "measurement `{name}`: scale must be a finite, non-zero number, found {}",

@@ -250,6 +250,10 @@ fn bad_measurement_scales_and_starts_are_refused_with_the_values() {
             "from = nan",
             "measurement `x`: from must be a finite number of seconds >= 0, found NaN",
         ),
+        (
+            "from = 3.0, to = 2.0",
+            "measurement `x`: to must be a finite number of seconds >= from (3), found 2",
+        ),
     ] {
         let err = edited(
             |j| {
@@ -278,6 +282,7 @@ fn bad_measurement_scales_and_starts_are_refused_with_the_values() {
     assert_eq!((m.scale, m.from), (-15.625, 2.5));
     // 2.5 s at 1/30 s is state 75; 2.51 s is state 76.
     assert_eq!(m.from_step(1.0 / 30.0), 75);
+    assert_eq!(m.to_step(1.0 / 30.0), u32::MAX, "no `to`: to the end");
     assert_eq!(scene.measurements["y"].from_step(1.0 / 30.0), 0);
     let at = |from: f64| {
         let mut m = m.clone();

@@ -262,7 +262,7 @@ fn what_urdf_leaves_unsaid_is_refused_with_a_reason() {
             r#"body="leg" point"#,
             r#"body="arm" point"#,
             "<probe",
-            "probe `foot`: body `arm` is not a body of this robot",
+            "probe `foot`: body `arm` is neither a body of this robot nor `com`",
         ),
         (
             "<ground ",

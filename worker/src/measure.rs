@@ -93,9 +93,12 @@ pub(crate) struct Reduction {
     sensor: usize,
     reduce: Reduce,
     scale: f64,
-    /// The first state reduced (0: the start state, k: the state after step k).
+    /// The first state reduced (0: the start state, k: the state after step k), and the last.
     from: u32,
+    to: u32,
     start: f64,
+    /// The last state reduced, when it comes before the episode's end (a `to`).
+    last: Option<f64>,
     /// Over the states after a step, from `from` on (the start state is never summed).
     sum: f64,
     summed: u32,
@@ -112,7 +115,10 @@ impl Reduction {
             reduce: spec.reduce,
             scale: spec.scale,
             from: spec.from_step(dt),
+            to: spec.to_step(dt),
             start: v,
+            // With a `to`, the start state may be the last one reduced.
+            last: (spec.to.is_some() && spec.from_step(dt) == 0).then_some(v),
             sum: 0.0,
             summed: 0,
             max: v,
@@ -122,10 +128,13 @@ impl Reduction {
 
     /// Takes in the state after step `taken` (1-based).
     pub(crate) fn update(&mut self, taken: u32, values: &[f64]) {
-        if taken < self.from {
+        if taken < self.from || taken > self.to {
             return;
         }
         let v = values[self.sensor];
+        if self.to != u32::MAX {
+            self.last = Some(v);
+        }
         if taken == self.from {
             (self.start, self.max, self.min) = (v, v, v);
         } else {
@@ -138,7 +147,7 @@ impl Reduction {
 
     /// The measurement after `taken` steps, `end` the last state's sensors.
     pub(crate) fn value(&self, end: &[f64], taken: u32) -> f64 {
-        let end = end[self.sensor];
+        let end = self.last.unwrap_or(end[self.sensor]);
         let v = if taken < self.from {
             // The episode ended before `from`: the last state alone.
             match self.reduce {

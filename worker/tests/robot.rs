@@ -172,6 +172,11 @@ fn measurements_scale_and_reduce_the_states_from_their_start_time() {
         ("z_late_mean", "reduce = \"mean\", from = 20.0"),
         ("z_late_min", "reduce = \"min\", from = 20.0"),
         ("z_last", "reduce = \"mean\", from = 10.0"),
+        ("z_win_mean", "reduce = \"mean\", from = 5.0, to = 6.0"),
+        ("z_win_delta", "reduce = \"delta\", from = 5.0, to = 6.01"),
+        ("z_win_end", "reduce = \"end\", to = 2.0"),
+        ("z_win_max", "reduce = \"max\", to = 0.0"),
+        ("z_win_late", "reduce = \"end\", from = 8.0, to = 30.0"),
     ];
     let lines: String = extra
         .iter()
@@ -223,6 +228,13 @@ fn measurements_scale_and_reduce_the_states_from_their_start_time() {
     assert_eq!(bits(m("z_late_min")), bits(z[300]));
     // Exactly at the end (10 s): the last state too.
     assert_eq!(bits(m("z_last")), bits(z[300]));
+    // Windows: from state 150 to state 180 (6 s); 6.01 s ends at the last state before it, 180.
+    let window = z[150..=180].iter().fold(0.0, |s, v| s + v);
+    assert_eq!(bits(m("z_win_mean")), bits(window / 31.0));
+    assert_eq!(bits(m("z_win_delta")), bits(z[180] - z[150]));
+    assert_eq!(bits(m("z_win_end")), bits(z[60]));
+    assert_eq!(bits(m("z_win_max")), bits(z[0]), "to = 0: the start state alone");
+    assert_eq!(bits(m("z_win_late")), bits(z[300]), "a window past the end stops there");
 }
 
 /// The arm-reach job with `[scene]` extended by `line`.
