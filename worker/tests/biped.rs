@@ -1,0 +1,268 @@
+//! The biped of Chapter 6 (scenarios/robots/biped.toml, scenarios/biped.toml): it stands on held
+//! motors, its mirrored actions drive the right side with the signs a mirror needs, a hand-made
+//! b1 shifts its weight onto the right foot, and its impulse-jointed arms hold their targets.
+
+use protocol::network::ActionKind;
+use protocol::robot::Robot;
+use protocol::scene::Scene;
+use protocol::Job;
+use std::path::Path;
+
+fn job(path: &str) -> Job {
+    Job::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path))
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn measurement(e: &protocol::message::Evaluation, name: &str) -> f64 {
+    e.measurements
+        .iter()
+        .find(|(n, _)| n == name)
+        .unwrap_or_else(|| panic!("no measurement {name}"))
+        .1
+}
+
+fn robot(job: &Job) -> &Robot {
+    match &job.file.scene {
+        Scene::Robot(r) => r.model.as_ref().unwrap(),
+        _ => panic!("not a robot job"),
+    }
+}
+
+/// The midpoint of every gene's initialisation interval: the guided start of the job.
+fn midpoints(job: &Job) -> Vec<f64> {
+    job.layout
+        .genes()
+        .iter()
+        .map(|g| (g.init.lo + g.init.hi) / 2.0)
+        .collect()
+}
+
+#[test]
+fn the_biped_stands_for_10_s_holding_its_start_pose() {
+    let job = job("tests/jobs/biped-stand.toml");
+    let e = worker::evaluate(&job, &[], 0).unwrap();
+    eprintln!("biped stand: {:?}", e.measurements);
+    assert_eq!((e.steps, measurement(&e, "fallen")), (300, 0.0));
+    for m in ["x", "y", "z"] {
+        assert!(
+            measurement(&e, m).abs() < 0.002,
+            "hip {m} drifts: {:?}",
+            e.measurements
+        );
+    }
+    assert!(measurement(&e, "yaw").abs() < 0.01, "{:?}", e.measurements);
+    assert!(measurement(&e, "tilt_high") < 0.01, "{:?}", e.measurements);
+    assert!(
+        measurement(&e, "head_tilt_high") < 0.01,
+        "{:?}",
+        e.measurements
+    );
+    // The gentle shoulder servos (300 N·m/rad) let the outstretched arms sag a little.
+    assert!(
+        measurement(&e, "arm_drop").abs() < 0.08,
+        "{:?}",
+        e.measurements
+    );
+}
+
+/// The other side's name: `l_hip.axis1` <-> `r_hip.axis1`, `com_l.y` <-> `com_r.y`.
+fn other_side(name: &str) -> String {
+    name.replace("l_", "L_")
+        .replace("r_", "l_")
+        .replace("L_", "r_")
+        .replace("com_l", "com_X")
+        .replace("com_r", "com_l")
+        .replace("com_X", "com_r")
+}
+
+/// A mirror through the biped's sagittal (x-z) plane keeps a turn about y and flips a turn
+/// about x or z; with both sides' axes along the same world directions, a right action must
+/// mirror its left twin with sign +1 for an axis along y and -1 otherwise.
+fn mirror_sign(robot: &Robot, channel: &str) -> f64 {
+    let (joint, axis) = channel.split_once(".axis").unwrap();
+    let k: usize = axis.parse::<usize>().unwrap() - 1;
+    let j = robot.joints.iter().find(|j| j.name == joint).unwrap();
+    let a = j.axes[k];
+    let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+    if (a[1] / n).abs() > 0.99 {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
+#[test]
+fn mirrored_actions_drive_the_right_side_with_the_signs_a_mirror_needs() {
+    let job = job("scenarios/biped.toml");
+    let robot = robot(&job);
+    // Distinct values for every gene, inside their intervals.
+    let genome: Vec<f64> = job
+        .layout
+        .genes()
+        .iter()
+        .enumerate()
+        .map(|(i, g)| g.init.lo + (g.init.hi - g.init.lo) * (i % 7) as f64 / 6.0)
+        .collect();
+    let network = job.layout.decode(&genome).unwrap();
+    let action = |name: &str| network.actions.iter().find(|a| a.name == name).unwrap();
+    let mut mirrors = 0;
+    for spec in &job.layout.spec().actions {
+        let Some(m) = &spec.mirror else { continue };
+        mirrors += 1;
+        let (a, twin) = (action(&spec.name), action(&m.of));
+        assert_eq!(a.channel, other_side(&twin.channel), "{}", spec.name);
+        assert_eq!((a.priority, a.duration), (twin.priority, twin.duration));
+        match (&a.kind, &twin.kind) {
+            (
+                ActionKind::Hold {
+                    target,
+                    urgency,
+                    max_torque,
+                },
+                ActionKind::Hold {
+                    target: t,
+                    urgency: u,
+                    max_torque: mt,
+                },
+            ) => {
+                let sign = mirror_sign(robot, &twin.channel);
+                assert_eq!(
+                    m.sign, sign,
+                    "{}: the sign a mirror needs on {}",
+                    spec.name, a.channel
+                );
+                assert_eq!(*target, sign * t, "{}", spec.name);
+                assert_eq!((urgency, max_torque), (u, mt), "{}", spec.name);
+            }
+            (
+                ActionKind::Pid {
+                    input, kp, ki, kd, ..
+                },
+                ActionKind::Pid {
+                    input: i,
+                    kp: p,
+                    ki: ii,
+                    kd: d,
+                    ..
+                },
+            ) => {
+                // The input mirrors too (a lateral offset flips with the lateral axis it
+                // drives), so the gains keep their sign.
+                assert_eq!(*input, other_side(i), "{}", spec.name);
+                assert_eq!((m.sign, kp, ki, kd), (1.0, p, ii, d), "{}", spec.name);
+            }
+            _ => panic!("{} is not of its twin's kind", spec.name),
+        }
+    }
+    // b5 and b6 mirror every action of b3 and b4.
+    let count = |sub: &str| {
+        job.layout
+            .spec()
+            .actions
+            .iter()
+            .filter(|a| a.subnetwork.as_deref() == Some(sub))
+            .count()
+    };
+    assert_eq!(mirrors, count("b3") + count("b4"));
+    assert_eq!((count("b5"), count("b6")), (count("b3"), count("b4")));
+}
+
+/// b1 by hand (scenarios/README.md, "biped"): the hip lowered 7.4 cm and moved over the right
+/// foot, the pelvis level, both feet flat: per leg hip lateral, hip forward, knee, ankle
+/// forward, ankle lateral (rad), from the inverse kinematics of the description.
+const B1_BY_HAND: [f64; 10] = [
+    -0.2512, 0.1728, 0.3143, -0.1415, -0.2512, // left
+    -0.2585, 0.3517, 0.6830, -0.3313, -0.2585, // right
+];
+
+#[test]
+fn a_hand_made_b1_shifts_the_weight_onto_the_right_foot_without_falling() {
+    let job = job("scenarios/biped.toml");
+    let mut genome = midpoints(&job);
+    let names: Vec<&str> = job.layout.genes().iter().map(|g| g.name.as_str()).collect();
+    assert!(
+        names[..10].iter().all(|n| n.starts_with("b1_")),
+        "{names:?}"
+    );
+    genome[..10].copy_from_slice(&B1_BY_HAND);
+    let network = job.network(&genome, 0).unwrap();
+    let episode = worker::replay_phase(&job, &network, 0, 0).unwrap();
+    let e = &episode.evaluation;
+    eprintln!("b1 by hand: fitness {} {:?}", e.fitness, e.measurements);
+    // Balanced for the whole 200 steps of b1's episode, the right foot within 1 cm (0.16 u) of
+    // where it was.
+    assert_eq!((e.steps, measurement(e, "fallen")), (200, 0.0));
+    let foot = measurement(e, "f_x").hypot(measurement(e, "f_y"));
+    assert!(foot < 0.16, "the right foot moved {foot} u");
+    // The centre of mass is over the right foot: moved 3.32 u = 0.2125 m (1 u = 0.064 m) to
+    // the right, to within a foot's half-width (0.045 m), and the left foot carries nothing.
+    let d_c = measurement(e, "d_c") * 0.064;
+    assert!((d_c - 0.2125).abs() < 0.045, "d_c {d_c} m");
+    let i = episode.columns.iter().position(|c| c == "com_r.y").unwrap();
+    let over_right = episode.rows.last().unwrap()[i];
+    assert!(
+        over_right.abs() < 0.03,
+        "centre of mass {over_right} m beside the right foot"
+    );
+    assert!(e.fitness > 550.0, "{}", e.fitness);
+}
+
+#[test]
+fn an_impulse_jointed_shoulder_holds_its_target_angle() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let stand = std::fs::read_to_string(dir.join("tests/jobs/biped-stand.toml")).unwrap();
+    let raise = r#"
+[[network.actions]]
+name = "raise"
+type = "direct"
+channel = "l_shoulder.axis3"
+target = { fixed = 0.5 }
+urgency = { fixed = 1.0 }
+max_torque = { fixed = 100.0 }
+
+[[network.vectors]]
+from = "root"
+to = "raise"
+value = { fixed = 0.0 }
+"#;
+    let text = stand.replace("[network]\n", &format!("[network]\n{raise}"));
+    let robot_file = "../../scenarios/robots/biped.toml";
+    let description = std::fs::read_to_string(dir.join("scenarios/robots/biped.toml")).unwrap();
+    let includes = [(robot_file.to_string(), description)]
+        .into_iter()
+        .collect();
+    let job = Job::parse_with(&text, "tests/jobs/biped-stand.toml", includes).unwrap();
+    assert!(
+        !robot(&job)
+            .joints
+            .iter()
+            .find(|j| j.name == "l_shoulder")
+            .unwrap()
+            .multibody,
+        "the test is about an impulse joint"
+    );
+    let network = job.layout.decode(&[]).unwrap();
+    let e = worker::replay(&job, &network, 0).unwrap();
+    let col = |name: &str| {
+        let i = e.columns.iter().position(|c| c == name).unwrap();
+        e.rows.iter().map(|r| r[i]).collect::<Vec<_>>()
+    };
+    let (angle, roll) = (col("l_shoulder.axis3.angle"), col("l_upper_arm.roll"));
+    // Axis 3 of the left shoulder turns about +x: the arm rises by the angle, less its sag
+    // under gravity (an impulse motor holds a 7 kg arm 0.06 rad low, whatever its stiffness),
+    // and the sensor reads the turn the arm made.
+    let end = angle.len() - 1;
+    assert!((angle[end] - 0.44).abs() < 0.03, "angle {}", angle[end]);
+    assert!(
+        (roll[end] - angle[end]).abs() < 0.01,
+        "roll {} vs angle {}",
+        roll[end],
+        angle[end]
+    );
+    assert!(
+        angle[15].abs() < angle[end],
+        "moving, not jumping: {}",
+        angle[15]
+    );
+    assert_eq!(e.evaluation.steps, 300);
+}
