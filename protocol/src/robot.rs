@@ -175,7 +175,7 @@ pub struct Joint {
     /// `true` (default): a reduced-coordinate multibody joint, exact and stiff. `false`: an
     /// impulse (constraint) joint, for a hinge or a ball: its child's subtree becomes a
     /// separate articulation, which makes the mass matrices much smaller (the biped's arms and
-    /// head: 3× faster) at the price of a joint that may stretch slightly, and, for a ball, of
+    /// head: twice as fast) at the price of a joint that may stretch slightly, and, for a ball, of
     /// per-axis angles measured as the relative rotation's quaternion components (docs/robots.md).
     #[serde(default = "default_multibody")]
     pub multibody: bool,

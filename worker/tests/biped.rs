@@ -266,3 +266,47 @@ value = { fixed = 0.0 }
     );
     assert_eq!(e.evaluation.steps, 300);
 }
+
+/// The standing biped at several physics settings: drift, turn, tilt and cost per episode
+/// (scenarios/README.md, "Biped"). `cargo test --release -p worker --test biped -- --ignored
+/// --nocapture`.
+#[test]
+#[ignore = "a measurement, not a check"]
+fn settings_for_the_standing_biped() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let stand = std::fs::read_to_string(dir.join("tests/jobs/biped-stand.toml")).unwrap();
+    let robot_file = "../../scenarios/robots/biped.toml";
+    let description = std::fs::read_to_string(dir.join("scenarios/robots/biped.toml")).unwrap();
+    for (substeps, iterations) in [(1, 1), (1, 2), (2, 1), (2, 2), (1, 4), (2, 4)] {
+        let text = stand
+            .replace("substeps = 2", &format!("substeps = {substeps}"))
+            .replace(
+                "solver_iterations = 2",
+                &format!("solver_iterations = {iterations}"),
+            );
+        let includes = [(robot_file.to_string(), description.clone())]
+            .into_iter()
+            .collect();
+        let job = Job::parse_with(&text, "tests/jobs/biped-stand.toml", includes).unwrap();
+        let started = std::time::Instant::now();
+        let runs = 5;
+        let mut e = None;
+        for _ in 0..runs {
+            e = Some(worker::evaluate(&job, &[], 0).unwrap());
+        }
+        let e = e.unwrap();
+        let per_episode = started.elapsed().as_secs_f64() / f64::from(runs);
+        let m = |n: &str| measurement(&e, n);
+        eprintln!(
+            "{substeps} x {iterations}: fell {} at {:.1} s, hip drift x {:.1} mm y {:.1} mm, turn {:.4} rad, tilt {:.4} rad; {:.0} ms per episode, {:.0} control steps/s",
+            m("fallen"),
+            m("fall_time"),
+            m("x") * 1e3,
+            m("y") * 1e3,
+            m("yaw"),
+            m("tilt_high"),
+            per_episode * 1e3,
+            f64::from(e.steps) / per_episode
+        );
+    }
+}

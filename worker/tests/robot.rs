@@ -233,8 +233,16 @@ fn measurements_scale_and_reduce_the_states_from_their_start_time() {
     assert_eq!(bits(m("z_win_mean")), bits(window / 31.0));
     assert_eq!(bits(m("z_win_delta")), bits(z[180] - z[150]));
     assert_eq!(bits(m("z_win_end")), bits(z[60]));
-    assert_eq!(bits(m("z_win_max")), bits(z[0]), "to = 0: the start state alone");
-    assert_eq!(bits(m("z_win_late")), bits(z[300]), "a window past the end stops there");
+    assert_eq!(
+        bits(m("z_win_max")),
+        bits(z[0]),
+        "to = 0: the start state alone"
+    );
+    assert_eq!(
+        bits(m("z_win_late")),
+        bits(z[300]),
+        "a window past the end stops there"
+    );
 }
 
 /// The arm-reach job with `[scene]` extended by `line`.
