@@ -55,17 +55,7 @@ fn a_two_phase_biped_run_is_the_same_on_two_workers_and_in_process() {
     let _w = [worker(port, "a"), worker(port, "b")];
     let lines = finish(c, |_| {});
     let local = tmp.path().join("local");
-    let c = coordinator_plain(&[
-        "--job".as_ref(),
-        job.as_os_str(),
-        "--out".as_ref(),
-        local.as_os_str(),
-        "--in-process".as_ref(),
-        "--threads".as_ref(),
-        "2".as_ref(),
-        "--no-progress".as_ref(),
-    ]);
-    finish(c, |_| {});
+    run_in_process(&job, &local);
     let csv = read(&bus, "generations.csv");
     assert_eq!(csv, read(&local, "generations.csv"));
     let rows: Vec<&str> = csv.lines().collect();

@@ -3,26 +3,9 @@
 
 mod support;
 
-use std::path::Path;
 use support::*;
 
 const JOB: &str = "pendulum-phases.toml";
-
-/// Runs the job with `--in-process` on 2 threads; returns its stdout lines.
-fn run_in_process(dir: &Path) -> Vec<String> {
-    let job = job(JOB);
-    let c = coordinator_plain(&[
-        "--job".as_ref(),
-        job.as_os_str(),
-        "--out".as_ref(),
-        dir.as_os_str(),
-        "--in-process".as_ref(),
-        "--threads".as_ref(),
-        "2".as_ref(),
-        "--no-progress".as_ref(),
-    ]);
-    finish(c, |_| {})
-}
 
 #[test]
 fn a_two_phase_job_runs_alike_on_the_bus_and_in_process() {
@@ -33,7 +16,7 @@ fn a_two_phase_job_runs_alike_on_the_bus_and_in_process() {
     let _w = [worker(port, "a"), worker(port, "b")];
     let lines = finish(c, |_| {});
     let local = tmp.path().join("local");
-    let local_lines = run_in_process(&local);
+    let local_lines = run_in_process(&job(JOB), &local);
 
     let csv = read(&bus, "generations.csv");
     assert_eq!(csv, read(&local, "generations.csv"));

@@ -4,7 +4,7 @@ use crate::fitness::{FitnessSpec, Formula};
 use crate::layout::{Layout, NetworkSpec};
 use crate::phase::{Phase, PhaseSpec};
 use crate::robot::Robot;
-use crate::scene::Scene;
+use crate::scene::{RobotScene, Scene};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -345,78 +345,23 @@ impl Job {
         };
         file.scene.validate().map_err(|m| invalid("[scene]", m))?;
         if let Scene::Robot(scene) = &mut file.scene {
-            let robot_origin = Path::new(origin)
-                .parent()
-                .unwrap_or(Path::new(""))
-                .join(&scene.robot)
-                .display()
-                .to_string();
-            let robot_text = includes.get(&scene.robot).ok_or_else(|| {
-                invalid(
-                    "robot =",
-                    format!("the robot description `{}` was not provided", scene.robot),
-                )
+            attach_robot(scene, origin, &includes).map_err(|e| match e {
+                Attach::Missing(m) => invalid("robot =", m),
+                Attach::Robot(e) => e,
+                Attach::Scene(m) => invalid("[scene", m),
             })?;
-            let robot = if scene.robot.ends_with(".urdf") {
-                crate::urdf::parse(robot_text, &robot_origin)?
-            } else {
-                Robot::parse(robot_text, &robot_origin)?
-            };
-            scene.attach(robot).map_err(|m| invalid("[scene", m))?;
         }
         file.ga.validate().map_err(|m| invalid("[ga]", m))?;
         let dt = file.simulation.dt.unwrap_or(file.scene.default_dt());
-        if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
-            return Err(invalid(
-                "[simulation]",
-                format!("simulation.dt must be in (0, 1] s, found {dt}"),
-            ));
-        }
-        if file.simulation.steps == 0 {
-            return Err(invalid(
-                "[simulation]",
-                "simulation.steps must be at least 1".into(),
-            ));
-        }
-        if let Some(s) = file.simulation.replay_seconds {
-            if !(s.is_finite() && s >= dt) {
-                return Err(invalid(
-                    "[simulation]",
-                    format!(
-                        "simulation.replay_seconds must be at least one step ({dt} s), found {s}"
-                    ),
-                ));
-            }
-        }
+        file.simulation
+            .validate(dt)
+            .map_err(|m| invalid("[simulation]", m))?;
         let layout = Layout::new(
             file.network.clone(),
             &file.scene.sensors(),
             &file.scene.channels(),
         )
-        .map_err(|e| {
-            use crate::LayoutError as E;
-            let needle = match &e {
-                E::UnknownSensor { sensor, .. } => format!("\"{sensor}\""),
-                E::UnknownChannel { channel, .. } => format!("\"{channel}\""),
-                E::UnknownNode { name, .. } | E::UnknownSubnetwork { name, .. } => {
-                    format!("\"{name}\"")
-                }
-                E::DuplicateNode(n) | E::ReservedName(n) | E::NestingCycle(n) => {
-                    format!("\"{n}\"")
-                }
-                E::BadAction { action, .. }
-                | E::UnknownTwin { action, .. }
-                | E::MirrorOfMirror { action, .. }
-                | E::MirrorOfBoxes { action, .. }
-                | E::MirrorType { action, .. }
-                | E::MirrorSign { action, .. } => format!("\"{action}\""),
-                E::BadRestart { restart, .. } => format!("restart = \"{restart}\""),
-                E::BadVector { from, .. } => format!("from = \"{from}\""),
-                E::BadUnguided(_) => "unguided".into(),
-                _ => "[network]".into(),
-            };
-            invalid(&needle, e.to_string())
-        })?;
+        .map_err(|e| invalid(&layout_error_needle(&e), e.to_string()))?;
         let spanned = &file.fitness.formula;
         let formula =
             Formula::parse(spanned.get_ref(), &file.scene.measurements()).map_err(|e| {
@@ -464,5 +409,76 @@ impl Job {
     /// Whether lower fitness is better (probability reversal, eq. 4.2).
     pub fn minimises(&self) -> bool {
         self.file.ga.reverse
+    }
+}
+
+/// Why a scene's robot description could not be attached.
+enum Attach {
+    Missing(String),
+    Robot(JobError),
+    Scene(String),
+}
+
+/// Parses the robot description a robot scene names (TOML or URDF, from `includes`) and
+/// attaches it to the scene.
+fn attach_robot(scene: &mut RobotScene, origin: &str, includes: &Includes) -> Result<(), Attach> {
+    let robot_origin = Path::new(origin)
+        .parent()
+        .unwrap_or(Path::new(""))
+        .join(&scene.robot)
+        .display()
+        .to_string();
+    let text = includes.get(&scene.robot).ok_or_else(|| {
+        Attach::Missing(format!(
+            "the robot description `{}` was not provided",
+            scene.robot
+        ))
+    })?;
+    let robot = if scene.robot.ends_with(".urdf") {
+        crate::urdf::parse(text, &robot_origin)
+    } else {
+        Robot::parse(text, &robot_origin)
+    }
+    .map_err(Attach::Robot)?;
+    scene.attach(robot).map_err(Attach::Scene)
+}
+
+/// The text a layout error's line is found by: the quoted name it is about, else its section.
+fn layout_error_needle(e: &crate::LayoutError) -> String {
+    use crate::LayoutError as E;
+    match e {
+        E::UnknownSensor { sensor, .. } => format!("\"{sensor}\""),
+        E::UnknownChannel { channel, .. } => format!("\"{channel}\""),
+        E::UnknownNode { name, .. } | E::UnknownSubnetwork { name, .. } => format!("\"{name}\""),
+        E::DuplicateNode(n) | E::ReservedName(n) | E::NestingCycle(n) => format!("\"{n}\""),
+        E::BadAction { action, .. }
+        | E::UnknownTwin { action, .. }
+        | E::MirrorOfMirror { action, .. }
+        | E::MirrorOfBoxes { action, .. }
+        | E::MirrorType { action, .. }
+        | E::MirrorSign { action, .. } => format!("\"{action}\""),
+        E::BadRestart { restart, .. } => format!("restart = \"{restart}\""),
+        E::BadVector { from, .. } => format!("from = \"{from}\""),
+        E::BadUnguided(_) => "unguided".into(),
+        _ => "[network]".into(),
+    }
+}
+
+impl SimulationSpec {
+    /// Checks the step `dt` (the scene's default when the file gives none), the horizon and the
+    /// replay length.
+    pub fn validate(&self, dt: f64) -> Result<(), String> {
+        if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
+            return Err(format!("simulation.dt must be in (0, 1] s, found {dt}"));
+        }
+        if self.steps == 0 {
+            return Err("simulation.steps must be at least 1".into());
+        }
+        match self.replay_seconds {
+            Some(s) if !(s.is_finite() && s >= dt) => Err(format!(
+                "simulation.replay_seconds must be at least one step ({dt} s), found {s}"
+            )),
+            _ => Ok(()),
+        }
     }
 }

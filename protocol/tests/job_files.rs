@@ -105,3 +105,52 @@ fn unknown_sensor_and_node_are_refused() {
     let e = refused(&base().replace("to = \"a_x\"", "to = \"a_y\""));
     assert!(e.contains("`a_y`") && e.starts_with("bad.toml:45:"), "{e}");
 }
+
+/// `tunnel-arm-guided.toml` ties the slide's two actions (scenarios/README.md, "tunnel-arm"):
+/// whatever the genome, a5 and a7 are both present, b2 starts both at once, and both reach
+/// their narrowed angles in the same 2 s.
+#[test]
+fn the_guided_tunnel_arm_ties_a5_and_a7() {
+    use protocol::network::ActionKind;
+    let job = Job::load(&scenario("tunnel-arm-guided.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let genes = job.layout.genes();
+    for (draw, phase) in [(0.13, 0.0), (0.71, 0.31), (0.42, 0.77)] {
+        // Every gene at its own fraction of its initialisation interval.
+        let genome: Vec<f64> = genes
+            .iter()
+            .enumerate()
+            .map(|(i, g)| {
+                let f = (draw + phase + i as f64 * 0.618_034).fract();
+                g.init.lo + f * (g.init.hi - g.init.lo)
+            })
+            .collect();
+        let net = job.layout.decode(&genome).unwrap();
+        let hold = |name: &str| match &net.actions.iter().find(|a| a.name == name).unwrap().kind {
+            ActionKind::Hold {
+                target, urgency, ..
+            } => (*target, *urgency),
+            other => panic!("{name} is {other:?}"),
+        };
+        let ((t5, u5), (t7, u7)) = (hold("a5"), hold("a7"));
+        assert_eq!((u5, u7), (2.0, 2.0), "the same fixed urgency");
+        assert!(
+            (0.0..=0.785).contains(&t5),
+            "a5 leans towards the wall: {t5}"
+        );
+        assert!((0.0..=1.571).contains(&t7), "a7 unbends up to level: {t7}");
+        for a in ["a5", "a7"] {
+            let v = net
+                .vectors
+                .iter()
+                .find(|v| v.source == "b2" && v.target == a);
+            assert_eq!(v.map(|v| v.magnitude), Some(0.0), "b2 -> {a} active, at 0");
+        }
+    }
+    for g in genes {
+        assert!(
+            !g.name.starts_with("a5.urgency") && !g.name.starts_with("a7.urgency"),
+            "{} evolves",
+            g.name
+        );
+    }
+}

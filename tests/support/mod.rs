@@ -180,6 +180,22 @@ pub fn finish(mut c: Proc, mut on_line: impl FnMut(&str)) -> Vec<String> {
     lines
 }
 
+/// Runs the job file `job` in process (`--in-process`, 2 threads) into `out`; returns its
+/// stdout lines.
+pub fn run_in_process(job: &Path, out: &Path) -> Vec<String> {
+    let c = coordinator_plain(&[
+        "--job".as_ref(),
+        job.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--in-process".as_ref(),
+        "--threads".as_ref(),
+        "2".as_ref(),
+        "--no-progress".as_ref(),
+    ]);
+    finish(c, |_| {})
+}
+
 /// Runs `job` with `workers` workers; returns the run directory's `generations.csv`.
 pub fn run_with_workers(job_file: &str, workers: usize, dir: &Path) -> String {
     let port = free_port();

@@ -8,18 +8,9 @@ use protocol::scene::Scene;
 use protocol::Job;
 use std::path::Path;
 
-fn job(path: &str) -> Job {
-    Job::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path))
-        .unwrap_or_else(|e| panic!("{e}"))
-}
+mod common;
 
-fn measurement(e: &protocol::message::Evaluation, name: &str) -> f64 {
-    e.measurements
-        .iter()
-        .find(|(n, _)| n == name)
-        .unwrap_or_else(|| panic!("no measurement {name}"))
-        .1
-}
+use common::{measurement, repo_job as job};
 
 fn robot(job: &Job) -> &Robot {
     match &job.file.scene {

@@ -6,18 +6,9 @@ use std::path::Path;
 use std::time::Instant;
 use worker::replay;
 
-fn job(path: &str) -> Job {
-    Job::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path))
-        .unwrap_or_else(|e| panic!("{e}"))
-}
+mod common;
 
-fn measurement(e: &protocol::message::Evaluation, name: &str) -> f64 {
-    e.measurements
-        .iter()
-        .find(|(n, _)| n == name)
-        .unwrap_or_else(|| panic!("no measurement {name}"))
-        .1
-}
+use common::{measurement, repo_job as job};
 
 #[test]
 fn quadruped_holding_zero_angles_stands_for_the_whole_episode() {

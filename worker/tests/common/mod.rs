@@ -21,3 +21,18 @@ pub fn job_with(name: &str, edit: impl Fn(String) -> String) -> Job {
     let text = std::fs::read_to_string(scenario(name)).unwrap();
     Job::parse(&edit(text), name).unwrap()
 }
+
+/// The job at `path` from the repository's root (e.g. `tests/jobs/quadruped-stand.toml`).
+pub fn repo_job(path: &str) -> Job {
+    Job::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path))
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The measurement `name` of an evaluation.
+pub fn measurement(e: &protocol::message::Evaluation, name: &str) -> f64 {
+    e.measurements
+        .iter()
+        .find(|(n, _)| n == name)
+        .unwrap_or_else(|| panic!("no measurement {name}"))
+        .1
+}

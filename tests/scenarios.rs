@@ -1,0 +1,59 @@
+//! Scenario jobs whose guidance scenarios/README.md reports on, run small through the real
+//! coordinator: they must improve on their generation 0.
+
+mod support;
+
+use std::path::{Path, PathBuf};
+use support::*;
+
+/// `scenarios/<name>.toml` with `edits` (text replacements) applied, written into `dir` beside a
+/// copy of the scenario robots.
+fn edited_scenario(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    let scenarios = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let mut text = std::fs::read_to_string(scenarios.join(format!("{name}.toml"))).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "{name}.toml has no `{from}`");
+        text = text.replace(from, to);
+    }
+    std::fs::create_dir_all(dir.join("robots")).unwrap();
+    for robot in std::fs::read_dir(scenarios.join("robots")).unwrap() {
+        let robot = robot.unwrap().path();
+        std::fs::copy(&robot, dir.join("robots").join(robot.file_name().unwrap())).unwrap();
+    }
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// The `best` column of `generations.csv`, one value per generation.
+fn bests(csv: &str) -> Vec<f64> {
+    csv.lines()
+        .skip(1)
+        .map(|row| row.split(',').nth(2).unwrap().parse().unwrap())
+        .collect()
+}
+
+/// The tied a5/a7 of `tunnel-arm-guided` (the layout's tie is checked in
+/// protocol/tests/job_files.rs): 30 individuals, 4 generations of b1 and 4 of b1+b2, and the
+/// last generation's best (minimised) is below generation 0's.
+#[test]
+fn a_short_guided_tunnel_arm_run_improves_on_its_generation_0() {
+    let tmp = tempfile::tempdir().unwrap();
+    let job = edited_scenario(
+        tmp.path(),
+        "tunnel-arm-guided",
+        &[
+            ("population = { max = 200, min = 50 }", "population = 30"),
+            ("generations = 100", "generations = 8"),
+            ("generations = 50", "generations = 4"),
+        ],
+    );
+    let out = tmp.path().join("run");
+    run_in_process(&job, &out);
+    let best = bests(&read(&out, "generations.csv"));
+    assert_eq!(best.len(), 8);
+    assert!(
+        best[7] < best[0],
+        "no improvement: best per generation {best:?}"
+    );
+}
