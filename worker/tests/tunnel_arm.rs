@@ -86,27 +86,36 @@ const WALLS: [&str; 5] = [
     "wall_right",
 ];
 
+/// The plan's b1 (below): a1 holds the lower part upright, a3 levels the upper part over 2 s.
+const PLANS_B1: [(&str, f64); 4] = [
+    ("a1.target", 0.0),
+    ("a1.urgency", 2.0),
+    ("a3.target", std::f64::consts::FRAC_PI_2), // level
+    ("a3.urgency", 2.0),
+];
+
+/// Whether a gene is b2's: its actions' parameters and its vectors.
+fn in_b2(name: &str) -> bool {
+    ["a5.", "a6.", "a7.", "a8.", "b2->"]
+        .iter()
+        .any(|p| name.starts_with(p))
+}
+
 /// The thesis's plan (§5.4.3, Fig. 5.11), by hand: b1 (a1 holding the lower part upright, a3
 /// levelling the upper part over 2 s) brings the tip in front of the opening; b2 (a5, a7
 /// together over 2 s, from when a1 and a3 end) leans the lower part forward while the upper part
 /// unbends by as much, so it stays level and slides in. The lateral actions a2, a4 hold 0 and
 /// a6, a8 are deactivated.
 fn through_the_tunnel(job: &Job) -> Vec<f64> {
-    genome(
-        job,
-        &[
-            ("a1.target", 0.0),
-            ("a1.urgency", 2.0),
-            ("a3.target", std::f64::consts::FRAC_PI_2), // level
-            ("a3.urgency", 2.0),
-            ("a5.target", 0.5257),
-            ("a5.urgency", 2.0),
-            ("a7.target", 0.9851),
-            ("a7.urgency", 2.0),
-            ("b2->a5.active", 1.0),
-            ("b2->a7.active", 1.0),
-        ],
-    )
+    let b2 = [
+        ("a5.target", 0.5257),
+        ("a5.urgency", 2.0),
+        ("a7.target", 0.9851),
+        ("a7.urgency", 2.0),
+        ("b2->a5.active", 1.0),
+        ("b2->a7.active", 1.0),
+    ];
+    genome(job, &[&PLANS_B1[..], &b2[..]].concat())
 }
 
 #[test]
@@ -295,11 +304,6 @@ fn random_b2s_after_the_plans_b1_rarely_enter_the_tunnel() {
     let job = job();
     let plan = through_the_tunnel(&job);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-    let b2 = |name: &str| {
-        ["a5", "a6", "a7", "a8", "b2->"]
-            .iter()
-            .any(|p| name.starts_with(p))
-    };
     let (n, mut touched, mut entered, mut deep, mut best) = (1000, 0, 0, 0, f64::MAX);
     for _ in 0..n {
         let genome: Vec<f64> = job
@@ -307,7 +311,7 @@ fn random_b2s_after_the_plans_b1_rarely_enter_the_tunnel() {
             .genes()
             .iter()
             .zip(&plan)
-            .map(|(g, &p)| match b2(&g.name) {
+            .map(|(g, &p)| match in_b2(&g.name) {
                 true => rng.random_range(g.init.lo..=g.init.hi),
                 false => p,
             })
@@ -325,4 +329,42 @@ fn random_b2s_after_the_plans_b1_rarely_enter_the_tunnel() {
     assert!((1..20).contains(&entered), "{entered} entered");
     assert!(deep < 5, "{deep} deep");
     assert!(best > 1e-3, "best {best}: a random b2 reached the target");
+}
+
+/// How much of `tunnel-arm-guided`'s success is the draw at the phase switch (scenarios/README.md,
+/// "tunnel-arm"): after the plan's b1, b2s drawn uniformly in the guided job's initialisation
+/// intervals (a5 and a7 tied: started together, the same 2 s) touch the wall more often than the
+/// untied ones (the tie forces the lean), get deep into the tunnel where the untied never do,
+/// and reach the target (tip within 0.1 m, no touch) about twice in a thousand.
+#[test]
+fn tied_random_b2s_after_the_plans_b1_get_deep_and_seldom_reach_the_target() {
+    use rand::{Rng, SeedableRng};
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/tunnel-arm-guided.toml");
+    let job = Job::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    let plan = genome(&job, &PLANS_B1);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (n, mut touched, mut deep, mut reached, mut best) = (1000, 0, 0, 0, f64::MAX);
+    for _ in 0..n {
+        let genome: Vec<f64> = job
+            .layout
+            .genes()
+            .iter()
+            .zip(&plan)
+            .map(|(g, &p)| match in_b2(&g.name) {
+                true => rng.random_range(g.init.lo..=g.init.hi),
+                false => p,
+            })
+            .collect();
+        let e = worker::evaluate_phase(&job, &genome, 0, whole(&job)).unwrap();
+        best = best.min(e.fitness);
+        touched += usize::from(e.fitness >= 1e5);
+        deep += usize::from(e.fitness < 0.03); // d_x < 0.5 m: 0.4 m or more in
+        reached += usize::from(e.fitness < 1e5 && measurement(&e, "d") < 0.1);
+    }
+    println!(
+        "{n} tied random b2s: {touched} touched, {deep} with f < 0.03, {reached} within 0.1 m, best f {best}"
+    );
+    assert!((600..800).contains(&touched), "{touched} touched");
+    assert!(deep >= 5, "{deep} deep");
+    assert!((1..10).contains(&reached), "{reached} reached");
 }
