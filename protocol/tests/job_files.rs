@@ -154,3 +154,66 @@ fn the_guided_tunnel_arm_ties_a5_and_a7() {
         );
     }
 }
+
+/// Every rule of `GaConfig::validate`, each just past its edge (and just inside it, accepted),
+/// refused with the `[ga]` line and the values.
+#[test]
+fn ga_rules_are_refused_at_their_edges_with_the_values() {
+    let ga = |extra: &str| {
+        base().replace(
+            "population = 10\ngenerations = 80\n",
+            &format!("population = 10\ngenerations = 80\n{extra}\n"),
+        )
+    };
+    let cases = [
+        (
+            "elitism = 10",
+            "ga.elitism (10) must be below the population size (10)",
+        ),
+        (
+            "selection = \"tournament\"\ntournament_size = 11",
+            "ga.tournament_size must be in 1..=10, found 11",
+        ),
+        (
+            "selection = \"tournament\"\ntournament_size = 0",
+            "ga.tournament_size must be in 1..=10, found 0",
+        ),
+        (
+            "min_distance = 1.5",
+            "ga.min_distance must be in [0, 1], found 1.5",
+        ),
+        (
+            "min_distance = -0.1",
+            "ga.min_distance must be in [0, 1], found -0.1",
+        ),
+    ];
+    for (extra, message) in cases {
+        let e = refused(&ga(extra));
+        assert!(
+            e.contains(message) && e.starts_with("bad.toml:51:"),
+            "{extra}: {e}"
+        );
+    }
+    for accepted in [
+        "elitism = 9",
+        "selection = \"tournament\"\ntournament_size = 10",
+        "min_distance = 1.0",
+    ] {
+        Job::parse(&ga(accepted), "ok.toml").unwrap_or_else(|e| panic!("{accepted}: {e}"));
+    }
+    let b = base().replace(
+        "mutation = { p = 0.01 }",
+        "mutation = { p = 0.01, b = -1.0 }",
+    );
+    let e = refused(&b);
+    assert!(
+        e.contains("ga.mutation.b must be a number >= 0, found -1"),
+        "{e}"
+    );
+    let e = refused(&base().replace("generations = 80", "generations = 0"));
+    assert!(e.contains("ga.generations must be at least 1"), "{e}");
+    let e = refused(&base().replace("population = 10", "population = { max = 10, min = 20 }"));
+    assert!(e.contains("found min 20, max 10"), "{e}");
+    let e = refused(&base().replace("population = 10", "population = 1"));
+    assert!(e.contains("found min 1, max 1"), "{e}");
+}

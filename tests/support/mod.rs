@@ -251,8 +251,15 @@ pub fn replay_reproduces_best(job_file: &str, run: &Path) -> f64 {
         String::from_utf8_lossy(&replay.stderr)
     );
     let said = String::from_utf8_lossy(&replay.stdout);
-    assert!(
-        said.contains(&format!("fitness {recorded}")),
+    // "replayed N steps, fitness F: PATH": F itself, not a number that starts like it.
+    let replayed: f64 = said
+        .split_once("fitness ")
+        .and_then(|(_, rest)| rest.split_once(':'))
+        .and_then(|(f, _)| f.parse().ok())
+        .unwrap_or_else(|| panic!("no fitness in what replay said: {said}"));
+    assert_eq!(
+        replayed.to_bits(),
+        recorded.to_bits(),
         "replay said {said}, best.toml has {recorded}"
     );
     recorded

@@ -189,4 +189,25 @@ mod tests {
             "crossed {freq}, expected 0.3"
         );
     }
+
+    /// `blx` clamps each child gene to the gene's feasible interval, not its initialisation
+    /// interval: parents at the ends of a narrow init interval have children beyond it.
+    #[test]
+    fn blx_children_leave_the_init_interval_but_not_the_feasible_one() {
+        let gene = GeneDef {
+            name: "x".into(),
+            init: Interval { lo: 0.4, hi: 0.6 },
+            feasible: Interval { lo: 0.35, hi: 2.0 },
+            kind: GeneKind::Real,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let xs: Vec<f64> = (0..N)
+            .map(|_| blx(std::slice::from_ref(&gene), &[0.4], &[0.6], 0.5, &mut rng)[0])
+            .collect();
+        let (lo, hi) = min_max(&xs);
+        assert_eq!(lo, 0.35, "clamped at the feasible bound below");
+        assert!(hi > 0.69 && hi <= 0.7, "widened to 0.7 above: {hi}");
+        let beyond = xs.iter().filter(|&&x| x > 0.6).count() as f64 / N as f64;
+        assert!((beyond - 0.25).abs() < 0.01, "{beyond} beyond init");
+    }
 }

@@ -149,4 +149,49 @@ mod tests {
             "mutated {freq}, expected 0.05"
         );
     }
+
+    /// Up-steps use the room above x (hi − x), down-steps the room below (x − lo), both of the
+    /// gene's feasible interval (not its initialisation interval): at g = 0, |Δ| is uniform in
+    /// [0, room], so its mean is half the room on each side; and with a continuous r, no step
+    /// lands exactly on a bound (a step too long for its room would be clamped there).
+    #[test]
+    fn each_side_steps_within_its_own_room_of_the_feasible_interval() {
+        let gene = GeneDef {
+            name: "x".into(),
+            init: Interval { lo: 0.15, hi: 0.25 },
+            feasible: Interval { lo: -1.0, hi: 3.0 },
+            kind: GeneKind::Real,
+        };
+        let m = Mutation {
+            p: Probability(1.0),
+            b: 5.0,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(24);
+        let (mut up, mut down) = (Vec::new(), Vec::new());
+        for _ in 0..N {
+            let mut x = [0.2];
+            mutate(std::slice::from_ref(&gene), &mut x, &m, 0, 100, &mut rng);
+            assert!(x[0] > -1.0 && x[0] < 3.0, "0.2 mutated to {}", x[0]);
+            match x[0] > 0.2 {
+                true => up.push(x[0] - 0.2),
+                false => down.push(0.2 - x[0]),
+            }
+        }
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let half = N as f64 / 2.0;
+        for (side, steps, room) in [("up", &up, 2.8), ("down", &down, 1.2)] {
+            let n = steps.len() as f64;
+            assert!(
+                (n - half).abs() < 5.0 * half.sqrt() / 2.0_f64.sqrt(),
+                "{n} steps {side}"
+            );
+            let sigma = room / 12f64.sqrt() / n.sqrt();
+            let got = mean(steps);
+            assert!(
+                (got - room / 2.0).abs() < 5.0 * sigma,
+                "mean step {side} {got}, expected {}",
+                room / 2.0
+            );
+        }
+    }
 }
