@@ -1,5 +1,6 @@
 //! Evolution in phases end to end: a two-phase cart-pole job (tests/jobs/pendulum-phases.toml)
-//! through the real coordinator, on bus workers and in process, and resumed across its boundary.
+//! through the real coordinator, on bus workers and in process, and resumed across its boundary;
+//! a damaged checkpoint is refused.
 
 mod support;
 
@@ -81,4 +82,66 @@ fn a_run_killed_before_its_phase_boundary_resumes_to_the_same_result() {
         eprintln!("resumed at generation {first}, before the phase boundary");
     }
     assert_eq!(read(&dir, "generations.csv"), undisturbed);
+}
+
+/// A truncated or damaged `checkpoint.bin` is refused by `--resume` with a line naming the file
+/// and what is wrong, and the file is left as it was.
+#[test]
+fn a_truncated_or_damaged_checkpoint_is_refused_and_kept() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    run_in_process(&job("pendulum-short.toml"), &run);
+    let good = std::fs::read(run.join("checkpoint.bin")).unwrap();
+    let mut flipped = good.clone();
+    let middle = flipped.len() / 2;
+    flipped[middle] ^= 0x10;
+    let cases = [
+        (
+            "truncated",
+            good[..good.len() / 2].to_vec(),
+            "truncated or damaged",
+        ),
+        ("flipped", flipped, "damaged: its checksum does not match"),
+    ];
+    for (name, bytes, says) in cases {
+        let dir = tmp.path().join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        for file in ["generations.csv", "best.toml", "summary.toml"] {
+            std::fs::copy(run.join(file), dir.join(file)).unwrap();
+        }
+        std::fs::write(dir.join("checkpoint.bin"), &bytes).unwrap();
+        let mut c = std::process::Command::new(COORDINATOR)
+            .args([
+                "--resume".as_ref(),
+                dir.as_os_str(),
+                "--in-process".as_ref(),
+            ])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+        let status = loop {
+            if let Some(status) = c.try_wait().unwrap() {
+                break status;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "{name}: still running"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        };
+        let mut stderr = String::new();
+        std::io::Read::read_to_string(&mut c.stderr.take().unwrap(), &mut stderr).unwrap();
+        assert!(!status.success(), "{name}: resumed from a bad checkpoint");
+        assert!(
+            stderr.contains("checkpoint.bin") && stderr.contains(says),
+            "{name}: {stderr}"
+        );
+        assert_eq!(
+            std::fs::read(dir.join("checkpoint.bin")).unwrap(),
+            bytes,
+            "{name}"
+        );
+    }
 }

@@ -6,9 +6,11 @@ use crate::output::{write_atomic, OutputError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// Bumped whenever [`Checkpoint`] changes shape (3: phases' `draw` masks). bincode is not
-/// self-describing, so [`Checkpoint::load`] reads this leading number before the rest.
-const FORMAT: u32 = 3;
+/// Bumped whenever [`Checkpoint`] or the file's layout changes (3: phases' `draw` masks; 4: a
+/// checksum). bincode is not self-describing, so [`Checkpoint::load`] reads this leading number
+/// before the rest. The file is `(FORMAT, BLAKE3 of the payload, payload)`, the payload the
+/// bincode of the [`Checkpoint`], so a damaged file is refused, not misread.
+const FORMAT: u32 = 4;
 pub const FILE: &str = "checkpoint.bin";
 
 #[derive(Debug, thiserror::Error)]
@@ -85,11 +87,14 @@ impl Checkpoint {
 
     pub fn save(&self, dir: &Path) -> Result<(), OutputError> {
         let path = dir.join(FILE);
+        let encode = |e: bincode::error::EncodeError| OutputError::Format {
+            path: path.clone(),
+            reason: e.to_string(),
+        };
+        let payload = bincode::serde::encode_to_vec(self, config()).map_err(encode)?;
+        let hash: [u8; 32] = blake3::hash(&payload).into();
         let bytes =
-            bincode::serde::encode_to_vec(self, config()).map_err(|e| OutputError::Format {
-                path: path.clone(),
-                reason: e.to_string(),
-            })?;
+            bincode::serde::encode_to_vec((FORMAT, hash, payload), config()).map_err(encode)?;
         write_atomic(&path, &bytes)
     }
 
@@ -112,8 +117,16 @@ impl Checkpoint {
                  that started it"
             )));
         }
-        let (checkpoint, _): (Checkpoint, usize) =
+        let ((_, hash, payload), _): ((u32, [u8; 32], Vec<u8>), usize) =
             bincode::serde::decode_from_slice(&bytes, config())
+                .map_err(|e| format(format!("truncated or damaged ({e})")))?;
+        if blake3::hash(&payload) != blake3::Hash::from(hash) {
+            return Err(format(
+                "damaged: its checksum does not match its contents".to_string(),
+            ));
+        }
+        let (checkpoint, _): (Checkpoint, usize) =
+            bincode::serde::decode_from_slice(&payload, config())
                 .map_err(|e| format(e.to_string()))?;
         Ok(checkpoint)
     }
@@ -131,7 +144,8 @@ mod tests {
         std::fs::write(dir.path().join(FILE), old).unwrap();
         let e = Checkpoint::load(dir.path()).unwrap_err().to_string();
         assert!(
-            e.contains("format 2, this build reads 3") && e.contains("checkpoint.bin"),
+            e.contains(&format!("format 2, this build reads {FORMAT}"))
+                && e.contains("checkpoint.bin"),
             "{e}"
         );
     }
