@@ -397,6 +397,24 @@ impl Robot {
                 "a robot needs at least one body".into(),
             ));
         }
+        self.check_names()?;
+        self.bodies.iter().try_for_each(check_body)?;
+        let parent_of = self.check_joint_tree()?;
+        for j in &self.joints {
+            check_joint_axes(j).map_err(|m| {
+                problem(
+                    format!("\"{}\"", j.name),
+                    format!("joint `{}`: {m}", j.name),
+                )
+            })?;
+        }
+        self.check_no_loop(&parent_of)?;
+        self.check_probes()?;
+        self.check_obstacles()
+    }
+
+    /// Names are unique across bodies, targets, obstacles, joints and probes, and well formed.
+    fn check_names(&self) -> Result<(), RobotProblem> {
         let mut names: Vec<&str> = Vec::new();
         let reserved = [WORLD, GROUND, COM, "touches", "time"];
         let all_named = self
@@ -426,28 +444,12 @@ impl Robot {
             }
             names.push(name);
         }
-        for b in &self.bodies {
-            let needle = format!("\"{}\"", b.name);
-            let volume = b
-                .volume()
-                .map_err(|m| problem(&needle, format!("body `{}`: {m}", b.name)))?;
-            let mass = b.mass.unwrap_or(b.density * volume);
-            if !(mass.is_finite() && mass > 0.0) {
-                return Err(problem(
-                    &needle,
-                    format!("body `{}`: mass must be positive, found {mass}", b.name),
-                ));
-            }
-            if !(finite(&b.position) && finite(&b.rotation) && b.friction >= 0.0) {
-                return Err(problem(
-                    &needle,
-                    format!(
-                        "body `{}`: position and rotation must be finite, friction >= 0",
-                        b.name
-                    ),
-                ));
-            }
-        }
+        Ok(())
+    }
+
+    /// Each joint joins known, distinct bodies, and each body hangs from one joint at most;
+    /// returns, per body, the joint it hangs from.
+    fn check_joint_tree(&self) -> Result<Vec<Option<&str>>, RobotProblem> {
         let body_names: Vec<&str> = self.bodies.iter().map(|b| b.name.as_str()).collect();
         let known_bodies = body_names.join(", ");
         let mut parent_of: Vec<Option<&str>> = vec![None; self.bodies.len()];
@@ -482,61 +484,13 @@ impl Robot {
                 )));
             }
             parent_of[child] = Some(&j.name);
-            let n = j.kind.axes();
-            let given = if j.kind == JointType::Ball && j.axes.is_empty() {
-                3
-            } else {
-                j.axes.len()
-            };
-            if given != n {
-                return Err(bad(format!(
-                    "a {} joint has {n} axes, found {} in `axes`",
-                    j.kind.name(),
-                    j.axes.len()
-                )));
-            }
-            if j.axes.iter().any(|a| !finite(a) || norm(*a) < 1e-9) {
-                return Err(bad("every axis must be a finite non-zero direction".into()));
-            }
-            for (i, a) in j.axes.iter().enumerate() {
-                for b in &j.axes[i + 1..] {
-                    let cross = [
-                        a[1] * b[2] - a[2] * b[1],
-                        a[2] * b[0] - a[0] * b[2],
-                        a[0] * b[1] - a[1] * b[0],
-                    ];
-                    if norm(cross) < 1e-6 * norm(*a) * norm(*b) {
-                        return Err(bad("two of its axes are parallel".into()));
-                    }
-                }
-            }
-            if !j.limits.is_empty() && j.limits.len() != n {
-                return Err(bad(format!(
-                    "`limits` needs one [low, high] per axis ({n}), found {}",
-                    j.limits.len()
-                )));
-            }
-            if let Some(l) = j.limits.iter().find(|l| !(finite(&l[..]) && l[0] <= l[1])) {
-                return Err(bad(format!("limits {l:?} must be finite with low <= high")));
-            }
-            let gains = [
-                ("stiffness", j.stiffness),
-                ("motor_damping", j.motor_damping),
-                ("max_torque", j.max_torque),
-                ("damping", j.damping),
-                ("armature", j.armature),
-            ];
-            if let Some((k, v)) = gains.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
-                return Err(bad(format!("`{k}` must be a number >= 0, found {v}")));
-            }
-            if !finite(&j.anchor) {
-                return Err(bad("`anchor` must be finite".into()));
-            }
-            if !j.multibody {
-                check_impulse_joint(j).map_err(bad)?;
-            }
         }
-        // A body's chain of parents must end at the world or at a root body.
+        Ok(parent_of)
+    }
+
+    /// A body's chain of parents ends at the world or at a root body.
+    fn check_no_loop(&self, parent_of: &[Option<&str>]) -> Result<(), RobotProblem> {
+        let body_names: Vec<&str> = self.bodies.iter().map(|b| b.name.as_str()).collect();
         for (i, b) in self.bodies.iter().enumerate() {
             let mut at = i;
             for _ in 0..=self.bodies.len() {
@@ -557,6 +511,13 @@ impl Robot {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// Probes name a body (or `com`) and a reference that exist.
+    fn check_probes(&self) -> Result<(), RobotProblem> {
+        let body_names: Vec<&str> = self.bodies.iter().map(|b| b.name.as_str()).collect();
+        let known_bodies = body_names.join(", ");
         let references: Vec<&str> = body_names
             .iter()
             .copied()
@@ -595,6 +556,11 @@ impl Robot {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// Obstacles have a positive size and a finite position.
+    fn check_obstacles(&self) -> Result<(), RobotProblem> {
         for o in &self.obstacles {
             if !o.size.iter().all(|v| v.is_finite() && *v > 0.0) || !finite(&o.position) {
                 return Err(problem(
@@ -699,6 +665,89 @@ pub const BODY_SENSORS: [&str; 13] = [
 ];
 /// Per-probe sensor suffixes, in reporting order.
 pub const PROBE_SENSORS: [&str; 7] = ["x", "y", "z", "distance", "vx", "vy", "vz"];
+
+/// A body has a shape with a volume, a positive mass, a finite pose and friction >= 0.
+fn check_body(b: &Body) -> Result<(), RobotProblem> {
+    let needle = format!("\"{}\"", b.name);
+    let volume = b
+        .volume()
+        .map_err(|m| problem(&needle, format!("body `{}`: {m}", b.name)))?;
+    let mass = b.mass.unwrap_or(b.density * volume);
+    if !(mass.is_finite() && mass > 0.0) {
+        return Err(problem(
+            &needle,
+            format!("body `{}`: mass must be positive, found {mass}", b.name),
+        ));
+    }
+    if !(finite(&b.position) && finite(&b.rotation) && b.friction >= 0.0) {
+        return Err(problem(
+            &needle,
+            format!(
+                "body `{}`: position and rotation must be finite, friction >= 0",
+                b.name
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A joint's axes, stops, gains and anchor fit its type (and an impulse joint's rules).
+fn check_joint_axes(j: &Joint) -> Result<(), String> {
+    let n = j.kind.axes();
+    let given = if j.kind == JointType::Ball && j.axes.is_empty() {
+        3
+    } else {
+        j.axes.len()
+    };
+    if given != n {
+        return Err(format!(
+            "a {} joint has {n} axes, found {} in `axes`",
+            j.kind.name(),
+            j.axes.len()
+        ));
+    }
+    if j.axes.iter().any(|a| !finite(a) || norm(*a) < 1e-9) {
+        return Err("every axis must be a finite non-zero direction".into());
+    }
+    for (i, a) in j.axes.iter().enumerate() {
+        for b in &j.axes[i + 1..] {
+            let cross = [
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            ];
+            if norm(cross) < 1e-6 * norm(*a) * norm(*b) {
+                return Err("two of its axes are parallel".into());
+            }
+        }
+    }
+    if !j.limits.is_empty() && j.limits.len() != n {
+        return Err(format!(
+            "`limits` needs one [low, high] per axis ({n}), found {}",
+            j.limits.len()
+        ));
+    }
+    if let Some(l) = j.limits.iter().find(|l| !(finite(&l[..]) && l[0] <= l[1])) {
+        return Err(format!("limits {l:?} must be finite with low <= high"));
+    }
+    let gains = [
+        ("stiffness", j.stiffness),
+        ("motor_damping", j.motor_damping),
+        ("max_torque", j.max_torque),
+        ("damping", j.damping),
+        ("armature", j.armature),
+    ];
+    if let Some((k, v)) = gains.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+        return Err(format!("`{k}` must be a number >= 0, found {v}"));
+    }
+    if !finite(&j.anchor) {
+        return Err("`anchor` must be finite".into());
+    }
+    if !j.multibody {
+        check_impulse_joint(j)?;
+    }
+    Ok(())
+}
 
 #[cfg(test)]
 mod tests {
