@@ -145,153 +145,190 @@ fn collider(body: &Body) -> ColliderBuilder {
         .friction(body.friction as f32)
 }
 
+/// An empty physics world with the scene's gravity, substep and solver settings.
+fn world_for(scene: &RobotScene, dt: f64) -> PhysicsWorld {
+    let mut world = PhysicsWorld::new();
+    world.gravity = Vector::new(0.0, 0.0, -(scene.gravity as f32));
+    world.integration_parameters.dt = (dt / f64::from(scene.substeps)) as f32;
+    world.integration_parameters.num_solver_iterations = scene.solver_iterations;
+    // Friction also in the solver's position-correction pass: without it a standing robot
+    // creeps (the quadruped, 2 x 2: 0.22 m sideways in 10 s; with it, 0.01 mm).
+    world.integration_parameters.friction_in_bias_pass = scene.friction_correction;
+    world
+}
+
+/// The ground (if any) and the obstacles, static colliders numbered as surroundings in that
+/// order; returns how many.
+fn insert_surroundings(
+    world: &mut PhysicsWorld,
+    model: &Robot,
+    owners: &mut HashMap<ColliderHandle, Owner>,
+) -> usize {
+    let mut surroundings = 0;
+    if model.ground.enabled {
+        let h = model.ground.height as f32;
+        let c = world.insert_collider(
+            ColliderBuilder::cuboid(500.0, 500.0, 0.5)
+                .translation(Vector::new(0.0, 0.0, h - 0.5))
+                .friction(model.ground.friction as f32),
+            None,
+        );
+        owners.insert(c, Owner::Surrounding(surroundings));
+        surroundings += 1;
+    }
+    for o in &model.obstacles {
+        let c = world.insert_collider(
+            ColliderBuilder::cuboid(
+                o.size[0] as f32 / 2.0,
+                o.size[1] as f32 / 2.0,
+                o.size[2] as f32 / 2.0,
+            )
+            .position(Pose::from_parts(v3(o.position), rotation(o.rotation)))
+            .friction(o.friction as f32),
+            None,
+        );
+        owners.insert(c, Owner::Surrounding(surroundings));
+        surroundings += 1;
+    }
+    surroundings
+}
+
+/// The robot's bodies with their colliders; a free body is also a surrounding (what touches
+/// it is sensed, `<b>.touches.<free>`), numbered after `surroundings`, which it advances.
+fn insert_bodies(
+    world: &mut PhysicsWorld,
+    model: &Robot,
+    owners: &mut HashMap<ColliderHandle, Owner>,
+    surroundings: &mut usize,
+) -> Vec<RigidBodyHandle> {
+    let groups = collision_groups(model);
+    let free: Vec<&str> = model.free_bodies().collect();
+    let mut bodies = Vec::new();
+    for (i, b) in model.bodies.iter().enumerate() {
+        let builder = if b.fixed {
+            RigidBodyBuilder::fixed()
+        } else {
+            RigidBodyBuilder::dynamic()
+        };
+        let h = world.insert_body(
+            builder
+                .pose(Pose::from_parts(v3(b.position), rotation(b.rotation)))
+                .can_sleep(false),
+        );
+        let c = collider(b).collision_groups(if b.collides {
+            groups[i]
+        } else {
+            InteractionGroups::none()
+        });
+        let c = world.insert_collider(c, Some(h));
+        if free.contains(&b.name.as_str()) {
+            owners.insert(c, Owner::Free(i, *surroundings));
+            *surroundings += 1;
+        } else {
+            owners.insert(c, Owner::Body(i));
+        }
+        bodies.push(h);
+    }
+    bodies
+}
+
+/// The joints between `bodies` (and the world), with their motors; returns the axes.
+fn insert_joints(
+    world: &mut PhysicsWorld,
+    model: &Robot,
+    bodies: &[RigidBodyHandle],
+    masses: &[f32],
+) -> Vec<Axis> {
+    let anchor_body = world.insert_body(RigidBodyBuilder::fixed());
+    let handle_of = |name: &str| -> RigidBodyHandle {
+        if name == WORLD {
+            anchor_body
+        } else {
+            let i = model.bodies.iter().position(|b| b.name == name);
+            bodies[i.expect("validated: joints name known bodies")]
+        }
+    };
+    let mut axes = Vec::new();
+    let mut passive = Vec::new();
+    for j in &model.joints {
+        let child_index = model.bodies.iter().position(|b| b.name == j.child);
+        let child_mass = masses[child_index.expect("validated")];
+        let directions: Vec<Vector> = if j.kind == JointType::Ball && j.axes.is_empty() {
+            vec![Vector::X, Vector::Y, Vector::Z]
+        } else {
+            j.axes.iter().map(|a| v3(*a).normalize()).collect()
+        };
+        let pair = (handle_of(&j.parent), handle_of(&j.child));
+        let (a, p) = joints::build(world, j, pair, &directions, child_mass);
+        axes.extend(a);
+        passive.extend(p);
+    }
+    // Damping and armature once the trees are complete (rapier resets them as it links
+    // bodies): none on the free-floating roots' six degrees of freedom (rapier's default
+    // puts 0.1 on every angular one), the joint's own on each axis.
+    for h in bodies {
+        let Some(id) = world.multibody_joints.rigid_body_link(*h).copied() else {
+            continue;
+        };
+        if id.id == 0 {
+            let mb = world
+                .multibody_joints
+                .get_multibody_mut(id.multibody)
+                .expect("linked");
+            let n = mb.root().joint().ndofs();
+            mb.damping_mut().rows_mut(0, n).fill(0.0);
+        }
+    }
+    for (link, damping, armature) in passive {
+        let (mb, id) = world.multibody_joints.get_mut(link).expect("inserted");
+        let dof = mb.link(id).expect("inserted link").assembly_id();
+        mb.damping_mut()[dof] = damping;
+        mb.armature_mut()[dof] = armature;
+    }
+    axes
+}
+
+/// Where each probe measures: its body (or the centre of mass) and its reference frame.
+fn probes_of(model: &Robot) -> Vec<ProbeAt> {
+    let body_index = |name: &str| model.bodies.iter().position(|b| b.name == name);
+    model
+        .probes
+        .iter()
+        .map(|p| ProbeAt {
+            body: body_index(&p.body),
+            point: v3(p.point),
+            frame: match body_index(&p.relative_to) {
+                Some(i) => Frame::Body(i, v3(p.offset)),
+                None => {
+                    let target = model.targets.iter().find(|t| t.name == p.relative_to);
+                    // A target's position, or the world's origin.
+                    Frame::Fixed(target.map_or(Vector::ZERO, |t| v3(t.position)) + v3(p.offset))
+                }
+            },
+        })
+        .collect()
+}
+
 impl RobotSim {
     pub fn new(model: &Robot, scene: &RobotScene, dt: f64) -> Self {
-        let mut world = PhysicsWorld::new();
-        world.gravity = Vector::new(0.0, 0.0, -(scene.gravity as f32));
-        let substeps = scene.substeps;
-        world.integration_parameters.dt = (dt / f64::from(substeps)) as f32;
-        world.integration_parameters.num_solver_iterations = scene.solver_iterations;
-        // Friction also in the solver's position-correction pass: without it a standing robot
-        // creeps (the quadruped, 2 x 2: 0.22 m sideways in 10 s; with it, 0.01 mm).
-        world.integration_parameters.friction_in_bias_pass = scene.friction_correction;
+        let mut world = world_for(scene, dt);
         let mut owners = HashMap::new();
-
-        let mut surroundings = 0;
-        if model.ground.enabled {
-            let h = model.ground.height as f32;
-            let c = world.insert_collider(
-                ColliderBuilder::cuboid(500.0, 500.0, 0.5)
-                    .translation(Vector::new(0.0, 0.0, h - 0.5))
-                    .friction(model.ground.friction as f32),
-                None,
-            );
-            owners.insert(c, Owner::Surrounding(surroundings));
-            surroundings += 1;
-        }
-        for o in &model.obstacles {
-            let c = world.insert_collider(
-                ColliderBuilder::cuboid(
-                    o.size[0] as f32 / 2.0,
-                    o.size[1] as f32 / 2.0,
-                    o.size[2] as f32 / 2.0,
-                )
-                .position(Pose::from_parts(v3(o.position), rotation(o.rotation)))
-                .friction(o.friction as f32),
-                None,
-            );
-            owners.insert(c, Owner::Surrounding(surroundings));
-            surroundings += 1;
-        }
-
-        let groups = collision_groups(model);
-        let free: Vec<&str> = model.free_bodies().collect();
-        let mut bodies = Vec::new();
-        let mut masses = Vec::new();
-        for (i, b) in model.bodies.iter().enumerate() {
-            let builder = if b.fixed {
-                RigidBodyBuilder::fixed()
-            } else {
-                RigidBodyBuilder::dynamic()
-            };
-            let h = world.insert_body(
-                builder
-                    .pose(Pose::from_parts(v3(b.position), rotation(b.rotation)))
-                    .can_sleep(false),
-            );
-            let c = collider(b).collision_groups(if b.collides {
-                groups[i]
-            } else {
-                InteractionGroups::none()
-            });
-            let c = world.insert_collider(c, Some(h));
-            // A free body is also a surrounding: what touches it is sensed (`<b>.touches.<free>`).
-            if free.contains(&b.name.as_str()) {
-                owners.insert(c, Owner::Free(i, surroundings));
-                surroundings += 1;
-            } else {
-                owners.insert(c, Owner::Body(i));
-            }
-            bodies.push(h);
-            masses.push(b.mass() as f32);
-        }
-        let anchor_body = world.insert_body(RigidBodyBuilder::fixed());
-        let handle_of = |name: &str| -> RigidBodyHandle {
-            if name == WORLD {
-                anchor_body
-            } else {
-                let i = model.bodies.iter().position(|b| b.name == name);
-                bodies[i.expect("validated: joints name known bodies")]
-            }
-        };
-
-        let mut axes = Vec::new();
-        let mut passive = Vec::new();
-        for j in &model.joints {
-            let child_index = model.bodies.iter().position(|b| b.name == j.child);
-            let child_mass = masses[child_index.expect("validated")];
-            let directions: Vec<Vector> = if j.kind == JointType::Ball && j.axes.is_empty() {
-                vec![Vector::X, Vector::Y, Vector::Z]
-            } else {
-                j.axes.iter().map(|a| v3(*a).normalize()).collect()
-            };
-            let pair = (handle_of(&j.parent), handle_of(&j.child));
-            let (a, p) = joints::build(&mut world, j, pair, &directions, child_mass);
-            axes.extend(a);
-            passive.extend(p);
-        }
-        // Damping and armature once the trees are complete (rapier resets them as it links
-        // bodies): none on the free-floating roots' six degrees of freedom (rapier's default
-        // puts 0.1 on every angular one), the joint's own on each axis.
-        for h in &bodies {
-            let Some(id) = world.multibody_joints.rigid_body_link(*h).copied() else {
-                continue;
-            };
-            if id.id == 0 {
-                let mb = world
-                    .multibody_joints
-                    .get_multibody_mut(id.multibody)
-                    .expect("linked");
-                let n = mb.root().joint().ndofs();
-                mb.damping_mut().rows_mut(0, n).fill(0.0);
-            }
-        }
-        for (link, damping, armature) in passive {
-            let (mb, id) = world.multibody_joints.get_mut(link).expect("inserted");
-            let dof = mb.link(id).expect("inserted link").assembly_id();
-            mb.damping_mut()[dof] = damping;
-            mb.armature_mut()[dof] = armature;
-        }
-
-        let body_index = |name: &str| model.bodies.iter().position(|b| b.name == name);
-        let probes = model
-            .probes
-            .iter()
-            .map(|p| ProbeAt {
-                body: body_index(&p.body),
-                point: v3(p.point),
-                frame: match body_index(&p.relative_to) {
-                    Some(i) => Frame::Body(i, v3(p.offset)),
-                    None => {
-                        let target = model.targets.iter().find(|t| t.name == p.relative_to);
-                        // A target's position, or the world's origin.
-                        Frame::Fixed(target.map_or(Vector::ZERO, |t| v3(t.position)) + v3(p.offset))
-                    }
-                },
-            })
-            .collect();
+        let mut surroundings = insert_surroundings(&mut world, model, &mut owners);
+        let bodies = insert_bodies(&mut world, model, &mut owners, &mut surroundings);
+        let masses: Vec<f32> = model.bodies.iter().map(|b| b.mass() as f32).collect();
+        let axes = insert_joints(&mut world, model, &bodies, &masses);
         let n = model.bodies.len();
         let mut sim = RobotSim {
             world,
             bodies,
             masses,
             axes,
-            probes,
+            probes: probes_of(model),
             owners,
             surroundings,
             touching: vec![false; (n + 1) * surroundings],
             yaw: vec![0.0; n],
-            substeps,
+            substeps: scene.substeps,
             dt: dt as f32,
             profile: scene.hold_profile,
         };
