@@ -88,8 +88,8 @@ fn a_worker_killed_mid_run_changes_nothing() {
     let mut killed = false;
     finish(c, |line| {
         if !killed && line.starts_with("gen 2 ") {
-            // SIGKILL while generation 3 is being evaluated (its evaluations take ~10 ms each).
-            std::thread::sleep(std::time::Duration::from_millis(20));
+            // SIGKILL while generation 3 is being evaluated: at once, for a generation's
+            // batches take a few milliseconds.
             victim.0.kill().unwrap();
             killed = true;
         }

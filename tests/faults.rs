@@ -4,7 +4,7 @@
 
 mod support;
 
-use protocol::message::{EvalReply, Evaluation, WorkerHello};
+use protocol::message::{EvalReply, EvalResult, Score, WorkerHello};
 use protocol::{Envelope, Message};
 use rand::{Rng, SeedableRng};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -26,8 +26,7 @@ fn a_stopped_worker_is_worked_around_and_its_return_changes_nothing() {
     let mut stopped_at = None;
     finish(c, |line| {
         if line.starts_with("gen 1 ") && stopped_at.is_none() {
-            // While generation 2 is being evaluated.
-            std::thread::sleep(Duration::from_millis(20));
+            // While generation 2 is being evaluated (at once: its batches take milliseconds).
             hung.signal("STOP");
             stopped_at = Some(std::time::Instant::now());
         }
@@ -92,15 +91,17 @@ fn bad_frames(rng: &mut rand_chacha::ChaCha8Rng, eval_id: Option<u64>) -> Vec<Ve
         .collect();
     let reply = |eval_id: u64, fitness: f64| {
         Envelope::encode(&Message::Reply(EvalReply {
-            eval_id,
             worker_id: "flood".into(),
-            outcome: Ok(Evaluation {
-                fitness,
-                measurements: vec![],
-                exploded: false,
-                not_finite: false,
-                steps: 1,
-            }),
+            results: vec![EvalResult {
+                eval_id,
+                micros: 1,
+                outcome: Ok(Score {
+                    fitness,
+                    exploded: false,
+                    not_finite: false,
+                    steps: 1,
+                }),
+            }],
         }))
         .unwrap()
     };
@@ -189,7 +190,7 @@ async fn flood(port: u16, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender<
             let id = q
                 .payload()
                 .and_then(|p| match Envelope::decode(&p.to_bytes()) {
-                    Ok(Message::Evaluate(r)) => Some(r.eval_id),
+                    Ok(Message::Evaluate(r)) => r.evals.first().map(|e| e.eval_id),
                     _ => None,
                 });
             for frame in bad_frames(&mut rng, id) {

@@ -41,10 +41,53 @@ pub enum Command {
         seconds: Option<f64>,
     },
     /// Run the jobs of a comparison file over its seeds and tabulate their final fitness.
-    Compare(crate::compare::CompareArgs),
+    Compare(CompareArgs),
+    /// Measure dispatch: a short and a long job in process and through local workers, side by side.
+    Bench(BenchArgs),
     /// Serve evaluations as a worker (how the coordinator starts its local workers).
     #[command(hide = true)]
     Worker(WorkerArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct CompareArgs {
+    /// The comparison file, e.g. `scenarios/quadruped.compare.toml`.
+    pub file: PathBuf,
+    /// Where the runs and the table go (default: `runs/compare-<file>`). Running the same
+    /// command again skips the runs that finished and continues the one that did not.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override every job's generation budget (for a quick look; the table says so).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub generations: Option<u32>,
+    /// Local workers are started once for the whole comparison.
+    #[command(flatten)]
+    pub eval: EvalArgs,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// The job with short evaluations.
+    #[arg(long, default_value = "scenarios/pendulum-boxes-classic.toml")]
+    pub short: PathBuf,
+    /// Its generation budget (the job's own 100 take a fraction of a second in process).
+    #[arg(long, default_value_t = 400)]
+    pub short_generations: u32,
+    /// The job with long evaluations.
+    #[arg(long, default_value = "scenarios/pendulum-pid.toml")]
+    pub long: PathBuf,
+    /// Its generation budget (default: the job's).
+    #[arg(long)]
+    pub long_generations: Option<u32>,
+    /// Local workers of the bus runs, one run per value (repeatable: `--workers 2 --workers 32`).
+    #[arg(long, default_values_t = [2])]
+    pub workers: Vec<usize>,
+    /// Threads of the in-process runs.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Where the runs go (default: `runs/bench`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -192,6 +235,7 @@ impl RunArgs {
             run_dir,
             evaluators,
             progress: !self.eval.no_progress,
+            lines: true,
             resume,
         })
     }

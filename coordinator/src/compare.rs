@@ -2,7 +2,7 @@
 //! `coordinator --job` runs it, and tabulates their final fitness (`comparison.md`, `comparison.csv`).
 
 use crate::checkpoint::Checkpoint;
-use crate::cli::{CliError, EvalArgs, RunArgs};
+use crate::cli::{CliError, CompareArgs, RunArgs};
 use crate::local::{free_loopback_port, LocalWorkers};
 use crate::run::{Evaluators, RunError};
 use protocol::job::PopulationSize;
@@ -13,22 +13,6 @@ use std::path::{Path, PathBuf};
 use tokio_util::sync::CancellationToken;
 use toml::Spanned;
 use tracing::{info, instrument};
-
-#[derive(Debug, clap::Args)]
-pub struct CompareArgs {
-    /// The comparison file, e.g. `scenarios/quadruped.compare.toml`.
-    pub file: PathBuf,
-    /// Where the runs and the table go (default: `runs/compare-<file>`). Running the same
-    /// command again skips the runs that finished and continues the one that did not.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Override every job's generation budget (for a quick look; the table says so).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
-    pub generations: Option<u32>,
-    /// Local workers are started once for the whole comparison.
-    #[command(flatten)]
-    pub eval: EvalArgs,
-}
 
 #[derive(Debug, thiserror::Error)]
 pub enum CompareError {

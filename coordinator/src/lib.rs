@@ -1,6 +1,7 @@
 //! GGE cluster coordinator: owns the population and the GA, dispatches evaluations to workers
 //! over Zenoh, and writes the run directory.
 
+pub mod bench;
 pub mod checkpoint;
 pub mod cli;
 pub mod compare;
@@ -11,5 +12,6 @@ pub mod output;
 pub mod plot;
 pub mod replay;
 pub mod run;
+pub mod scheduler;
 
 pub use run::{run, RunConfig, Summary};

@@ -30,6 +30,9 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 report.out.display()
             );
         }
+        Some(Command::Bench(args)) => {
+            println!("{}", coordinator::bench::bench(args, shutdown).await?);
+        }
         Some(Command::Replay {
             job,
             best,

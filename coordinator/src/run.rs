@@ -2,13 +2,14 @@
 //! advance the GA, write the run directory.
 
 use crate::checkpoint::{Champion, Checkpoint};
-use crate::dispatch::{Counters, DispatchError, Dispatcher, Task};
-use crate::ga::{Evolution, GaError};
+use crate::dispatch::{DispatchError, Dispatcher};
+use crate::ga::{Evolution, GaError, GenerationStats};
 use crate::local::LocalWorkers;
 use crate::output::{generation_line, Best, OutputError, RunDir};
+use crate::scheduler::{Counters, Task};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use protocol::message::{Evaluation, JobBundle};
-use protocol::{keys, Envelope, Job, Message};
+use protocol::message::{EvalFailure, JobBundle, Score};
+use protocol::{keys, Envelope, Job, Message, MessageError};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use tokio_util::sync::CancellationToken;
@@ -39,6 +40,8 @@ pub struct RunConfig {
     pub run_dir: PathBuf,
     pub evaluators: Evaluators,
     pub progress: bool,
+    /// Print a line per generation.
+    pub lines: bool,
     /// Continue from this state (`--resume`) instead of starting afresh.
     pub resume: Option<Box<Checkpoint>>,
 }
@@ -58,8 +61,12 @@ pub enum RunError {
         exe: PathBuf,
         source: std::io::Error,
     },
-    #[error("in-process evaluation of individual {index} failed: {reason}")]
-    Evaluation { index: usize, reason: String },
+    #[error("in-process evaluation of individual {index}: {failure}")]
+    Evaluation { index: usize, failure: EvalFailure },
+    #[error("an in-process evaluation thread panicked outside an evaluation")]
+    Thread,
+    #[error("job {job} cannot be served to workers: {error}")]
+    Bundle { job: String, error: MessageError },
     #[error("replaying the champion: {0}")]
     Replay(#[from] crate::replay::ReplayError),
 }
@@ -99,7 +106,7 @@ struct Flags {
 }
 
 impl Flags {
-    fn count(&mut self, e: &Evaluation) {
+    fn count(&mut self, e: &Score) {
         self.exploded += u64::from(e.exploded);
         self.not_finite += u64::from(e.not_finite);
     }
@@ -108,163 +115,258 @@ impl Flags {
 /// A checkpoint is also written while a generation runs, at most this often.
 const CHECKPOINT_EVERY: Duration = Duration::from_secs(2);
 
+/// The bus side of a run: its session, dispatcher and local workers.
+struct Bus {
+    session: zenoh::Session,
+    dispatcher: Dispatcher,
+    local: LocalWorkers,
+}
+
 /// Runs the job to its end (or until `shutdown`).
 #[instrument(skip_all, fields(job = %config.job.file.name, run = %config.run_id, seed = config.seed))]
 pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summary, RunError> {
-    let job = &config.job;
-    let (mut state, mut dir) = match config.resume {
-        Some(checkpoint) => {
-            let dir = RunDir::resume(&config.run_dir, checkpoint.rows)?;
-            info!(
-                generation = checkpoint.evolution.generation(),
-                rows = checkpoint.rows,
-                "resuming"
-            );
-            (*checkpoint, dir)
-        }
-        None => {
-            let evolution = Evolution::try_with_phases(
-                job.file.ga.clone(),
-                job.layout.genes().to_vec(),
-                job.gene_phases(),
-                config.seed,
-            )?;
-            let origin = job.file.name.clone();
-            (
-                Checkpoint::new(
-                    config.run_id.clone(),
-                    config.seed,
-                    origin,
-                    job.source.clone(),
-                    job.includes.clone(),
-                    evolution,
-                ),
-                RunDir::create(&config.run_dir)?,
-            )
-        }
-    };
+    let (mut state, mut dir) = open_run(&config)?;
     let mut bus = match &config.evaluators {
         Evaluators::InProcess { .. } => None,
-        Evaluators::Bus {
-            bus,
-            local,
-            exe,
-            endpoint,
-            min_workers,
-            initial_lease,
-        } => {
-            let session = zenoh::open((**bus).clone()).await?;
-            serve_job(&session, &config.run_id, job, shutdown.clone()).await?;
-            let workers =
-                LocalWorkers::spawn(exe, *local, endpoint).map_err(|source| RunError::Spawn {
-                    exe: exe.clone(),
-                    source,
-                })?;
-            let mut dispatcher = Dispatcher::new(
-                session.clone(),
-                config.run_id.clone(),
-                job.digest.clone(),
-                worker::SIMULATOR.to_string(),
-                *initial_lease,
-            )
-            .await?;
-            info!(wanted = *min_workers, "waiting for workers");
-            dispatcher.wait_for_workers(*min_workers, &shutdown).await?;
-            Some((session, dispatcher, workers))
-        }
+        Evaluators::Bus { .. } => Some(start_bus(&config, &shutdown).await?),
     };
     let started = Instant::now();
     let evaluations_before = state.evolution.evaluations();
     let last = loop {
-        let generation = state.evolution.generation();
-        let phase = state.evolution.phase();
-        let phase_name = job.phases.get(phase).map(|p| p.name.as_str());
-        if let Some(p) = job.phases.get(phase).filter(|p| p.start == generation) {
-            let formula = job.formula_of(phase).text();
-            info!(phase = %p.name, generation, subnetworks = ?p.subnetworks, formula, "phase starts");
-        }
-        // Elites carried over, and evaluations finished before a resume, keep their fitness.
-        let tasks: Vec<Task> = state
-            .evolution
-            .missing()
-            .into_iter()
-            .map(|index| Task {
-                index,
-                genome: state.evolution.population()[index].clone(),
-                seed: state.evolution.eval_seed(index),
-                phase: phase as u32,
-            })
-            .collect();
-        let bar = progress_bar(config.progress, generation, tasks.len());
-        let gen_started = Instant::now();
-        let mut flags = Flags::default();
-        let workers = match (&config.evaluators, bus.as_mut()) {
-            (_, Some((_, dispatcher, _))) => {
-                let mut saved = Instant::now();
-                let mut failure = None;
-                dispatcher
-                    .evaluate(generation, &tasks, &shutdown, |task, e, workers| {
-                        flags.count(e);
-                        if let Err(err) = state.evolution.record(task.index, e.fitness) {
-                            failure.get_or_insert(err);
-                        }
-                        if saved.elapsed() >= CHECKPOINT_EVERY {
-                            if let Err(err) = state.save(&dir.path) {
-                                warn!(error = %err, "checkpoint not written");
-                            }
-                            saved = Instant::now();
-                        }
-                        bar.inc(1);
-                        let rate =
-                            bar.position() as f64 / gen_started.elapsed().as_secs_f64().max(1e-9);
-                        bar.set_message(format!("workers {workers}  {rate:.0} evals/s"));
-                    })
-                    .await?;
-                if let Some(err) = failure {
-                    return Err(err.into());
-                }
-                dispatcher.worker_count()
-            }
-            (Evaluators::InProcess { threads }, None) => {
-                for (task, e) in tasks
-                    .iter()
-                    .zip(evaluate_in_process(job, &tasks, *threads, &bar)?)
-                {
-                    flags.count(&e);
-                    state.evolution.record(task.index, e.fitness)?;
-                }
-                *threads
-            }
-            (Evaluators::Bus { .. }, None) => unreachable!("a bus run has a dispatcher"),
-        };
-        bar.finish_and_clear();
-        let rate = tasks.len() as f64 / gen_started.elapsed().as_secs_f64().max(1e-9);
-        state.exploded += flags.exploded;
-        state.not_finite += flags.not_finite;
-        update_champion(&mut state, job.minimises());
-        let stats = state.evolution.advance()?;
-        dir.record(&stats)?;
-        state.rows = stats.generation + 1;
-        state.save(&dir.path)?;
-        if let Some(c) = &state.champion {
-            dir.write_best(&Best::new(job, c))?;
-        }
-        let mut line = generation_line(&stats, rate, workers, flags.exploded, flags.not_finite);
-        if let Some(name) = phase_name {
-            line.push_str(&format!("  phase {name}"));
-        }
-        println!("{line}");
+        let stats = run_generation(&config, &mut state, &mut dir, bus.as_mut(), &shutdown).await?;
         if state.evolution.finished() || shutdown.is_cancelled() {
             break stats;
         }
     };
-    let wall = started.elapsed().as_secs_f64();
+    let counters = bus.as_ref().map(|b| b.dispatcher.counters().clone());
     let evaluated = last.evaluations - evaluations_before;
+    let mut summary = summarise(&config, &state, &dir, &last, started, evaluated)?;
+    summary.dispatch = counters.unwrap_or_default();
+    dir.write_summary(&summary)?;
+    dir.write_plot(&format!("{} (seed {})", config.job.file.name, config.seed))?;
+    if let Some(bus) = bus {
+        drop(bus.dispatcher);
+        drop(bus.local);
+        bus.session.close().await?;
+    }
+    Ok(summary)
+}
+
+/// The run's state and directory: from its checkpoint with `--resume`, else afresh.
+fn open_run(config: &RunConfig) -> Result<(Checkpoint, RunDir), RunError> {
+    let job = &config.job;
+    if let Some(checkpoint) = &config.resume {
+        let dir = RunDir::resume(&config.run_dir, checkpoint.rows)?;
+        info!(
+            generation = checkpoint.evolution.generation(),
+            rows = checkpoint.rows,
+            "resuming"
+        );
+        return Ok(((**checkpoint).clone(), dir));
+    }
+    let evolution = Evolution::try_with_phases(
+        job.file.ga.clone(),
+        job.layout.genes().to_vec(),
+        job.gene_phases(),
+        config.seed,
+    )?;
+    let state = Checkpoint::new(
+        config.run_id.clone(),
+        config.seed,
+        job.file.name.clone(),
+        job.source.clone(),
+        job.includes.clone(),
+        evolution,
+    );
+    Ok((state, RunDir::create(&config.run_dir)?))
+}
+
+/// Opens the session, serves the job, starts the local workers and waits for enough workers.
+async fn start_bus(config: &RunConfig, shutdown: &CancellationToken) -> Result<Bus, RunError> {
+    let Evaluators::Bus {
+        bus,
+        local,
+        exe,
+        endpoint,
+        min_workers,
+        initial_lease,
+    } = &config.evaluators
+    else {
+        unreachable!("called for a bus run")
+    };
+    let job = &config.job;
+    let session = zenoh::open((**bus).clone()).await?;
+    serve_job(&session, &config.run_id, job, shutdown.clone()).await?;
+    let workers = LocalWorkers::spawn(exe, *local, endpoint).map_err(|source| RunError::Spawn {
+        exe: exe.clone(),
+        source,
+    })?;
+    let mut dispatcher = Dispatcher::new(
+        session.clone(),
+        config.run_id.clone(),
+        job.digest.clone(),
+        worker::SIMULATOR.to_string(),
+        *initial_lease,
+    )
+    .await?;
+    info!(wanted = *min_workers, "waiting for workers");
+    dispatcher.wait_for_workers(*min_workers, shutdown).await?;
+    Ok(Bus {
+        session,
+        dispatcher,
+        local: workers,
+    })
+}
+
+/// The evaluations the current generation still needs (elites carried over, and evaluations
+/// finished before a resume, keep their fitness).
+fn tasks_of(evolution: &Evolution) -> Vec<Task> {
+    let phase = evolution.phase() as u32;
+    evolution
+        .missing()
+        .into_iter()
+        .map(|index| Task {
+            index,
+            genome: evolution.population()[index].clone(),
+            seed: evolution.eval_seed(index),
+            phase,
+        })
+        .collect()
+}
+
+/// Evaluates the current generation, closes it, and prints its line.
+async fn run_generation(
+    config: &RunConfig,
+    state: &mut Checkpoint,
+    dir: &mut RunDir,
+    bus: Option<&mut Bus>,
+    shutdown: &CancellationToken,
+) -> Result<GenerationStats, RunError> {
+    let job = &config.job;
+    let generation = state.evolution.generation();
+    let phase = state.evolution.phase();
+    if let Some(p) = job.phases.get(phase).filter(|p| p.start == generation) {
+        let formula = job.formula_of(phase).text();
+        info!(phase = %p.name, generation, subnetworks = ?p.subnetworks, formula, "phase starts");
+    }
+    let tasks = tasks_of(&state.evolution);
+    let count = tasks.len();
+    let bar = progress_bar(config.progress, generation, count);
+    let started = Instant::now();
+    let (flags, workers) = match (bus, &config.evaluators) {
+        (Some(bus), _) => {
+            let flags =
+                evaluate_on_bus(&mut bus.dispatcher, state, &dir.path, tasks, &bar, shutdown)
+                    .await?;
+            (flags, bus.dispatcher.worker_count())
+        }
+        (None, Evaluators::InProcess { threads }) => {
+            let mut flags = Flags::default();
+            for (task, score) in tasks
+                .iter()
+                .zip(evaluate_in_process(job, &tasks, *threads, &bar)?)
+            {
+                flags.count(&score);
+                state.evolution.record(task.index, score.fitness)?;
+            }
+            (flags, *threads)
+        }
+        (None, Evaluators::Bus { .. }) => unreachable!("a bus run has a dispatcher"),
+    };
+    bar.finish_and_clear();
+    let rate = count as f64 / started.elapsed().as_secs_f64().max(1e-9);
+    close_generation(job, state, dir, &flags, rate, workers, config.lines)
+}
+
+/// Evaluates `tasks` on the workers, recording each fitness as it lands and checkpointing
+/// now and then.
+async fn evaluate_on_bus(
+    dispatcher: &mut Dispatcher,
+    state: &mut Checkpoint,
+    dir: &Path,
+    tasks: Vec<Task>,
+    bar: &ProgressBar,
+    shutdown: &CancellationToken,
+) -> Result<Flags, RunError> {
+    let mut flags = Flags::default();
+    let mut saved = Instant::now();
+    let mut failure = None;
+    let started = Instant::now();
+    let generation = state.evolution.generation();
+    dispatcher
+        .evaluate(generation, tasks, shutdown, |index, score, workers| {
+            flags.count(score);
+            if let Err(err) = state.evolution.record(index, score.fitness) {
+                failure.get_or_insert(err);
+            }
+            if saved.elapsed() >= CHECKPOINT_EVERY {
+                if let Err(err) = state.save(dir) {
+                    warn!(error = %err, "checkpoint not written");
+                }
+                saved = Instant::now();
+            }
+            bar.inc(1);
+            let rate = bar.position() as f64 / started.elapsed().as_secs_f64().max(1e-9);
+            bar.set_message(format!("workers {workers}  {rate:.0} evals/s"));
+        })
+        .await?;
+    match failure {
+        Some(err) => Err(err.into()),
+        None => Ok(flags),
+    }
+}
+
+/// Takes the complete generation into the champion and the run directory, breeds the next,
+/// and prints the generation's line.
+fn close_generation(
+    job: &Job,
+    state: &mut Checkpoint,
+    dir: &mut RunDir,
+    flags: &Flags,
+    rate: f64,
+    workers: usize,
+    lines: bool,
+) -> Result<GenerationStats, RunError> {
+    let phase_name = job
+        .phases
+        .get(state.evolution.phase())
+        .map(|p| p.name.clone());
+    state.exploded += flags.exploded;
+    state.not_finite += flags.not_finite;
+    update_champion(state, job.minimises());
+    let stats = state.evolution.advance()?;
+    dir.record(&stats)?;
+    state.rows = stats.generation + 1;
+    state.save(&dir.path)?;
+    if let Some(c) = &state.champion {
+        dir.write_best(&Best::new(job, c))?;
+    }
+    let mut line = generation_line(&stats, rate, workers, flags.exploded, flags.not_finite);
+    if let Some(name) = phase_name {
+        line.push_str(&format!("  phase {name}"));
+    }
+    if lines {
+        println!("{line}");
+    }
+    Ok(stats)
+}
+
+/// The run's summary (without the dispatch counters); replays the champion on the way.
+fn summarise(
+    config: &RunConfig,
+    state: &Checkpoint,
+    dir: &RunDir,
+    last: &GenerationStats,
+    started: Instant,
+    evaluated: u64,
+) -> Result<Summary, RunError> {
+    let job = &config.job;
+    let wall = started.elapsed().as_secs_f64();
     let walk = match &state.champion {
         Some(c) => replay_champion(job, &Best::new(job, c), &dir.path)?,
         None => None,
     };
-    let summary = Summary {
+    Ok(Summary {
         job: job.file.name.clone(),
         run_id: config.run_id.clone(),
         seed: config.seed,
@@ -279,20 +381,9 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         not_finite: state.not_finite,
         wall_seconds: wall,
         evaluations_per_second: evaluated as f64 / wall.max(1e-9),
-        dispatch: bus
-            .as_ref()
-            .map(|(_, d, _)| d.counters.clone())
-            .unwrap_or_default(),
+        dispatch: Counters::default(),
         walk,
-    };
-    dir.write_summary(&summary)?;
-    dir.write_plot(&format!("{} (seed {})", job.file.name, config.seed))?;
-    if let Some((session, dispatcher, workers)) = bus {
-        drop(dispatcher);
-        drop(workers);
-        session.close().await?;
-    }
-    Ok(summary)
+    })
 }
 
 /// Replays the champion into `replay.csv` in the run directory, for `[simulation]
@@ -322,7 +413,10 @@ async fn serve_job(
         source: job.source.clone(),
         includes: job.includes.clone(),
     }))
-    .expect("a job file is far below the frame limit");
+    .map_err(|error| RunError::Bundle {
+        job: job.file.name.clone(),
+        error,
+    })?;
     let queryable = session.declare_queryable(&key).await?;
     tokio::spawn(async move {
         loop {
@@ -391,13 +485,14 @@ fn progress_bar(enabled: bool, generation: u32, len: usize) -> ProgressBar {
     bar
 }
 
-/// Evaluates tasks on `threads` threads of this process, without the bus.
+/// Evaluates tasks on `threads` threads of this process, without the bus. A failing (or
+/// panicking) evaluation is an error, as a worker's is on the bus.
 fn evaluate_in_process(
     job: &Job,
     tasks: &[Task],
     threads: usize,
     bar: &ProgressBar,
-) -> Result<Vec<Evaluation>, RunError> {
+) -> Result<Vec<Score>, RunError> {
     let threads = threads.max(1);
     let chunk = tasks.len().div_ceil(threads).max(1);
     std::thread::scope(|s| {
@@ -408,12 +503,12 @@ fn evaluate_in_process(
                     part.iter()
                         .map(|t| {
                             let phase = t.phase as usize;
-                            let r = worker::evaluate_phase(job, &t.genome, t.seed, phase).map_err(
-                                |e| RunError::Evaluation {
+                            let r = worker::evaluate_guarded(job, &t.genome, t.seed, phase)
+                                .map(|e| Score::from(&e))
+                                .map_err(|failure| RunError::Evaluation {
                                     index: t.index,
-                                    reason: e.to_string(),
-                                },
-                            );
+                                    failure,
+                                });
                             bar.inc(1);
                             r
                         })
@@ -423,7 +518,7 @@ fn evaluate_in_process(
             .collect();
         let mut out = Vec::with_capacity(tasks.len());
         for h in handles {
-            out.extend(h.join().expect("an evaluation thread panicked")?);
+            out.extend(h.join().map_err(|_| RunError::Thread)??);
         }
         Ok(out)
     })

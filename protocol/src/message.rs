@@ -5,8 +5,8 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Bumped whenever a message type changes shape.
-pub const PROTOCOL_VERSION: u16 = 2;
+/// Bumped whenever a message type changes shape (3: batched requests, typed failures).
+pub const PROTOCOL_VERSION: u16 = 3;
 /// No frame may be larger than this (a job with its robot files fits well inside).
 pub const MAX_FRAME_BYTES: usize = 4 << 20;
 
@@ -36,13 +36,19 @@ pub struct WorkerHello {
     pub simulator: String,
 }
 
-/// Ask a worker to evaluate one genome of one job.
+/// Ask a worker to evaluate some genomes of one job, in order, and answer them in one reply.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalRequest {
     pub run_id: String,
     /// BLAKE3 of the job text; the worker fetches the job under this digest if it has not got it.
     pub job_digest: String,
-    /// Unique within the run; a reply carries it back.
+    pub evals: Vec<EvalItem>,
+}
+
+/// One evaluation of a request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalItem {
+    /// Unique within the run; its result carries it back.
     pub eval_id: u64,
     pub genome: Vec<f64>,
     /// The evaluation's own seed (initial-state noise, sensor noise), derived from the run seed.
@@ -65,12 +71,52 @@ pub struct Evaluation {
     pub steps: u32,
 }
 
+/// What the coordinator keeps of an evaluation: the fitness and its flags (the measurements
+/// stay on the worker; a replay recomputes them).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Score {
+    pub fitness: f64,
+    pub exploded: bool,
+    pub not_finite: bool,
+    pub steps: u32,
+}
+
+impl From<&Evaluation> for Score {
+    fn from(e: &Evaluation) -> Self {
+        Score {
+            fitness: e.fitness,
+            exploded: e.exploded,
+            not_finite: e.not_finite,
+            steps: e.steps,
+        }
+    }
+}
+
+/// Why a worker could not make one evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+pub enum EvalFailure {
+    /// The evaluation returned an error (a genome that does not fit the layout, a bad network).
+    #[error("evaluation failed: {0}")]
+    Error(String),
+    /// The evaluation panicked; the panic's message.
+    #[error("evaluation panicked: {0}")]
+    Panicked(String),
+}
+
+/// The answer to one [`EvalItem`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalResult {
+    pub eval_id: u64,
+    /// Microseconds the worker spent on it (how the coordinator sizes batches and leases).
+    pub micros: u64,
+    pub outcome: Result<Score, EvalFailure>,
+}
+
+/// The answer to an [`EvalRequest`]: one result per evaluation, in the request's order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalReply {
-    pub eval_id: u64,
     pub worker_id: String,
-    /// The evaluation, or why the worker could not make it (unknown job, bad genome).
-    pub outcome: Result<Evaluation, String>,
+    pub results: Vec<EvalResult>,
 }
 
 /// A job as workers receive it: its text and the simulator build it expects.
@@ -159,10 +205,12 @@ mod tests {
         Message::Evaluate(EvalRequest {
             run_id: "r1".into(),
             job_digest: "ab".into(),
-            eval_id: 7,
-            genome: vec![0.5, -1.25],
-            seed: 42,
-            phase: 1,
+            evals: vec![EvalItem {
+                eval_id: 7,
+                genome: vec![0.5, -1.25],
+                seed: 42,
+                phase: 1,
+            }],
         })
     }
 

@@ -4,6 +4,7 @@ pub mod boxes;
 pub mod cartpole;
 pub mod evaluate;
 pub mod executor;
+pub mod guarded;
 mod joints;
 pub mod measure;
 pub mod robot;
@@ -11,6 +12,7 @@ pub mod robot;
 pub use evaluate::{
     evaluate, evaluate_phase, replay, replay_phase, replay_phase_for, Episode, EvalError, SIMULATOR,
 };
+pub use guarded::{evaluate_guarded, evaluate_item};
 // The Zenoh side.
 pub mod bus;
 pub mod cli;

@@ -1,6 +1,6 @@
 //! The worker's Zenoh loop: liveliness token, hello, evaluation requests, and the job cache.
 
-use crate::evaluate_phase;
+use crate::evaluate_item;
 use protocol::message::{EvalReply, JobBundle, WorkerHello};
 use protocol::{keys, Envelope, Job, Message};
 use std::collections::HashMap;
@@ -147,23 +147,27 @@ impl Worker {
             }
         };
         let job = self.job(&req.run_id, &req.job_digest).await?;
+        // One slot runs the whole batch, in order.
         let _permit = self
             .slots
             .clone()
             .acquire_owned()
             .await
             .map_err(|e| e.to_string())?;
-        let (genome, seed, phase) = (req.genome, req.seed, req.phase as usize);
-        let outcome =
-            tokio::task::spawn_blocking(move || evaluate_phase(&job, &genome, seed, phase))
-                .await
-                .map_err(|e| format!("evaluation task failed: {e}"))?
-                .map_err(|e| e.to_string());
-        self.evaluated.fetch_add(1, Ordering::Relaxed);
+        let evals = req.evals;
+        let results = tokio::task::spawn_blocking(move || {
+            evals
+                .iter()
+                .map(|item| evaluate_item(&job, item))
+                .collect::<Vec<_>>()
+        })
+        .await
+        .map_err(|e| format!("evaluation task failed: {e}"))?;
+        self.evaluated
+            .fetch_add(results.len() as u64, Ordering::Relaxed);
         Ok(EvalReply {
-            eval_id: req.eval_id,
             worker_id: self.id.clone(),
-            outcome,
+            results,
         })
     }
 
