@@ -11,6 +11,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use protocol::message::{EvalFailure, JobBundle, Score};
 use protocol::{keys, Envelope, Job, Message, MessageError};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 use tokio_util::sync::CancellationToken;
 use tracing::{info, instrument, warn};
@@ -114,6 +115,16 @@ impl Flags {
 
 /// A checkpoint is also written while a generation runs, at most this often.
 const CHECKPOINT_EVERY: Duration = Duration::from_secs(2);
+/// Between generations a checkpoint is written at most this often (and after the first and
+/// the last): for short generations, writing it is most of their cost.
+const CHECKPOINT_BETWEEN: Duration = Duration::from_millis(100);
+
+/// A generation evaluated: what its line reports.
+struct Evaluated {
+    flags: Flags,
+    rate: f64,
+    workers: usize,
+}
 
 /// The bus side of a run: its session, dispatcher and local workers.
 struct Bus {
@@ -132,12 +143,16 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
     };
     let started = Instant::now();
     let evaluations_before = state.evolution.evaluations();
+    let mut saved = None;
     let last = loop {
-        let stats = run_generation(&config, &mut state, &mut dir, bus.as_mut(), &shutdown).await?;
+        let done = run_generation(&config, &mut state, &dir, bus.as_mut(), &shutdown).await?;
+        let stats = close_generation(&config, &mut state, &mut dir, done, &mut saved)?;
         if state.evolution.finished() || shutdown.is_cancelled() {
             break stats;
         }
     };
+    // The last generation's state, whatever the throttle skipped.
+    state.save(&dir.path)?;
     let counters = bus.as_ref().map(|b| b.dispatcher.counters().clone());
     let evaluated = last.evaluations - evaluations_before;
     let mut summary = summarise(&config, &state, &dir, &last, started, evaluated)?;
@@ -234,14 +249,14 @@ fn tasks_of(evolution: &Evolution) -> Vec<Task> {
         .collect()
 }
 
-/// Evaluates the current generation, closes it, and prints its line.
+/// Evaluates the current generation.
 async fn run_generation(
     config: &RunConfig,
     state: &mut Checkpoint,
-    dir: &mut RunDir,
+    dir: &RunDir,
     bus: Option<&mut Bus>,
     shutdown: &CancellationToken,
-) -> Result<GenerationStats, RunError> {
+) -> Result<Evaluated, RunError> {
     let job = &config.job;
     let generation = state.evolution.generation();
     let phase = state.evolution.phase();
@@ -275,7 +290,11 @@ async fn run_generation(
     };
     bar.finish_and_clear();
     let rate = count as f64 / started.elapsed().as_secs_f64().max(1e-9);
-    close_generation(job, state, dir, &flags, rate, workers, config.lines)
+    Ok(Evaluated {
+        flags,
+        rate,
+        workers,
+    })
 }
 
 /// Evaluates `tasks` on the workers, recording each fitness as it lands and checkpointing
@@ -319,33 +338,41 @@ async fn evaluate_on_bus(
 /// Takes the complete generation into the champion and the run directory, breeds the next,
 /// and prints the generation's line.
 fn close_generation(
-    job: &Job,
+    config: &RunConfig,
     state: &mut Checkpoint,
     dir: &mut RunDir,
-    flags: &Flags,
-    rate: f64,
-    workers: usize,
-    lines: bool,
+    done: Evaluated,
+    saved: &mut Option<Instant>,
 ) -> Result<GenerationStats, RunError> {
+    let job = &config.job;
+    let Evaluated {
+        flags,
+        rate,
+        workers,
+    } = done;
     let phase_name = job
         .phases
         .get(state.evolution.phase())
         .map(|p| p.name.clone());
     state.exploded += flags.exploded;
     state.not_finite += flags.not_finite;
-    update_champion(state, job.minimises());
+    let improved = update_champion(state, job.minimises());
     let stats = state.evolution.advance()?;
     dir.record(&stats)?;
     state.rows = stats.generation + 1;
-    state.save(&dir.path)?;
-    if let Some(c) = &state.champion {
+    if saved.is_none_or(|t| t.elapsed() >= CHECKPOINT_BETWEEN) {
+        state.save(&dir.path)?;
+        *saved = Some(Instant::now());
+    }
+    // Written when it changes: writing files is most of a short generation's cost.
+    if let Some(c) = state.champion.as_ref().filter(|_| improved) {
         dir.write_best(&Best::new(job, c))?;
     }
     let mut line = generation_line(&stats, rate, workers, flags.exploded, flags.not_finite);
     if let Some(name) = phase_name {
         line.push_str(&format!("  phase {name}"));
     }
-    if lines {
+    if config.lines {
         println!("{line}");
     }
     Ok(stats)
@@ -445,7 +472,8 @@ fn better(minimise: bool, a: f64, b: f64) -> bool {
 /// Takes this generation's best into the champion if it is strictly better, or if the champion
 /// is of an earlier phase (another formula: its fitness is not comparable). Elites carry the
 /// fitness they had, so they can never beat the champion they were compared with before.
-fn update_champion(state: &mut Checkpoint, minimise: bool) {
+/// Returns whether the champion changed.
+fn update_champion(state: &mut Checkpoint, minimise: bool) -> bool {
     let evo = &state.evolution;
     let phase = evo.phase() as u32;
     let best = evo
@@ -454,7 +482,9 @@ fn update_champion(state: &mut Checkpoint, minimise: bool) {
         .enumerate()
         .filter_map(|(i, f)| f.map(|f| (i, f)))
         .reduce(|a, b| if better(minimise, b.1, a.1) { b } else { a });
-    let Some((index, fitness)) = best else { return };
+    let Some((index, fitness)) = best else {
+        return false;
+    };
     if state
         .champion
         .as_ref()
@@ -468,7 +498,9 @@ fn update_champion(state: &mut Checkpoint, minimise: bool) {
             fitness,
             genome: evo.population()[index].clone(),
         });
+        return true;
     }
+    false
 }
 
 fn progress_bar(enabled: bool, generation: u32, len: usize) -> ProgressBar {
@@ -485,41 +517,41 @@ fn progress_bar(enabled: bool, generation: u32, len: usize) -> ProgressBar {
     bar
 }
 
-/// Evaluates tasks on `threads` threads of this process, without the bus. A failing (or
-/// panicking) evaluation is an error, as a worker's is on the bus.
+/// Evaluates tasks on `threads` threads of this process, without the bus, each thread taking
+/// the next task when it is free. A failing (or panicking) evaluation is an error, as a
+/// worker's is on the bus.
 fn evaluate_in_process(
     job: &Job,
     tasks: &[Task],
     threads: usize,
     bar: &ProgressBar,
 ) -> Result<Vec<Score>, RunError> {
-    let threads = threads.max(1);
-    let chunk = tasks.len().div_ceil(threads).max(1);
-    std::thread::scope(|s| {
-        let handles: Vec<_> = tasks
-            .chunks(chunk)
-            .map(|part| {
-                s.spawn(move || {
-                    part.iter()
-                        .map(|t| {
-                            let phase = t.phase as usize;
-                            let r = worker::evaluate_guarded(job, &t.genome, t.seed, phase)
-                                .map(|e| Score::from(&e))
-                                .map_err(|failure| RunError::Evaluation {
-                                    index: t.index,
-                                    failure,
-                                });
-                            bar.inc(1);
-                            r
-                        })
-                        .collect::<Result<Vec<_>, _>>()
-                })
-            })
-            .collect();
-        let mut out = Vec::with_capacity(tasks.len());
-        for h in handles {
-            out.extend(h.join().map_err(|_| RunError::Thread)??);
+    let next = AtomicUsize::new(0);
+    let evaluate = || -> Result<Vec<(usize, Score)>, RunError> {
+        let mut done = Vec::new();
+        loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            let Some(t) = tasks.get(i) else {
+                return Ok(done);
+            };
+            let score = worker::evaluate_guarded(job, &t.genome, t.seed, t.phase as usize)
+                .map_err(|failure| RunError::Evaluation {
+                    index: t.index,
+                    failure,
+                })?;
+            bar.inc(1);
+            done.push((i, Score::from(&score)));
         }
-        Ok(out)
-    })
+    };
+    let mut scores = vec![None; tasks.len()];
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads.max(1)).map(|_| s.spawn(&evaluate)).collect();
+        for h in handles {
+            for (i, score) in h.join().map_err(|_| RunError::Thread)?? {
+                scores[i] = Some(score);
+            }
+        }
+        Ok::<_, RunError>(())
+    })?;
+    Ok(scores.into_iter().flatten().collect())
 }

@@ -28,8 +28,14 @@ pub const MAX_ERRORS_PER_EVALUATION: u32 = 5;
 pub const MAX_BATCH: usize = 256;
 /// Once evaluation times are known, a request carries about this much work.
 pub const BATCH_WORK: Duration = Duration::from_millis(10);
-/// A request is copied to an idle worker once it has run this many times as long as expected.
+/// Below this typical evaluation time (or while it is unknown) a worker may hold one request
+/// more than its slots: the round trip is then a real share of a request. Above it, a request
+/// queued behind a long one on a busy worker would only wait there while others idle.
+pub const PIPELINE_BELOW: Duration = Duration::from_millis(1);
+/// A request is copied to an idle worker once it has run this many times as long as expected,
+/// and at least [`STRAGGLER_FLOOR`] (a worker descheduled for a time slice is no straggler).
 pub const STRAGGLER_FACTOR: u32 = 3;
+pub const STRAGGLER_FLOOR: Duration = Duration::from_millis(50);
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("evaluation {index} of generation {generation} failed {tries} times; last: {reason}")]
@@ -195,12 +201,12 @@ struct WorkerState {
 }
 
 impl WorkerState {
-    /// Requests it may hold: one more than its slots hides the round trip.
-    fn capacity(&self) -> usize {
-        if self.suspect {
-            1
-        } else {
-            self.slots + 1
+    /// Requests it may hold: with `pipelined`, one more than its slots hides the round trip.
+    fn capacity(&self, pipelined: bool) -> usize {
+        match (self.suspect, pipelined) {
+            (true, _) => 1,
+            (false, true) => self.slots + 1,
+            (false, false) => self.slots,
         }
     }
 
@@ -348,7 +354,7 @@ impl Scheduler {
                 .leases
                 .values()
                 .filter(|l| !open_items(r, l).is_empty())
-                .map(|l| l.started + l.expected * STRAGGLER_FACTOR)
+                .map(|l| l.started + (l.expected * STRAGGLER_FACTOR).max(STRAGGLER_FLOOR))
                 .min(),
             _ => None,
         };
@@ -629,12 +635,13 @@ impl Scheduler {
 
     /// The worker with the most free capacity (ties to the first id).
     fn pick_worker(&self) -> Option<String> {
+        let pipelined = self.clock.typical().is_none_or(|t| t < PIPELINE_BELOW);
         self.workers
             .iter()
-            .filter(|(_, w)| w.requests < w.capacity())
+            .filter(|(_, w)| w.requests < w.capacity(pipelined))
             .min_by(|(a_id, a), (b_id, b)| {
-                (a.requests * b.capacity())
-                    .cmp(&(b.requests * a.capacity()))
+                (a.requests * b.capacity(pipelined))
+                    .cmp(&(b.requests * a.capacity(pipelined)))
                     .then(a_id.cmp(b_id))
             })
             .map(|(id, _)| id.clone())
@@ -654,7 +661,7 @@ impl Scheduler {
         let round = self.round.as_ref()?;
         self.leases
             .values()
-            .filter(|l| now >= l.started + l.expected * STRAGGLER_FACTOR)
+            .filter(|l| now >= l.started + (l.expected * STRAGGLER_FACTOR).max(STRAGGLER_FLOOR))
             .map(|l| (l.started, open_items(round, l)))
             .filter(|(_, open)| !open.is_empty())
             .min_by_key(|(started, _)| *started)
