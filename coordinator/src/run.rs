@@ -545,7 +545,7 @@ fn evaluate_in_process(
     };
     let mut scores = vec![None; tasks.len()];
     std::thread::scope(|s| {
-        let handles: Vec<_> = (0..threads.max(1)).map(|_| s.spawn(&evaluate)).collect();
+        let handles: Vec<_> = (0..threads.max(1)).map(|_| s.spawn(evaluate)).collect();
         for h in handles {
             for (i, score) in h.join().map_err(|_| RunError::Thread)?? {
                 scores[i] = Some(score);
