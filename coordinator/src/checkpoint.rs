@@ -6,9 +6,10 @@ use crate::output::{write_atomic, OutputError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// Bumped whenever [`Checkpoint`] changes shape (3: phases' `draw` masks). bincode is not
+/// Bumped whenever [`Checkpoint`] changes shape (3: phases' `draw` masks; 4: the champion
+/// kept by the GA). bincode is not
 /// self-describing, so [`Checkpoint::load`] reads this leading number before the rest.
-const FORMAT: u32 = 3;
+const FORMAT: u32 = 4;
 pub const FILE: &str = "checkpoint.bin";
 
 #[derive(Debug, thiserror::Error)]
@@ -20,19 +21,6 @@ pub enum CheckpointError {
     },
     #[error("{path} is not a checkpoint this build can read: {reason}")]
     Format { path: PathBuf, reason: String },
-}
-
-/// The best individual seen so far in the current phase, with the seed and phase its fitness
-/// was measured with.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Champion {
-    /// The job's phase (0 without phases): its network and formula gave `fitness`.
-    pub phase: u32,
-    pub generation: u32,
-    pub index: usize,
-    pub seed: u64,
-    pub fitness: f64,
-    pub genome: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -48,7 +36,6 @@ pub struct Checkpoint {
     /// Population, generation, phases (gene masks), RNG, and the fitness of every evaluation of
     /// this generation already finished.
     pub evolution: Evolution,
-    pub champion: Option<Champion>,
     pub exploded: u64,
     pub not_finite: u64,
     /// Rows of `generations.csv` this state accounts for.
@@ -76,7 +63,6 @@ impl Checkpoint {
             job_source,
             job_includes,
             evolution,
-            champion: None,
             exploded: 0,
             not_finite: 0,
             rows: 0,
@@ -126,12 +112,12 @@ mod tests {
     #[test]
     fn a_checkpoint_of_another_format_is_named_not_misread() {
         let dir = tempfile::tempdir().unwrap();
-        // A format-2 checkpoint: its number, then a shape this build does not have.
-        let old = bincode::serde::encode_to_vec((2u32, "run", 7u64), config()).unwrap();
+        // A format-3 checkpoint: its number, then a shape this build does not have.
+        let old = bincode::serde::encode_to_vec((3u32, "run", 7u64), config()).unwrap();
         std::fs::write(dir.path().join(FILE), old).unwrap();
         let e = Checkpoint::load(dir.path()).unwrap_err().to_string();
         assert!(
-            e.contains("format 2, this build reads 3") && e.contains("checkpoint.bin"),
+            e.contains("format 3, this build reads 4") && e.contains("checkpoint.bin"),
             "{e}"
         );
     }

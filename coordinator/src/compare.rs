@@ -270,13 +270,6 @@ struct SummaryFields {
     wall_seconds: f64,
 }
 
-/// The columns of `generations.csv` the comparison reads.
-#[derive(Deserialize)]
-struct GenerationRow {
-    best: f64,
-    mean: f64,
-}
-
 /// Reads a finished run's result from its `summary.toml` and the last row of `generations.csv`.
 pub fn read_run(dir: &Path, job: &str, seed: u64) -> Result<RunResult, CompareError> {
     let results = |path: &Path, reason: String| CompareError::Results {
@@ -288,12 +281,10 @@ pub fn read_run(dir: &Path, job: &str, seed: u64) -> Result<RunResult, CompareEr
     let summary: SummaryFields =
         toml::from_str(&text).map_err(|e| results(&path, e.to_string()))?;
     let path = dir.join("generations.csv");
-    let mut reader = csv::Reader::from_path(&path).map_err(|e| results(&path, e.to_string()))?;
-    let mut last = None;
-    for row in reader.deserialize::<GenerationRow>() {
-        last = Some(row.map_err(|e| results(&path, e.to_string()))?);
-    }
-    let last = last.ok_or_else(|| results(&path, "no generation recorded".into()))?;
+    let rows = crate::output::read_generations(&path).map_err(|e| results(&path, e.to_string()))?;
+    let last = rows
+        .last()
+        .ok_or_else(|| results(&path, "no generation recorded".into()))?;
     Ok(RunResult {
         job: job.to_string(),
         seed,

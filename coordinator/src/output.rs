@@ -1,13 +1,13 @@
 //! The run directory: `generations.csv`, `best.toml`, `summary.toml`, and the per-generation line.
 
-use crate::checkpoint::Champion;
+use crate::ga::Champion;
 use crate::ga::GenerationStats;
 use protocol::{Job, Network};
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
-pub const CSV_HEADER: &str = "generation,evaluations,best,mean,min,std";
+/// The header of `generations.csv`: the fields of [`GenerationStats`].
+pub const CSV_HEADER: [&str; 6] = ["generation", "evaluations", "best", "mean", "min", "std"];
 
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
@@ -18,6 +18,13 @@ pub enum OutputError {
     },
     #[error("{path}: {reason}")]
     Format { path: PathBuf, reason: String },
+}
+
+fn csv_error(path: &Path, e: csv::Error) -> OutputError {
+    OutputError::Format {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    }
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
@@ -103,18 +110,45 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     std::fs::rename(&tmp, path).map_err(io(path))
 }
 
+/// The rows of a `generations.csv`, read with the header it must have.
+pub fn read_generations(path: &Path) -> Result<Vec<GenerationStats>, OutputError> {
+    let format = |reason: String| OutputError::Format {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let mut reader = csv::Reader::from_path(path).map_err(|e| format(e.to_string()))?;
+    let header = reader.headers().map_err(|e| format(e.to_string()))?;
+    if header.iter().ne(CSV_HEADER) {
+        return Err(format(format!(
+            "the header is not {}",
+            CSV_HEADER.join(",")
+        )));
+    }
+    reader
+        .deserialize()
+        .collect::<Result<_, _>>()
+        .map_err(|e| format(e.to_string()))
+}
+
+/// `generations.csv`'s writer: its header, then one row per generation.
+fn csv_writer<W: std::io::Write>(w: W) -> Result<csv::Writer<W>, csv::Error> {
+    let mut csv = csv::WriterBuilder::new().has_headers(false).from_writer(w);
+    csv.write_record(CSV_HEADER)?;
+    Ok(csv)
+}
+
 /// An open run directory.
 pub struct RunDir {
     pub path: PathBuf,
-    csv: std::fs::File,
+    csv: csv::Writer<std::fs::File>,
 }
 
 impl RunDir {
     pub fn create(path: &Path) -> Result<Self, OutputError> {
         std::fs::create_dir_all(path).map_err(io(path))?;
         let csv_path = path.join("generations.csv");
-        let mut csv = std::fs::File::create(&csv_path).map_err(io(&csv_path))?;
-        writeln!(csv, "{CSV_HEADER}").map_err(io(&csv_path))?;
+        let file = std::fs::File::create(&csv_path).map_err(io(&csv_path))?;
+        let csv = csv_writer(file).map_err(|e| csv_error(&csv_path, e))?;
         Ok(Self {
             path: path.to_path_buf(),
             csv,
@@ -125,34 +159,38 @@ impl RunDir {
     /// (a row written after the last checkpoint is dropped: its generation runs again).
     pub fn resume(path: &Path, rows: u32) -> Result<Self, OutputError> {
         let csv_path = path.join("generations.csv");
-        let text = std::fs::read_to_string(&csv_path).map_err(io(&csv_path))?;
-        let kept: Vec<&str> = text.lines().take(rows as usize + 1).collect();
-        if kept.first() != Some(&CSV_HEADER) || kept.len() != rows as usize + 1 {
+        let mut kept = read_generations(&csv_path)?;
+        if kept.len() < rows as usize {
             return Err(OutputError::Format {
                 path: csv_path,
-                reason: format!("expected the header and at least {rows} rows to resume from"),
+                reason: format!("expected at least {rows} rows to resume from"),
             });
         }
-        write_atomic(&csv_path, format!("{}\n", kept.join("\n")).as_bytes())?;
-        let csv = std::fs::OpenOptions::new()
+        kept.truncate(rows as usize);
+        let mut text = csv_writer(Vec::new()).map_err(|e| csv_error(&csv_path, e))?;
+        for row in &kept {
+            text.serialize(row).map_err(|e| csv_error(&csv_path, e))?;
+        }
+        let text = text
+            .into_inner()
+            .map_err(|e| csv_error(&csv_path, e.into_error().into()))?;
+        write_atomic(&csv_path, &text)?;
+        let file = std::fs::OpenOptions::new()
             .append(true)
             .open(&csv_path)
             .map_err(io(&csv_path))?;
         Ok(Self {
             path: path.to_path_buf(),
-            csv,
+            csv: csv::WriterBuilder::new()
+                .has_headers(false)
+                .from_writer(file),
         })
     }
 
     pub fn record(&mut self, s: &GenerationStats) -> Result<(), OutputError> {
         let path = self.path.join("generations.csv");
-        writeln!(
-            self.csv,
-            "{},{},{},{},{},{}",
-            s.generation, s.evaluations, s.best, s.mean, s.min, s.std
-        )
-        .and_then(|_| self.csv.flush())
-        .map_err(io(&path))
+        self.csv.serialize(s).map_err(|e| csv_error(&path, e))?;
+        self.csv.flush().map_err(io(&path))
     }
 
     pub fn write_best(&self, best: &Best) -> Result<(), OutputError> {
@@ -175,15 +213,15 @@ impl RunDir {
 
     /// `fitness.svg`: best, mean and min fitness per generation, from `generations.csv`.
     pub fn write_plot(&self, title: &str) -> Result<(), OutputError> {
-        let csv_path = self.path.join("generations.csv");
-        let text = std::fs::read_to_string(&csv_path).map_err(io(&csv_path))?;
+        let rows = read_generations(&self.path.join("generations.csv"))?;
         let path = self.path.join("fitness.svg");
-        let svg = crate::plot::fitness_svg(title, &crate::plot::points_of_csv(&text)).map_err(
-            |reason| OutputError::Format {
-                path: path.clone(),
-                reason,
-            },
-        )?;
+        let svg =
+            crate::plot::fitness_svg(title, &crate::plot::points_of(&rows)).map_err(|reason| {
+                OutputError::Format {
+                    path: path.clone(),
+                    reason,
+                }
+            })?;
         write_atomic(&path, svg.as_bytes())
     }
 

@@ -1,23 +1,15 @@
 //! The fitness progression of a run (best, mean and min per generation) drawn as SVG with plotters.
 
+use crate::ga::GenerationStats;
 use plotters::prelude::*;
 
 /// One generation's statistics as plotted: (generation, best, mean, min).
 pub type Point = (u32, f64, f64, f64);
 
-/// Reads the points back from a `generations.csv` text.
-pub fn points_of_csv(text: &str) -> Vec<Point> {
-    text.lines()
-        .skip(1)
-        .filter_map(|line| {
-            let c: Vec<&str> = line.split(',').collect();
-            Some((
-                c.first()?.parse().ok()?,
-                c.get(2)?.parse().ok()?,
-                c.get(3)?.parse().ok()?,
-                c.get(4)?.parse().ok()?,
-            ))
-        })
+/// The points of a run's generations.
+pub fn points_of(rows: &[GenerationStats]) -> Vec<Point> {
+    rows.iter()
+        .map(|s| (s.generation, s.best, s.mean, s.min))
         .collect()
 }
 
@@ -85,10 +77,20 @@ mod tests {
     use super::*;
 
     #[test]
-    fn draws_the_three_series_of_a_csv() {
-        let csv =
-            "generation,evaluations,best,mean,min,std\n0,10,5,2,1,1\n1,20,9,4,2,2\n2,30,12,8,3,3\n";
-        let points = points_of_csv(csv);
+    fn draws_the_three_series_of_a_run() {
+        let row = |generation: u32, best: f64, mean: f64, min: f64| GenerationStats {
+            generation,
+            evaluations: 10 * u64::from(generation + 1),
+            best,
+            mean,
+            min,
+            std: 1.0,
+        };
+        let points = points_of(&[
+            row(0, 5.0, 2.0, 1.0),
+            row(1, 9.0, 4.0, 2.0),
+            row(2, 12.0, 8.0, 3.0),
+        ]);
         assert_eq!(
             points,
             vec![(0, 5.0, 2.0, 1.0), (1, 9.0, 4.0, 2.0), (2, 12.0, 8.0, 3.0)]
@@ -101,11 +103,7 @@ mod tests {
                 && svg.contains("polyline")
         );
         // A flat or empty run still draws.
-        assert!(fitness_svg(
-            "flat",
-            &points_of_csv("generation,evaluations,best,mean,min,std\n0,1,3,3,3,0\n")
-        )
-        .is_ok());
+        assert!(fitness_svg("flat", &points_of(&[row(0, 3.0, 3.0, 3.0)])).is_ok());
         assert!(fitness_svg("empty", &[]).is_ok());
     }
 }

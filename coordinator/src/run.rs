@@ -1,7 +1,7 @@
 //! One evolution run end to end: serve the job, start or find workers, evaluate each generation,
 //! advance the GA, write the run directory.
 
-use crate::checkpoint::{Champion, Checkpoint};
+use crate::checkpoint::Checkpoint;
 use crate::dispatch::{DispatchError, Dispatcher};
 use crate::ga::{Evolution, GaError, GenerationStats};
 use crate::local::LocalWorkers;
@@ -356,8 +356,9 @@ fn close_generation(
         .map(|p| p.name.clone());
     state.exploded += flags.exploded;
     state.not_finite += flags.not_finite;
-    let improved = update_champion(state, job.minimises());
+    let before = state.evolution.champion().map(|c| (c.phase, c.generation));
     let stats = state.evolution.advance()?;
+    let improved = state.evolution.champion().map(|c| (c.phase, c.generation)) != before;
     dir.record(&stats)?;
     state.rows = stats.generation + 1;
     if saved.is_none_or(|t| t.elapsed() >= CHECKPOINT_BETWEEN) {
@@ -365,7 +366,7 @@ fn close_generation(
         *saved = Some(Instant::now());
     }
     // Written when it changes: writing files is most of a short generation's cost.
-    if let Some(c) = state.champion.as_ref().filter(|_| improved) {
+    if let Some(c) = state.evolution.champion().filter(|_| improved) {
         dir.write_best(&Best::new(job, c))?;
     }
     let mut line = generation_line(&stats, rate, workers, flags.exploded, flags.not_finite);
@@ -389,7 +390,7 @@ fn summarise(
 ) -> Result<Summary, RunError> {
     let job = &config.job;
     let wall = started.elapsed().as_secs_f64();
-    let walk = match &state.champion {
+    let walk = match state.evolution.champion() {
         Some(c) => replay_champion(job, &Best::new(job, c), &dir.path)?,
         None => None,
     };
@@ -399,7 +400,7 @@ fn summarise(
         seed: config.seed,
         generations: last.generation + 1,
         evaluations: last.evaluations,
-        best_fitness: state.champion.as_ref().map_or(f64::NAN, |c| c.fitness),
+        best_fitness: state.evolution.champion().map_or(f64::NAN, |c| c.fitness),
         phase: job
             .phases
             .get(job.phase_at(last.generation))
@@ -459,48 +460,6 @@ async fn serve_job(
         }
     });
     Ok(())
-}
-
-fn better(minimise: bool, a: f64, b: f64) -> bool {
-    if minimise {
-        a < b
-    } else {
-        a > b
-    }
-}
-
-/// Takes this generation's best into the champion if it is strictly better, or if the champion
-/// is of an earlier phase (another formula: its fitness is not comparable). Elites carry the
-/// fitness they had, so they can never beat the champion they were compared with before.
-/// Returns whether the champion changed.
-fn update_champion(state: &mut Checkpoint, minimise: bool) -> bool {
-    let evo = &state.evolution;
-    let phase = evo.phase() as u32;
-    let best = evo
-        .fitness()
-        .iter()
-        .enumerate()
-        .filter_map(|(i, f)| f.map(|f| (i, f)))
-        .reduce(|a, b| if better(minimise, b.1, a.1) { b } else { a });
-    let Some((index, fitness)) = best else {
-        return false;
-    };
-    if state
-        .champion
-        .as_ref()
-        .is_none_or(|c| c.phase != phase || better(minimise, fitness, c.fitness))
-    {
-        state.champion = Some(Champion {
-            phase,
-            generation: evo.generation(),
-            index,
-            seed: evo.eval_seed(index),
-            fitness,
-            genome: evo.population()[index].clone(),
-        });
-        return true;
-    }
-    false
 }
 
 fn progress_bar(enabled: bool, generation: u32, len: usize) -> ProgressBar {

@@ -24,12 +24,14 @@
 //! afresh: fitness of different phases is not comparable. Population sizing stays over the whole
 //! run; `target_mean`/`target_best` end the run only in its last phase.
 
+pub mod champion;
 pub mod crossover;
 pub mod init;
 pub mod mutation;
 pub mod selection;
 pub mod stats;
 
+pub use champion::Champion;
 pub use stats::GenerationStats;
 
 use protocol::job::{GaConfig, Selection};
@@ -98,7 +100,9 @@ pub struct Evolution {
     fitness: Vec<Option<f64>>,
     rng: ChaCha8Rng,
     evaluations: u64,
-    best: Option<(Vec<f64>, f64)>,
+    /// The best individual of the phase of the last closed generation (the one place the
+    /// run's best so far is kept).
+    champion: Option<Champion>,
     finished: bool,
 }
 
@@ -169,7 +173,7 @@ impl Evolution {
             population,
             rng,
             evaluations: 0,
-            best: None,
+            champion: None,
             finished: false,
         })
     }
@@ -288,15 +292,7 @@ impl Evolution {
         }
         let reverse = self.config.reverse;
         let stats = GenerationStats::of(generation, self.evaluations, &fitness, reverse);
-        for (x, &f) in self.population.iter().zip(&fitness) {
-            if self
-                .best
-                .as_ref()
-                .is_none_or(|(_, b)| better(f, *b, reverse))
-            {
-                self.best = Some((x.clone(), f));
-            }
-        }
+        self.crown(&fitness);
         let reached =
             |target: Option<f64>, value: f64| target.is_some_and(|t| !better(t, value, reverse));
         let last_phase = self.phase_of(generation).0 + 1 == self.phases.len();
@@ -384,7 +380,12 @@ impl Evolution {
         }
         if boundary {
             let GenePhase { freeze, draw, .. } = &self.phases[phase];
-            let (best, _) = self.best.take().expect("a closed generation has a best");
+            let best = self
+                .champion
+                .as_ref()
+                .expect("a closed generation has a champion")
+                .genome
+                .clone();
             for x in &mut next {
                 for ((v, &b), _) in x.iter_mut().zip(&best).zip(freeze).filter(|(_, &f)| f) {
                     *v = b;
@@ -399,6 +400,37 @@ impl Evolution {
         self.generation += 1;
     }
 
+    /// Takes the closing generation's best into the champion if it is strictly better (ties
+    /// to the earliest), or if the champion is of an earlier phase (another formula: its
+    /// fitness is not comparable). Elites carry the fitness they had, so they never beat the
+    /// champion they were compared with before.
+    fn crown(&mut self, fitness: &[f64]) {
+        let reverse = self.config.reverse;
+        let phase = self.phase_of(self.generation).0 as u32;
+        for (index, &f) in fitness.iter().enumerate() {
+            let wins = self
+                .champion
+                .as_ref()
+                .is_none_or(|c| c.phase != phase || better(f, c.fitness, reverse));
+            if wins {
+                self.champion = Some(Champion {
+                    phase,
+                    generation: self.generation,
+                    index,
+                    seed: self.eval_seed(index),
+                    fitness: f,
+                    genome: self.population[index].clone(),
+                });
+            }
+        }
+    }
+
+    /// The best individual of the phase of the last closed generation: what `best.toml` holds
+    /// and a run reports. `None` until the first generation is closed.
+    pub fn champion(&self) -> Option<&Champion> {
+        self.champion.as_ref()
+    }
+
     /// True once `advance` has closed the last generation of the run.
     pub fn finished(&self) -> bool {
         self.finished
@@ -408,7 +440,10 @@ impl Evolution {
     /// (lowest when `config.reverse`); ties go to the earliest. `None` until the phase's first
     /// generation is closed.
     pub fn best(&self) -> Option<(&[f64], f64)> {
-        self.best.as_ref().map(|(x, f)| (x.as_slice(), *f))
+        self.champion
+            .as_ref()
+            .filter(|c| c.phase as usize == self.phase())
+            .map(|c| (c.genome.as_slice(), c.fitness))
     }
 }
 
