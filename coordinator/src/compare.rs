@@ -2,7 +2,7 @@
 //! `coordinator --job` runs it, and tabulates their final fitness (`comparison.md`, `comparison.csv`).
 
 use crate::checkpoint::Checkpoint;
-use crate::cli::{CliError, CompareArgs, RunArgs};
+use crate::cli::{CliError, CompareArgs, EvalArgs, RunArgs};
 use crate::local::{free_loopback_port, LocalWorkers};
 use crate::run::{Evaluators, RunError};
 use protocol::job::PopulationSize;
@@ -443,13 +443,7 @@ pub async fn compare(
 ) -> Result<Report, CompareError> {
     let c = Comparison::load(&args.file, args.generations)?;
     let out = args.out.clone().unwrap_or_else(|| default_out(&args.file));
-    let mut eval = args.eval.clone();
-    let bus = &mut eval.bus;
-    // One endpoint for every run, so the local workers started for the first run find the next.
-    if !eval.in_process && bus.connect.is_empty() && bus.listen.is_empty() {
-        let port = free_loopback_port().map_err(CliError::from)?;
-        bus.listen.push(format!("tcp/127.0.0.1:{port}"));
-    }
+    let eval = shared_eval(&args.eval)?;
     let seeds = c.file.seeds.get_ref();
     let total = c.jobs.len() * seeds.len();
     let started = std::time::SystemTime::now()
@@ -485,25 +479,7 @@ pub async fn compare(
             };
             let continued = if resume.is_some() { " (continued)" } else { "" };
             let mut config = run_args.into_config(job.clone(), resume)?;
-            if let Evaluators::Bus {
-                local,
-                exe,
-                endpoint,
-                ..
-            } = &mut config.evaluators
-            {
-                if workers.is_none() && *local > 0 {
-                    info!(workers = *local, endpoint = %endpoint, "starting local workers for the comparison");
-                    workers =
-                        Some(LocalWorkers::spawn(exe, *local, endpoint).map_err(|error| {
-                            CompareError::Spawn {
-                                exe: exe.clone(),
-                                error,
-                            }
-                        })?);
-                }
-                *local = 0;
-            }
+            start_local_once(&mut config.evaluators, &mut workers)?;
             println!(
                 "run {n}/{total}: {name} seed {seed}{continued} → {}",
                 dir.display()
@@ -523,7 +499,55 @@ pub async fn compare(
         }
     }
     drop(workers);
-    let markdown = table(&c, &results);
+    write_report(out, &c, &results)
+}
+
+/// The evaluators of every run: one endpoint for all, so the local workers started for the
+/// first run find the next.
+fn shared_eval(eval: &EvalArgs) -> Result<EvalArgs, CompareError> {
+    let mut eval = eval.clone();
+    let bus = &mut eval.bus;
+    if !eval.in_process && bus.connect.is_empty() && bus.listen.is_empty() {
+        let port = free_loopback_port().map_err(CliError::from)?;
+        bus.listen.push(format!("tcp/127.0.0.1:{port}"));
+    }
+    Ok(eval)
+}
+
+/// Starts the comparison's local workers with its first bus run; no run starts its own.
+fn start_local_once(
+    evaluators: &mut Evaluators,
+    workers: &mut Option<LocalWorkers>,
+) -> Result<(), CompareError> {
+    let Evaluators::Bus {
+        local,
+        exe,
+        endpoint,
+        ..
+    } = evaluators
+    else {
+        return Ok(());
+    };
+    if workers.is_none() && *local > 0 {
+        info!(workers = *local, endpoint = %endpoint, "starting local workers for the comparison");
+        let spawned =
+            LocalWorkers::spawn(exe, *local, endpoint).map_err(|error| CompareError::Spawn {
+                exe: exe.clone(),
+                error,
+            })?;
+        *workers = Some(spawned);
+    }
+    *local = 0;
+    Ok(())
+}
+
+/// Writes `comparison.md` and `comparison.csv` into `out`.
+fn write_report(
+    out: PathBuf,
+    c: &Comparison,
+    results: &[RunResult],
+) -> Result<Report, CompareError> {
+    let markdown = table(c, results);
     std::fs::create_dir_all(&out).map_err(|error| CompareError::Write {
         path: out.clone(),
         error,
@@ -533,7 +557,7 @@ pub async fn compare(
         path: md_path,
         error,
     })?;
-    write_csv(&out.join("comparison.csv"), &results)?;
+    write_csv(&out.join("comparison.csv"), results)?;
     Ok(Report { out, markdown })
 }
 

@@ -380,12 +380,7 @@ impl Evolution {
         }
         if boundary {
             let GenePhase { freeze, draw, .. } = &self.phases[phase];
-            let best = self
-                .champion
-                .as_ref()
-                .expect("a closed generation has a champion")
-                .genome
-                .clone();
+            let best = self.champion_genome();
             for x in &mut next {
                 for ((v, &b), _) in x.iter_mut().zip(&best).zip(freeze).filter(|(_, &f)| f) {
                     *v = b;
@@ -423,6 +418,14 @@ impl Evolution {
                 });
             }
         }
+    }
+
+    fn champion_genome(&self) -> Vec<f64> {
+        let champion = self.champion.as_ref();
+        champion
+            .expect("a closed generation has a champion")
+            .genome
+            .clone()
     }
 
     /// The best individual of the phase of the last closed generation: what `best.toml` holds
