@@ -791,6 +791,7 @@ fn open_items(round: &Round, lease: &Lease) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use protocol::message::EvalFailure;
 
     #[test]
     fn lease_follows_measured_times() {
@@ -803,6 +804,136 @@ mod tests {
         c.observe(Duration::from_millis(1000));
         assert_eq!(c.lease(1), Duration::from_secs(5));
         assert_eq!(c.lease(3), Duration::from_secs(15));
+    }
+
+    fn hello(worker: &str) -> Event {
+        Event::Hello {
+            worker: worker.into(),
+            hello: Ok(WorkerHello {
+                worker_id: worker.into(),
+                slots: 1,
+                simulator: "sim".into(),
+            }),
+        }
+    }
+
+    fn tasks(n: usize) -> Vec<Task> {
+        (0..n)
+            .map(|index| Task {
+                index,
+                genome: vec![index as f64],
+                seed: index as u64,
+                phase: 0,
+            })
+            .collect()
+    }
+
+    fn sends(commands: &[Command]) -> Vec<(QueryId, String, Vec<u64>)> {
+        commands
+            .iter()
+            .filter_map(|c| match c {
+                Command::Send {
+                    query,
+                    worker,
+                    request,
+                    ..
+                } => Some((
+                    *query,
+                    worker.clone(),
+                    request.evals.iter().map(|e| e.eval_id).collect(),
+                )),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn answer(
+        worker: &str,
+        ids: &[u64],
+        outcome: impl Fn(u64) -> Result<Score, EvalFailure>,
+    ) -> Vec<u8> {
+        let results = ids
+            .iter()
+            .map(|&eval_id| protocol::message::EvalResult {
+                eval_id,
+                micros: 50,
+                outcome: outcome(eval_id),
+            })
+            .collect();
+        Envelope::encode(&Message::Reply(EvalReply {
+            worker_id: worker.into(),
+            results,
+        }))
+        .unwrap()
+    }
+
+    fn score(id: u64) -> Result<Score, EvalFailure> {
+        Ok(Score {
+            fitness: id as f64,
+            exploded: false,
+            not_finite: false,
+            steps: 1,
+        })
+    }
+
+    #[test]
+    fn short_evaluations_travel_in_batches_split_evenly() {
+        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let t = Duration::ZERO;
+        s.handle(t, hello("a"));
+        s.handle(t, hello("b"));
+        for _ in 0..8 {
+            s.clock.observe(Duration::from_micros(50));
+        }
+        let out = s.start_round(t, 0, tasks(50));
+        let sent = sends(&out);
+        let sizes: Vec<usize> = sent.iter().map(|(_, _, ids)| ids.len()).collect();
+        assert_eq!(sizes, vec![25, 25], "{sent:?}");
+        assert_ne!(sent[0].1, sent[1].1);
+        let mut recorded = 0;
+        for (query, worker, ids) in sent {
+            let reply = Ok(answer(&worker, &ids, score));
+            let out = s.handle(t, Event::Reply { query, reply });
+            recorded += out
+                .iter()
+                .filter(|c| matches!(c, Command::Record { .. }))
+                .count();
+        }
+        assert_eq!(recorded, 50);
+        assert!(s.round_done());
+        assert_eq!((s.counters.requests, s.counters.dispatched), (2, 50));
+    }
+
+    #[test]
+    fn a_workers_failure_is_a_failed_evaluation_sent_again_not_a_malformed_reply() {
+        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let t = Duration::ZERO;
+        s.handle(t, hello("a"));
+        let out = s.start_round(t, 3, tasks(1));
+        let (query, worker, ids) = sends(&out).remove(0);
+        let failed = |_| Err(EvalFailure::Panicked("boom".into()));
+        let reply = Ok(answer(&worker, &ids, failed));
+        let out = s.handle(t, Event::Reply { query, reply });
+        assert_eq!(s.counters.failed_evaluations, 1);
+        assert_eq!(s.counters.malformed_replies, 0);
+        assert_eq!(s.counters.refused_by_worker, 0);
+        assert_eq!(s.counters.redispatched, 1);
+        assert_eq!(sends(&out).len(), 1, "sent again: {out:?}");
+    }
+
+    #[test]
+    fn an_expired_lease_is_a_time_out_on_the_schedulers_own_clock() {
+        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        s.handle(Duration::ZERO, hello("a"));
+        let out = s.start_round(Duration::ZERO, 0, tasks(1));
+        let (query, _, _) = sends(&out).remove(0);
+        assert_eq!(s.next_wakeup(), Some(Duration::from_secs(5)));
+        assert!(s.handle(Duration::from_secs(4), Event::Tick).is_empty());
+        let out = s.handle(Duration::from_secs(5), Event::Tick);
+        assert!(out.contains(&Command::Cancel { query }), "{out:?}");
+        assert_eq!((s.counters.timeouts, s.counters.redispatched), (1, 1));
+        // The worker is suspect, but it may still take the evaluation again, one at a time.
+        assert_eq!(sends(&out).len(), 1);
     }
 
     #[test]
