@@ -2,7 +2,7 @@
 //! `coordinator --job` runs it, and tabulates their final fitness (`comparison.md`, `comparison.csv`).
 
 use crate::checkpoint::Checkpoint;
-use crate::cli::{CliError, EvalArgs, RunArgs};
+use crate::cli::{CliError, CompareArgs, EvalArgs, RunArgs};
 use crate::local::{free_loopback_port, LocalWorkers};
 use crate::run::{Evaluators, RunError};
 use protocol::job::PopulationSize;
@@ -13,22 +13,6 @@ use std::path::{Path, PathBuf};
 use tokio_util::sync::CancellationToken;
 use toml::Spanned;
 use tracing::{info, instrument};
-
-#[derive(Debug, clap::Args)]
-pub struct CompareArgs {
-    /// The comparison file, e.g. `scenarios/quadruped.compare.toml`.
-    pub file: PathBuf,
-    /// Where the runs and the table go (default: `runs/compare-<file>`). Running the same
-    /// command again skips the runs that finished and continues the one that did not.
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Override every job's generation budget (for a quick look; the table says so).
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
-    pub generations: Option<u32>,
-    /// Local workers are started once for the whole comparison.
-    #[command(flatten)]
-    pub eval: EvalArgs,
-}
 
 #[derive(Debug, thiserror::Error)]
 pub enum CompareError {
@@ -286,13 +270,6 @@ struct SummaryFields {
     wall_seconds: f64,
 }
 
-/// The columns of `generations.csv` the comparison reads.
-#[derive(Deserialize)]
-struct GenerationRow {
-    best: f64,
-    mean: f64,
-}
-
 /// Reads a finished run's result from its `summary.toml` and the last row of `generations.csv`.
 pub fn read_run(dir: &Path, job: &str, seed: u64) -> Result<RunResult, CompareError> {
     let results = |path: &Path, reason: String| CompareError::Results {
@@ -304,12 +281,10 @@ pub fn read_run(dir: &Path, job: &str, seed: u64) -> Result<RunResult, CompareEr
     let summary: SummaryFields =
         toml::from_str(&text).map_err(|e| results(&path, e.to_string()))?;
     let path = dir.join("generations.csv");
-    let mut reader = csv::Reader::from_path(&path).map_err(|e| results(&path, e.to_string()))?;
-    let mut last = None;
-    for row in reader.deserialize::<GenerationRow>() {
-        last = Some(row.map_err(|e| results(&path, e.to_string()))?);
-    }
-    let last = last.ok_or_else(|| results(&path, "no generation recorded".into()))?;
+    let rows = crate::output::read_generations(&path).map_err(|e| results(&path, e.to_string()))?;
+    let last = rows
+        .last()
+        .ok_or_else(|| results(&path, "no generation recorded".into()))?;
     Ok(RunResult {
         job: job.to_string(),
         seed,
@@ -468,13 +443,7 @@ pub async fn compare(
 ) -> Result<Report, CompareError> {
     let c = Comparison::load(&args.file, args.generations)?;
     let out = args.out.clone().unwrap_or_else(|| default_out(&args.file));
-    let mut eval = args.eval.clone();
-    let bus = &mut eval.bus;
-    // One endpoint for every run, so the local workers started for the first run find the next.
-    if !eval.in_process && bus.connect.is_empty() && bus.listen.is_empty() {
-        let port = free_loopback_port().map_err(CliError::from)?;
-        bus.listen.push(format!("tcp/127.0.0.1:{port}"));
-    }
+    let eval = shared_eval(&args.eval)?;
     let seeds = c.file.seeds.get_ref();
     let total = c.jobs.len() * seeds.len();
     let started = std::time::SystemTime::now()
@@ -510,25 +479,7 @@ pub async fn compare(
             };
             let continued = if resume.is_some() { " (continued)" } else { "" };
             let mut config = run_args.into_config(job.clone(), resume)?;
-            if let Evaluators::Bus {
-                local,
-                exe,
-                endpoint,
-                ..
-            } = &mut config.evaluators
-            {
-                if workers.is_none() && *local > 0 {
-                    info!(workers = *local, endpoint = %endpoint, "starting local workers for the comparison");
-                    workers =
-                        Some(LocalWorkers::spawn(exe, *local, endpoint).map_err(|error| {
-                            CompareError::Spawn {
-                                exe: exe.clone(),
-                                error,
-                            }
-                        })?);
-                }
-                *local = 0;
-            }
+            start_local_once(&mut config.evaluators, &mut workers)?;
             println!(
                 "run {n}/{total}: {name} seed {seed}{continued} → {}",
                 dir.display()
@@ -548,7 +499,55 @@ pub async fn compare(
         }
     }
     drop(workers);
-    let markdown = table(&c, &results);
+    write_report(out, &c, &results)
+}
+
+/// The evaluators of every run: one endpoint for all, so the local workers started for the
+/// first run find the next.
+fn shared_eval(eval: &EvalArgs) -> Result<EvalArgs, CompareError> {
+    let mut eval = eval.clone();
+    let bus = &mut eval.bus;
+    if !eval.in_process && bus.connect.is_empty() && bus.listen.is_empty() {
+        let port = free_loopback_port().map_err(CliError::from)?;
+        bus.listen.push(format!("tcp/127.0.0.1:{port}"));
+    }
+    Ok(eval)
+}
+
+/// Starts the comparison's local workers with its first bus run; no run starts its own.
+fn start_local_once(
+    evaluators: &mut Evaluators,
+    workers: &mut Option<LocalWorkers>,
+) -> Result<(), CompareError> {
+    let Evaluators::Bus {
+        local,
+        exe,
+        endpoint,
+        ..
+    } = evaluators
+    else {
+        return Ok(());
+    };
+    if workers.is_none() && *local > 0 {
+        info!(workers = *local, endpoint = %endpoint, "starting local workers for the comparison");
+        let spawned =
+            LocalWorkers::spawn(exe, *local, endpoint).map_err(|error| CompareError::Spawn {
+                exe: exe.clone(),
+                error,
+            })?;
+        *workers = Some(spawned);
+    }
+    *local = 0;
+    Ok(())
+}
+
+/// Writes `comparison.md` and `comparison.csv` into `out`.
+fn write_report(
+    out: PathBuf,
+    c: &Comparison,
+    results: &[RunResult],
+) -> Result<Report, CompareError> {
+    let markdown = table(c, results);
     std::fs::create_dir_all(&out).map_err(|error| CompareError::Write {
         path: out.clone(),
         error,
@@ -558,7 +557,7 @@ pub async fn compare(
         path: md_path,
         error,
     })?;
-    write_csv(&out.join("comparison.csv"), &results)?;
+    write_csv(&out.join("comparison.csv"), results)?;
     Ok(Report { out, markdown })
 }
 

@@ -1,15 +1,17 @@
 //! One evolution run end to end: serve the job, start or find workers, evaluate each generation,
 //! advance the GA, write the run directory.
 
-use crate::checkpoint::{Champion, Checkpoint};
-use crate::dispatch::{Counters, DispatchError, Dispatcher, Task};
-use crate::ga::{Evolution, GaError};
+use crate::checkpoint::Checkpoint;
+use crate::dispatch::{DispatchError, Dispatcher};
+use crate::ga::{Evolution, GaError, GenerationStats};
 use crate::local::LocalWorkers;
 use crate::output::{generation_line, Best, OutputError, RunDir};
+use crate::scheduler::{Counters, Task};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use protocol::message::{Evaluation, JobBundle};
-use protocol::{keys, Envelope, Job, Message};
+use protocol::message::{EvalFailure, JobBundle, Score};
+use protocol::{keys, Envelope, Job, Message, MessageError};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 use tokio_util::sync::CancellationToken;
 use tracing::{info, instrument, warn};
@@ -39,6 +41,8 @@ pub struct RunConfig {
     pub run_dir: PathBuf,
     pub evaluators: Evaluators,
     pub progress: bool,
+    /// Print a line per generation.
+    pub lines: bool,
     /// Continue from this state (`--resume`) instead of starting afresh.
     pub resume: Option<Box<Checkpoint>>,
 }
@@ -58,8 +62,12 @@ pub enum RunError {
         exe: PathBuf,
         source: std::io::Error,
     },
-    #[error("in-process evaluation of individual {index} failed: {reason}")]
-    Evaluation { index: usize, reason: String },
+    #[error("in-process evaluation of individual {index}: {failure}")]
+    Evaluation { index: usize, failure: EvalFailure },
+    #[error("an in-process evaluation thread panicked outside an evaluation")]
+    Thread,
+    #[error("job {job} cannot be served to workers: {error}")]
+    Bundle { job: String, error: MessageError },
     #[error("replaying the champion: {0}")]
     Replay(#[from] crate::replay::ReplayError),
 }
@@ -99,7 +107,7 @@ struct Flags {
 }
 
 impl Flags {
-    fn count(&mut self, e: &Evaluation) {
+    fn count(&mut self, e: &Score) {
         self.exploded += u64::from(e.exploded);
         self.not_finite += u64::from(e.not_finite);
     }
@@ -107,170 +115,292 @@ impl Flags {
 
 /// A checkpoint is also written while a generation runs, at most this often.
 const CHECKPOINT_EVERY: Duration = Duration::from_secs(2);
+/// Between generations a checkpoint is written at most this often (and after the first and
+/// the last): for short generations, writing it is most of their cost.
+const CHECKPOINT_BETWEEN: Duration = Duration::from_millis(100);
+
+/// A generation evaluated: what its line reports.
+struct Evaluated {
+    flags: Flags,
+    rate: f64,
+    workers: usize,
+}
+
+/// The bus side of a run: its session, dispatcher and local workers.
+struct Bus {
+    session: zenoh::Session,
+    dispatcher: Dispatcher,
+    local: LocalWorkers,
+}
 
 /// Runs the job to its end (or until `shutdown`).
 #[instrument(skip_all, fields(job = %config.job.file.name, run = %config.run_id, seed = config.seed))]
 pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summary, RunError> {
-    let job = &config.job;
-    let (mut state, mut dir) = match config.resume {
-        Some(checkpoint) => {
-            let dir = RunDir::resume(&config.run_dir, checkpoint.rows)?;
-            info!(
-                generation = checkpoint.evolution.generation(),
-                rows = checkpoint.rows,
-                "resuming"
-            );
-            (*checkpoint, dir)
-        }
-        None => {
-            let evolution = Evolution::try_with_phases(
-                job.file.ga.clone(),
-                job.layout.genes().to_vec(),
-                job.gene_phases(),
-                config.seed,
-            )?;
-            let origin = job.file.name.clone();
-            (
-                Checkpoint::new(
-                    config.run_id.clone(),
-                    config.seed,
-                    origin,
-                    job.source.clone(),
-                    job.includes.clone(),
-                    evolution,
-                ),
-                RunDir::create(&config.run_dir)?,
-            )
-        }
-    };
+    let (mut state, mut dir) = open_run(&config)?;
     let mut bus = match &config.evaluators {
         Evaluators::InProcess { .. } => None,
-        Evaluators::Bus {
-            bus,
-            local,
-            exe,
-            endpoint,
-            min_workers,
-            initial_lease,
-        } => {
-            let session = zenoh::open((**bus).clone()).await?;
-            serve_job(&session, &config.run_id, job, shutdown.clone()).await?;
-            let workers =
-                LocalWorkers::spawn(exe, *local, endpoint).map_err(|source| RunError::Spawn {
-                    exe: exe.clone(),
-                    source,
-                })?;
-            let mut dispatcher = Dispatcher::new(
-                session.clone(),
-                config.run_id.clone(),
-                job.digest.clone(),
-                worker::SIMULATOR.to_string(),
-                *initial_lease,
-            )
-            .await?;
-            info!(wanted = *min_workers, "waiting for workers");
-            dispatcher.wait_for_workers(*min_workers, &shutdown).await?;
-            Some((session, dispatcher, workers))
-        }
+        Evaluators::Bus { .. } => Some(start_bus(&config, &shutdown).await?),
     };
     let started = Instant::now();
     let evaluations_before = state.evolution.evaluations();
+    let mut saved = None;
     let last = loop {
-        let generation = state.evolution.generation();
-        let phase = state.evolution.phase();
-        let phase_name = job.phases.get(phase).map(|p| p.name.as_str());
-        if let Some(p) = job.phases.get(phase).filter(|p| p.start == generation) {
-            let formula = job.formula_of(phase).text();
-            info!(phase = %p.name, generation, subnetworks = ?p.subnetworks, formula, "phase starts");
-        }
-        // Elites carried over, and evaluations finished before a resume, keep their fitness.
-        let tasks: Vec<Task> = state
-            .evolution
-            .missing()
-            .into_iter()
-            .map(|index| Task {
-                index,
-                genome: state.evolution.population()[index].clone(),
-                seed: state.evolution.eval_seed(index),
-                phase: phase as u32,
-            })
-            .collect();
-        let bar = progress_bar(config.progress, generation, tasks.len());
-        let gen_started = Instant::now();
-        let mut flags = Flags::default();
-        let workers = match (&config.evaluators, bus.as_mut()) {
-            (_, Some((_, dispatcher, _))) => {
-                let mut saved = Instant::now();
-                let mut failure = None;
-                dispatcher
-                    .evaluate(generation, &tasks, &shutdown, |task, e, workers| {
-                        flags.count(e);
-                        if let Err(err) = state.evolution.record(task.index, e.fitness) {
-                            failure.get_or_insert(err);
-                        }
-                        if saved.elapsed() >= CHECKPOINT_EVERY {
-                            if let Err(err) = state.save(&dir.path) {
-                                warn!(error = %err, "checkpoint not written");
-                            }
-                            saved = Instant::now();
-                        }
-                        bar.inc(1);
-                        let rate =
-                            bar.position() as f64 / gen_started.elapsed().as_secs_f64().max(1e-9);
-                        bar.set_message(format!("workers {workers}  {rate:.0} evals/s"));
-                    })
-                    .await?;
-                if let Some(err) = failure {
-                    return Err(err.into());
-                }
-                dispatcher.worker_count()
-            }
-            (Evaluators::InProcess { threads }, None) => {
-                for (task, e) in tasks
-                    .iter()
-                    .zip(evaluate_in_process(job, &tasks, *threads, &bar)?)
-                {
-                    flags.count(&e);
-                    state.evolution.record(task.index, e.fitness)?;
-                }
-                *threads
-            }
-            (Evaluators::Bus { .. }, None) => unreachable!("a bus run has a dispatcher"),
-        };
-        bar.finish_and_clear();
-        let rate = tasks.len() as f64 / gen_started.elapsed().as_secs_f64().max(1e-9);
-        state.exploded += flags.exploded;
-        state.not_finite += flags.not_finite;
-        update_champion(&mut state, job.minimises());
-        let stats = state.evolution.advance()?;
-        dir.record(&stats)?;
-        state.rows = stats.generation + 1;
-        state.save(&dir.path)?;
-        if let Some(c) = &state.champion {
-            dir.write_best(&Best::new(job, c))?;
-        }
-        let mut line = generation_line(&stats, rate, workers, flags.exploded, flags.not_finite);
-        if let Some(name) = phase_name {
-            line.push_str(&format!("  phase {name}"));
-        }
-        println!("{line}");
+        let done = run_generation(&config, &mut state, &dir, bus.as_mut(), &shutdown).await?;
+        let stats = close_generation(&config, &mut state, &mut dir, done, &mut saved)?;
         if state.evolution.finished() || shutdown.is_cancelled() {
             break stats;
         }
     };
-    let wall = started.elapsed().as_secs_f64();
+    // The last generation's state, whatever the throttle skipped.
+    state.save(&dir.path)?;
+    let counters = bus.as_ref().map(|b| b.dispatcher.counters().clone());
     let evaluated = last.evaluations - evaluations_before;
-    let walk = match &state.champion {
+    let mut summary = summarise(&config, &state, &dir, &last, started, evaluated)?;
+    summary.dispatch = counters.unwrap_or_default();
+    dir.write_summary(&summary)?;
+    dir.write_plot(&format!("{} (seed {})", config.job.file.name, config.seed))?;
+    if let Some(bus) = bus {
+        drop(bus.dispatcher);
+        drop(bus.local);
+        bus.session.close().await?;
+    }
+    Ok(summary)
+}
+
+/// The run's state and directory: from its checkpoint with `--resume`, else afresh.
+fn open_run(config: &RunConfig) -> Result<(Checkpoint, RunDir), RunError> {
+    let job = &config.job;
+    if let Some(checkpoint) = &config.resume {
+        let dir = RunDir::resume(&config.run_dir, checkpoint.rows)?;
+        info!(
+            generation = checkpoint.evolution.generation(),
+            rows = checkpoint.rows,
+            "resuming"
+        );
+        return Ok(((**checkpoint).clone(), dir));
+    }
+    let evolution = Evolution::try_with_phases(
+        job.file.ga.clone(),
+        job.layout.genes().to_vec(),
+        job.gene_phases(),
+        config.seed,
+    )?;
+    let state = Checkpoint::new(
+        config.run_id.clone(),
+        config.seed,
+        job.file.name.clone(),
+        job.source.clone(),
+        job.includes.clone(),
+        evolution,
+    );
+    Ok((state, RunDir::create(&config.run_dir)?))
+}
+
+/// Opens the session, serves the job, starts the local workers and waits for enough workers.
+async fn start_bus(config: &RunConfig, shutdown: &CancellationToken) -> Result<Bus, RunError> {
+    let Evaluators::Bus {
+        bus,
+        local,
+        exe,
+        endpoint,
+        min_workers,
+        initial_lease,
+    } = &config.evaluators
+    else {
+        unreachable!("called for a bus run")
+    };
+    let job = &config.job;
+    let session = zenoh::open((**bus).clone()).await?;
+    serve_job(&session, &config.run_id, job, shutdown.clone()).await?;
+    let workers = LocalWorkers::spawn(exe, *local, endpoint).map_err(|source| RunError::Spawn {
+        exe: exe.clone(),
+        source,
+    })?;
+    let mut dispatcher = Dispatcher::new(
+        session.clone(),
+        config.run_id.clone(),
+        job.digest.clone(),
+        worker::SIMULATOR.to_string(),
+        *initial_lease,
+    )
+    .await?;
+    info!(wanted = *min_workers, "waiting for workers");
+    dispatcher.wait_for_workers(*min_workers, shutdown).await?;
+    Ok(Bus {
+        session,
+        dispatcher,
+        local: workers,
+    })
+}
+
+/// The evaluations the current generation still needs (elites carried over, and evaluations
+/// finished before a resume, keep their fitness).
+fn tasks_of(evolution: &Evolution) -> Vec<Task> {
+    let phase = evolution.phase() as u32;
+    evolution
+        .missing()
+        .into_iter()
+        .map(|index| Task {
+            index,
+            genome: evolution.population()[index].clone(),
+            seed: evolution.eval_seed(index),
+            phase,
+        })
+        .collect()
+}
+
+/// Evaluates the current generation.
+async fn run_generation(
+    config: &RunConfig,
+    state: &mut Checkpoint,
+    dir: &RunDir,
+    bus: Option<&mut Bus>,
+    shutdown: &CancellationToken,
+) -> Result<Evaluated, RunError> {
+    let job = &config.job;
+    let generation = state.evolution.generation();
+    let phase = state.evolution.phase();
+    if let Some(p) = job.phases.get(phase).filter(|p| p.start == generation) {
+        let formula = job.formula_of(phase).text();
+        info!(phase = %p.name, generation, subnetworks = ?p.subnetworks, formula, "phase starts");
+    }
+    let tasks = tasks_of(&state.evolution);
+    let count = tasks.len();
+    let bar = progress_bar(config.progress, generation, count);
+    let started = Instant::now();
+    let (flags, workers) = match (bus, &config.evaluators) {
+        (Some(bus), _) => {
+            let flags =
+                evaluate_on_bus(&mut bus.dispatcher, state, &dir.path, tasks, &bar, shutdown)
+                    .await?;
+            (flags, bus.dispatcher.worker_count())
+        }
+        (None, Evaluators::InProcess { threads }) => {
+            let mut flags = Flags::default();
+            for (task, score) in tasks
+                .iter()
+                .zip(evaluate_in_process(job, &tasks, *threads, &bar)?)
+            {
+                flags.count(&score);
+                state.evolution.record(task.index, score.fitness)?;
+            }
+            (flags, *threads)
+        }
+        (None, Evaluators::Bus { .. }) => unreachable!("a bus run has a dispatcher"),
+    };
+    bar.finish_and_clear();
+    let rate = count as f64 / started.elapsed().as_secs_f64().max(1e-9);
+    Ok(Evaluated {
+        flags,
+        rate,
+        workers,
+    })
+}
+
+/// Evaluates `tasks` on the workers, recording each fitness as it lands and checkpointing
+/// now and then.
+async fn evaluate_on_bus(
+    dispatcher: &mut Dispatcher,
+    state: &mut Checkpoint,
+    dir: &Path,
+    tasks: Vec<Task>,
+    bar: &ProgressBar,
+    shutdown: &CancellationToken,
+) -> Result<Flags, RunError> {
+    let mut flags = Flags::default();
+    let mut saved = Instant::now();
+    let mut failure = None;
+    let started = Instant::now();
+    let generation = state.evolution.generation();
+    dispatcher
+        .evaluate(generation, tasks, shutdown, |index, score, workers| {
+            flags.count(score);
+            if let Err(err) = state.evolution.record(index, score.fitness) {
+                failure.get_or_insert(err);
+            }
+            if saved.elapsed() >= CHECKPOINT_EVERY {
+                if let Err(err) = state.save(dir) {
+                    warn!(error = %err, "checkpoint not written");
+                }
+                saved = Instant::now();
+            }
+            bar.inc(1);
+            let rate = bar.position() as f64 / started.elapsed().as_secs_f64().max(1e-9);
+            bar.set_message(format!("workers {workers}  {rate:.0} evals/s"));
+        })
+        .await?;
+    match failure {
+        Some(err) => Err(err.into()),
+        None => Ok(flags),
+    }
+}
+
+/// Takes the complete generation into the champion and the run directory, breeds the next,
+/// and prints the generation's line.
+fn close_generation(
+    config: &RunConfig,
+    state: &mut Checkpoint,
+    dir: &mut RunDir,
+    done: Evaluated,
+    saved: &mut Option<Instant>,
+) -> Result<GenerationStats, RunError> {
+    let job = &config.job;
+    let Evaluated {
+        flags,
+        rate,
+        workers,
+    } = done;
+    let phase_name = job
+        .phases
+        .get(state.evolution.phase())
+        .map(|p| p.name.clone());
+    state.exploded += flags.exploded;
+    state.not_finite += flags.not_finite;
+    let before = state.evolution.champion().map(|c| (c.phase, c.generation));
+    let stats = state.evolution.advance()?;
+    let improved = state.evolution.champion().map(|c| (c.phase, c.generation)) != before;
+    dir.record(&stats)?;
+    state.rows = stats.generation + 1;
+    if saved.is_none_or(|t| t.elapsed() >= CHECKPOINT_BETWEEN) {
+        state.save(&dir.path)?;
+        *saved = Some(Instant::now());
+    }
+    // Written when it changes: writing files is most of a short generation's cost.
+    if let Some(c) = state.evolution.champion().filter(|_| improved) {
+        dir.write_best(&Best::new(job, c))?;
+    }
+    let mut line = generation_line(&stats, rate, workers, flags.exploded, flags.not_finite);
+    if let Some(name) = phase_name {
+        line.push_str(&format!("  phase {name}"));
+    }
+    if config.lines {
+        println!("{line}");
+    }
+    Ok(stats)
+}
+
+/// The run's summary (without the dispatch counters); replays the champion on the way.
+fn summarise(
+    config: &RunConfig,
+    state: &Checkpoint,
+    dir: &RunDir,
+    last: &GenerationStats,
+    started: Instant,
+    evaluated: u64,
+) -> Result<Summary, RunError> {
+    let job = &config.job;
+    let wall = started.elapsed().as_secs_f64();
+    let walk = match state.evolution.champion() {
         Some(c) => replay_champion(job, &Best::new(job, c), &dir.path)?,
         None => None,
     };
-    let summary = Summary {
+    Ok(Summary {
         job: job.file.name.clone(),
         run_id: config.run_id.clone(),
         seed: config.seed,
         generations: last.generation + 1,
         evaluations: last.evaluations,
-        best_fitness: state.champion.as_ref().map_or(f64::NAN, |c| c.fitness),
+        best_fitness: state.evolution.champion().map_or(f64::NAN, |c| c.fitness),
         phase: job
             .phases
             .get(job.phase_at(last.generation))
@@ -279,20 +409,9 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         not_finite: state.not_finite,
         wall_seconds: wall,
         evaluations_per_second: evaluated as f64 / wall.max(1e-9),
-        dispatch: bus
-            .as_ref()
-            .map(|(_, d, _)| d.counters.clone())
-            .unwrap_or_default(),
+        dispatch: Counters::default(),
         walk,
-    };
-    dir.write_summary(&summary)?;
-    dir.write_plot(&format!("{} (seed {})", job.file.name, config.seed))?;
-    if let Some((session, dispatcher, workers)) = bus {
-        drop(dispatcher);
-        drop(workers);
-        session.close().await?;
-    }
-    Ok(summary)
+    })
 }
 
 /// Replays the champion into `replay.csv` in the run directory, for `[simulation]
@@ -322,7 +441,10 @@ async fn serve_job(
         source: job.source.clone(),
         includes: job.includes.clone(),
     }))
-    .expect("a job file is far below the frame limit");
+    .map_err(|error| RunError::Bundle {
+        job: job.file.name.clone(),
+        error,
+    })?;
     let queryable = session.declare_queryable(&key).await?;
     tokio::spawn(async move {
         loop {
@@ -340,43 +462,6 @@ async fn serve_job(
     Ok(())
 }
 
-fn better(minimise: bool, a: f64, b: f64) -> bool {
-    if minimise {
-        a < b
-    } else {
-        a > b
-    }
-}
-
-/// Takes this generation's best into the champion if it is strictly better, or if the champion
-/// is of an earlier phase (another formula: its fitness is not comparable). Elites carry the
-/// fitness they had, so they can never beat the champion they were compared with before.
-fn update_champion(state: &mut Checkpoint, minimise: bool) {
-    let evo = &state.evolution;
-    let phase = evo.phase() as u32;
-    let best = evo
-        .fitness()
-        .iter()
-        .enumerate()
-        .filter_map(|(i, f)| f.map(|f| (i, f)))
-        .reduce(|a, b| if better(minimise, b.1, a.1) { b } else { a });
-    let Some((index, fitness)) = best else { return };
-    if state
-        .champion
-        .as_ref()
-        .is_none_or(|c| c.phase != phase || better(minimise, fitness, c.fitness))
-    {
-        state.champion = Some(Champion {
-            phase,
-            generation: evo.generation(),
-            index,
-            seed: evo.eval_seed(index),
-            fitness,
-            genome: evo.population()[index].clone(),
-        });
-    }
-}
-
 fn progress_bar(enabled: bool, generation: u32, len: usize) -> ProgressBar {
     if !enabled {
         return ProgressBar::hidden();
@@ -391,40 +476,41 @@ fn progress_bar(enabled: bool, generation: u32, len: usize) -> ProgressBar {
     bar
 }
 
-/// Evaluates tasks on `threads` threads of this process, without the bus.
+/// Evaluates tasks on `threads` threads of this process, without the bus, each thread taking
+/// the next task when it is free. A failing (or panicking) evaluation is an error, as a
+/// worker's is on the bus.
 fn evaluate_in_process(
     job: &Job,
     tasks: &[Task],
     threads: usize,
     bar: &ProgressBar,
-) -> Result<Vec<Evaluation>, RunError> {
-    let threads = threads.max(1);
-    let chunk = tasks.len().div_ceil(threads).max(1);
-    std::thread::scope(|s| {
-        let handles: Vec<_> = tasks
-            .chunks(chunk)
-            .map(|part| {
-                s.spawn(move || {
-                    part.iter()
-                        .map(|t| {
-                            let phase = t.phase as usize;
-                            let r = worker::evaluate_phase(job, &t.genome, t.seed, phase).map_err(
-                                |e| RunError::Evaluation {
-                                    index: t.index,
-                                    reason: e.to_string(),
-                                },
-                            );
-                            bar.inc(1);
-                            r
-                        })
-                        .collect::<Result<Vec<_>, _>>()
-                })
-            })
-            .collect();
-        let mut out = Vec::with_capacity(tasks.len());
-        for h in handles {
-            out.extend(h.join().expect("an evaluation thread panicked")?);
+) -> Result<Vec<Score>, RunError> {
+    let next = AtomicUsize::new(0);
+    let evaluate = || -> Result<Vec<(usize, Score)>, RunError> {
+        let mut done = Vec::new();
+        loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            let Some(t) = tasks.get(i) else {
+                return Ok(done);
+            };
+            let score = worker::evaluate_guarded(job, &t.genome, t.seed, t.phase as usize)
+                .map_err(|failure| RunError::Evaluation {
+                    index: t.index,
+                    failure,
+                })?;
+            bar.inc(1);
+            done.push((i, Score::from(&score)));
         }
-        Ok(out)
-    })
+    };
+    let mut scores = vec![None; tasks.len()];
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads.max(1)).map(|_| s.spawn(evaluate)).collect();
+        for h in handles {
+            for (i, score) in h.join().map_err(|_| RunError::Thread)?? {
+                scores[i] = Some(score);
+            }
+        }
+        Ok::<_, RunError>(())
+    })?;
+    Ok(scores.into_iter().flatten().collect())
 }
