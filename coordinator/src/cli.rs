@@ -39,6 +39,8 @@ pub enum Command {
         /// Seconds of simulated time to replay, e.g. longer than the champion was trained for.
         #[arg(long)]
         seconds: Option<f64>,
+        #[command(flatten)]
+        pictures: crate::render::PictureArgs,
     },
     /// Run the jobs of a comparison file over its seeds and tabulate their final fitness.
     Compare(crate::compare::CompareArgs),

@@ -7,9 +7,12 @@ pub mod compare;
 pub mod dispatch;
 pub mod ga;
 pub mod local;
+pub mod network_svg;
 pub mod output;
 pub mod plot;
+pub mod render;
 pub mod replay;
+pub mod report;
 pub mod run;
 
 pub use run::{run, RunConfig, Summary};

@@ -36,6 +36,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             steps,
             seconds,
+            pictures,
         }) => {
             let job = protocol::Job::load(&job)?;
             let out = out.unwrap_or_else(|| best.with_file_name("replay.csv"));
@@ -48,6 +49,9 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 out.display()
             );
             if let Some(line) = coordinator::replay::walk_line(&job, &r.evaluation) {
+                println!("{line}");
+            }
+            for line in coordinator::render::write_pictures(&job, &r.episode, &pictures)? {
                 println!("{line}");
             }
         }

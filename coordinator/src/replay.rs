@@ -28,6 +28,8 @@ pub struct Replayed {
     /// Rows written: one per control step, and the final state.
     pub rows: usize,
     pub evaluation: Evaluation,
+    /// The episode itself, e.g. to draw it.
+    pub episode: worker::Episode,
 }
 
 /// Replays the best individual in `best_path` (see [`replay_best`]).
@@ -50,6 +52,33 @@ pub fn replay_best(
     out: &Path,
     steps: Option<u32>,
 ) -> Result<Replayed, ReplayError> {
+    let episode = episode_of(job, best, origin, steps)?;
+    let csv_err = |source| ReplayError::Csv {
+        path: out.display().to_string(),
+        source,
+    };
+    let mut w = csv::Writer::from_path(out).map_err(csv_err)?;
+    w.write_record(&episode.columns).map_err(csv_err)?;
+    for row in &episode.rows {
+        w.write_record(row.iter().map(|v| v.to_string()))
+            .map_err(csv_err)?;
+    }
+    w.flush().map_err(|e| csv_err(e.into()))?;
+    Ok(Replayed {
+        rows: episode.rows.len(),
+        evaluation: episode.evaluation.clone(),
+        episode,
+    })
+}
+
+/// The episode of `best` on `job` in the phase it was evaluated in, for `steps` control steps
+/// (default: the phase's); warns when it does not reproduce the recorded fitness.
+pub fn episode_of(
+    job: &Job,
+    best: &Best,
+    origin: &str,
+    steps: Option<u32>,
+) -> Result<worker::Episode, ReplayError> {
     if best.digest != job.digest {
         tracing::warn!(theirs = %best.digest, ours = %job.digest, "best.toml was evolved on another version of this job file");
     }
@@ -80,21 +109,7 @@ pub fn replay_best(
             "the replay does not reproduce the recorded fitness: the run was evolved with another simulator build or job"
         );
     }
-    let csv_err = |source| ReplayError::Csv {
-        path: out.display().to_string(),
-        source,
-    };
-    let mut w = csv::Writer::from_path(out).map_err(csv_err)?;
-    w.write_record(&episode.columns).map_err(csv_err)?;
-    for row in &episode.rows {
-        w.write_record(row.iter().map(|v| v.to_string()))
-            .map_err(csv_err)?;
-    }
-    w.flush().map_err(|e| csv_err(e.into()))?;
-    Ok(Replayed {
-        rows: episode.rows.len(),
-        evaluation: episode.evaluation,
-    })
+    Ok(episode)
 }
 
 /// For a scene with a gait: `walked D m in T s, S steps, fell: yes|no`, the gait body's forward

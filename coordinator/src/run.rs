@@ -287,6 +287,11 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
     };
     dir.write_summary(&summary)?;
     dir.write_plot(&format!("{} (seed {})", job.file.name, config.seed))?;
+    if state.champion.is_some() {
+        if let Err(e) = crate::report::write_run_report(job, &dir.path) {
+            tracing::warn!("report.html not written: {e}");
+        }
+    }
     if let Some((session, dispatcher, workers)) = bus {
         drop(dispatcher);
         drop(workers);

@@ -46,7 +46,7 @@ fn apply(f: StrategyFn, arg: &str) -> String {
 }
 
 /// An action's label: name, type with its evolved parameters, channel, priority.
-fn action_label(a: &Action) -> String {
+pub fn action_label(a: &Action) -> String {
     let what = match &a.kind {
         ActionKind::Strategy {
             input,

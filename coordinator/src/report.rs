@@ -1,0 +1,268 @@
+//! `report.html`: one self-contained page per run (and per comparison) that opens offline — the
+//! job, the fitness plot, the champion's network, its filmstrip and an interactive 3-D replay
+//! (three.js, embedded with its licence).
+
+use crate::output::{Best, OutputError};
+use crate::render::{self, Stage};
+use crate::replay::ReplayError;
+use base64::Engine as _;
+use protocol::Job;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// three.js r159 (`build/three.min.js` of the npm package `three@0.159.0`), MIT; see
+/// `coordinator/assets/README.md`.
+const THREE: &str = include_str!("../assets/three.min.js");
+const THREE_LICENSE: &str = include_str!("../assets/three.LICENSE");
+const VIEWER: &str = include_str!("../assets/viewer.js");
+const STYLE: &str = include_str!("../assets/report.css");
+/// Frames a second of simulated time in the 3-D replay.
+const REPLAY_FPS: f64 = 25.0;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
+    #[error(transparent)]
+    Render(#[from] render::RenderError),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// Text made safe inside HTML.
+pub fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// An SVG document as inline markup (without an XML prolog).
+fn inline_svg(svg: &str) -> &str {
+    svg.find("<svg").map_or(svg, |i| &svg[i..])
+}
+
+/// `<head>` and the opening of `<body>`: the error catcher first, so every console error and
+/// exception of the page is counted (`window.reportErrors`).
+pub fn page_start(title: &str) -> String {
+    format!(
+        "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<title>{t}</title>\n\
+         <script>window.reportErrors=[];addEventListener('error',e=>reportErrors.push(String(e.message)));\
+         (()=>{{const f=console.error;console.error=(...a)=>{{reportErrors.push(a.join(' '));f(...a)}}}})();</script>\n\
+         <style>{STYLE}</style></head><body>\n<h1>{t}</h1>\n",
+        t = escape(title)
+    )
+}
+
+/// The end of the page: three.js's licence, the status line the viewer fills in.
+pub fn page_end() -> String {
+    format!(
+        "<footer><p>3-D view: three.js r159, embedded.</p><details><summary>three.js licence</summary><pre>{}</pre></details>\
+         <pre id=\"status\"></pre></footer>\n</body></html>\n",
+        escape(THREE_LICENSE)
+    )
+}
+
+/// The champion's replay as the viewer's JSON: parts, ground, and per frame the time, the
+/// focus and every part's position and rotation quaternion (x, y, z, w).
+fn replay_json(stage: &Stage) -> String {
+    let mut s = String::from("{\"parts\":[");
+    for (i, p) in stage.parts.iter().enumerate() {
+        let (kind, dims) = match p.solid {
+            render::mesh::Solid::Cuboid(h) => ("box", h.to_vec()),
+            render::mesh::Solid::Ball(r) => ("ball", vec![r]),
+            render::mesh::Solid::Capsule {
+                radius,
+                half_length,
+            } => ("capsule", vec![radius, half_length]),
+            render::mesh::Solid::Cylinder {
+                radius,
+                half_length,
+            } => ("cylinder", vec![radius, half_length]),
+        };
+        let [r, g, b] = p.color;
+        let _ = write!(
+            s,
+            "{}{{\"name\":{:?},\"kind\":\"{kind}\",\"dims\":{dims:?},\"color\":{},\"alpha\":{:.2}}}",
+            if i > 0 { "," } else { "" },
+            p.name,
+            (u32::from(r) << 16) | (u32::from(g) << 8) | u32::from(b),
+            f64::from(p.alpha) / 255.0
+        );
+    }
+    let ground = stage.ground.map_or("null".to_string(), |h| format!("{h}"));
+    let _ = write!(s, "],\"ground\":{ground},\"frames\":[");
+    let end = stage.frames.last().map_or(0.0, |f| f.time);
+    let count = (end * REPLAY_FPS).floor() as usize + 1;
+    let mut last = usize::MAX;
+    for k in 0..count {
+        let i = stage
+            .frames
+            .partition_point(|f| f.time <= k as f64 / REPLAY_FPS + 1e-9)
+            .saturating_sub(1);
+        if i == last {
+            continue;
+        }
+        last = i;
+        let f = &stage.frames[i];
+        let r = |v: f64| (v * 1000.0).round() / 1000.0;
+        let _ = write!(
+            s,
+            "{}{{\"t\":{},\"focus\":{:?},\"poses\":[",
+            if k > 0 { "," } else { "" },
+            r(f.time),
+            f.focus.map(r)
+        );
+        for (j, p) in f.poses.iter().enumerate() {
+            let q = quaternion(&p.rotation).map(|v| (v * 10000.0).round() / 10000.0);
+            let _ = write!(
+                s,
+                "{}{:?}",
+                if j > 0 { "," } else { "" },
+                [p.position.map(r).to_vec(), q.to_vec()].concat()
+            );
+        }
+        s.push_str("]}");
+    }
+    s.push_str("]}");
+    s
+}
+
+/// The unit quaternion (x, y, z, w) of a rotation given by its columns.
+fn quaternion(m: &[[f64; 3]; 3]) -> [f64; 4] {
+    // m[c][r]: column c, row r.
+    let e = |r: usize, c: usize| m[c][r];
+    let trace = e(0, 0) + e(1, 1) + e(2, 2);
+    if trace > 0.0 {
+        let s = (trace + 1.0).sqrt() * 2.0;
+        [
+            (e(2, 1) - e(1, 2)) / s,
+            (e(0, 2) - e(2, 0)) / s,
+            (e(1, 0) - e(0, 1)) / s,
+            0.25 * s,
+        ]
+    } else if e(0, 0) > e(1, 1) && e(0, 0) > e(2, 2) {
+        let s = (1.0 + e(0, 0) - e(1, 1) - e(2, 2)).sqrt() * 2.0;
+        [
+            0.25 * s,
+            (e(0, 1) + e(1, 0)) / s,
+            (e(0, 2) + e(2, 0)) / s,
+            (e(2, 1) - e(1, 2)) / s,
+        ]
+    } else if e(1, 1) > e(2, 2) {
+        let s = (1.0 + e(1, 1) - e(0, 0) - e(2, 2)).sqrt() * 2.0;
+        [
+            (e(0, 1) + e(1, 0)) / s,
+            0.25 * s,
+            (e(1, 2) + e(2, 1)) / s,
+            (e(0, 2) - e(2, 0)) / s,
+        ]
+    } else {
+        let s = (1.0 + e(2, 2) - e(0, 0) - e(1, 1)).sqrt() * 2.0;
+        [
+            (e(0, 2) + e(2, 0)) / s,
+            (e(1, 2) + e(2, 1)) / s,
+            0.25 * s,
+            (e(1, 0) - e(0, 1)) / s,
+        ]
+    }
+}
+
+/// The filmstrip as an `<img>` of an embedded PNG.
+fn filmstrip_img(stage: &Stage) -> Result<String, ReportError> {
+    let png = render::filmstrip(stage, 6)
+        .encode_png()
+        .map_err(|e| render::RenderError::Write {
+            path: "the filmstrip".into(),
+            reason: e.to_string(),
+        })?;
+    Ok(format!(
+        "<img id=\"filmstrip-img\" alt=\"filmstrip\" src=\"data:image/png;base64,{}\">",
+        base64::engine::general_purpose::STANDARD.encode(png)
+    ))
+}
+
+/// The 3-D replay section: canvas, controls, three.js and the viewer with its data.
+pub fn replay_section(stage: &Stage) -> String {
+    format!(
+        "<section id=\"replay\"><h2>3-D replay</h2><p class=\"hint\">Drag to orbit, wheel to zoom.</p>\
+         <canvas id=\"view\" width=\"800\" height=\"450\"></canvas>\
+         <div class=\"controls\"><button id=\"play\">Pause</button>\
+         <input id=\"scrub\" type=\"range\" min=\"0\" max=\"0\" value=\"0\"><span id=\"clock\"></span></div></section>\n\
+         <script>{THREE}</script>\n<script id=\"replay-data\" type=\"application/json\">{}</script>\n<script>{VIEWER}</script>\n",
+        replay_json(stage)
+    )
+}
+
+/// Writes `report.html` in `dir`, a run directory with `best.toml`, `fitness.svg` and
+/// `summary.toml`, replaying the champion for `[simulation] replay_seconds`.
+pub fn write_run_report(job: &Job, dir: &Path) -> Result<PathBuf, ReportError> {
+    let read = |name: &str| {
+        let path = dir.join(name);
+        std::fs::read_to_string(&path).map_err(|source| ReportError::Io { path, source })
+    };
+    let best = Best::load(&dir.join("best.toml"))?;
+    let steps = job.replay_steps(best.phase as usize);
+    let episode = crate::replay::episode_of(job, &best, "the champion", Some(steps))?;
+    let stage = Stage::of(job, &episode).map_err(render::RenderError::from)?;
+    let mut html = page_start(&format!("{}: run report", job.file.name));
+    let summary = read("summary.toml").unwrap_or_default();
+    let _ = write!(
+        html,
+        "<section id=\"summary\"><h2>Run</h2><pre>{}</pre><p>Champion: generation {}, fitness {}, replayed {:.2} s.</p></section>\n",
+        escape(&summary),
+        best.generation,
+        best.fitness,
+        episode.rows.last().map_or(0.0, |r| r[0])
+    );
+    let _ = write!(
+        html,
+        "<section id=\"plot\"><h2>Fitness</h2>{}</section>\n",
+        inline_svg(&read("fitness.svg")?)
+    );
+    let _ = write!(
+        html,
+        "<section id=\"network\"><h2>The champion's network</h2>{}</section>\n",
+        inline_svg(&crate::network_svg::network_svg(&best.network))
+    );
+    let _ = write!(
+        html,
+        "<section id=\"filmstrip\"><h2>Filmstrip</h2>{}</section>\n",
+        filmstrip_img(&stage)?
+    );
+    html.push_str(&replay_section(&stage));
+    let _ = write!(
+        html,
+        "<section id=\"job\"><h2>Job</h2><details><summary>{}</summary><pre>{}</pre></details></section>\n",
+        escape(&job.file.name),
+        escape(&job.source)
+    );
+    html.push_str(&page_end());
+    let path = dir.join("report.html");
+    std::fs::write(&path, html).map_err(|source| ReportError::Io {
+        path: path.clone(),
+        source,
+    })?;
+    Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quaternions_of_turns_about_z() {
+        let a: f64 = 1.2;
+        let m = crate::render::stage::rpy([0.0, 0.0, a]);
+        let q = quaternion(&m);
+        let expect = [0.0, 0.0, (a / 2.0).sin(), (a / 2.0).cos()];
+        for i in 0..4 {
+            assert!((q[i] - expect[i]).abs() < 1e-12, "{q:?}");
+        }
+    }
+}
