@@ -90,6 +90,13 @@ fn two_jobs_over_two_seeds_make_one_table() {
     }
 
     let md = read(&out, "comparison.md");
+    // The same table as a page, linking every run's report.
+    let html = read(&out, "comparison.html");
+    assert!(
+        html.contains("<table>") && html.contains("pendulum-short-wide"),
+        "{html}"
+    );
+    assert!(html.matches("/report.html\"").count() >= 2, "{html}");
     let row_of = |name: &str| {
         md.lines()
             .find(|l| l.starts_with(&format!("| {name} |")))

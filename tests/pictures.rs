@@ -76,8 +76,10 @@ fn chromium() -> Option<PathBuf> {
     panic!("no chromium on PATH: install Debian's package `chromium` (.ci/run does), or set GGE_SKIP_BROWSER=1 to skip the browser test");
 }
 
-/// Runs headless Chromium on `page` with `args`, killed after a bound; its stdout and stderr.
+/// Runs headless Chromium on `page` with `args`, killed after a bound; its stdout and stderr
+/// (through files: a pipe would fill with the dumped page and stall the browser).
 fn headless(browser: &Path, profile: &Path, page: &Path, args: &[&str]) -> (String, String) {
+    let (out, err) = (profile.with_extension("out"), profile.with_extension("err"));
     let mut child = Command::new(browser)
         .args([
             "--headless",
@@ -92,23 +94,22 @@ fn headless(browser: &Path, profile: &Path, page: &Path, args: &[&str]) -> (Stri
         .arg(format!("--user-data-dir={}", profile.display()))
         .args(args)
         .arg(format!("file://{}", page.display()))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&out).unwrap())
+        .stderr(std::fs::File::create(&err).unwrap())
         .spawn()
         .expect("chromium starts");
-    let deadline = Instant::now() + Duration::from_secs(60);
+    let deadline = Instant::now() + Duration::from_secs(90);
     while child.try_wait().unwrap().is_none() {
         if Instant::now() > deadline {
             let _ = child.kill();
-            panic!("chromium did not finish within 60 s");
+            let _ = child.wait();
+            panic!("chromium did not finish within 90 s");
         }
         std::thread::sleep(Duration::from_millis(50));
     }
-    let out = child.wait_with_output().unwrap();
-    (
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    let read = |p: &Path| String::from_utf8_lossy(&std::fs::read(p).unwrap()).into_owned();
+    (read(&out), read(&err))
 }
 
 #[test]
@@ -129,7 +130,10 @@ fn the_run_report_draws_in_a_browser() {
     let (dom, log) = headless(&browser, &profile, &page, &["--dump-dom"]);
     let status = dom
         .lines()
-        .find_map(|l| l.split("report-status ").nth(1))
+        .find_map(|l| {
+            l.split("<pre id=\"status\" hidden=\"\">report-status ")
+                .nth(1)
+        })
         .unwrap_or_else(|| panic!("the viewer wrote no status; browser log:\n{log}"));
     let status = status.split('<').next().unwrap().replace("&quot;", "\"");
     let v: serde_json::Value = serde_json::from_str(&status).unwrap();

@@ -559,6 +559,9 @@ pub async fn compare(
         error,
     })?;
     write_csv(&out.join("comparison.csv"), &results)?;
+    if let Err(e) = crate::report::write_comparison(&out, &c.file.name, &markdown) {
+        tracing::warn!("comparison.html not written: {e}");
+    }
     Ok(Report { out, markdown })
 }
 

@@ -2,6 +2,7 @@
 //! layout-rs: no Graphviz needed. Nodes that can never run are greyed, and so are the vectors
 //! that lead nowhere; a vector's line is as thick as its magnitude is large.
 
+use layout::adt::dag::NodeHandle;
 use layout::backends::svg::SVGWriter;
 use layout::core::base::Orientation;
 use layout::core::color::Color;
@@ -23,12 +24,7 @@ fn look(live: bool, width: usize, fill: &str) -> StyleAttr {
     StyleAttr::new(Color::fast(line), width, Some(Color::fast(fill)), 4, FONT)
 }
 
-fn node(
-    g: &mut VisualGraph,
-    shape: ShapeKind,
-    live: bool,
-    fill: &str,
-) -> layout::adt::dag::NodeHandle {
+fn node(g: &mut VisualGraph, shape: ShapeKind, live: bool, fill: &str) -> NodeHandle {
     let size = get_shape_size(Orientation::TopToBottom, &shape, FONT, false);
     g.add_node(Element::create(
         shape,
@@ -38,11 +34,12 @@ fn node(
     ))
 }
 
-/// `network` as an SVG document.
-pub fn network_svg(network: &Network) -> String {
-    let live = network.reachable();
-    let is_live = |n: &str| live.contains(&n);
-    let mut g = VisualGraph::new(Orientation::TopToBottom);
+/// Every node of `network` in `g`, by name.
+fn nodes(
+    g: &mut VisualGraph,
+    network: &Network,
+    is_live: &dyn Fn(&str) -> bool,
+) -> HashMap<String, NodeHandle> {
     let mut handles = HashMap::new();
     let root = node(
         &mut g,
@@ -66,7 +63,7 @@ pub fn network_svg(network: &Network) -> String {
         if let Some(sub) = &a.subnetwork {
             label.push_str(&format!("\nin {sub}"));
         }
-        let h = node(&mut g, ShapeKind::Box(label), is_live(&a.name), "#e4f2e1");
+        let h = node(g, ShapeKind::Box(label), is_live(&a.name), "#e4f2e1");
         handles.insert(a.name.clone(), h);
     }
     for r in &network.resets {
@@ -78,6 +75,15 @@ pub fn network_svg(network: &Network) -> String {
         );
         handles.insert(r.name.clone(), h);
     }
+    handles
+}
+
+/// `network` as an SVG document.
+pub fn network_svg(network: &Network) -> String {
+    let live = network.reachable();
+    let is_live = |n: &str| live.contains(&n);
+    let mut g = VisualGraph::new(Orientation::TopToBottom);
+    let handles = nodes(&mut g, network, &is_live);
     let strongest = network
         .vectors
         .iter()
@@ -127,7 +133,48 @@ pub fn network_svg(network: &Network) -> String {
     }
     let mut svg = SVGWriter::new();
     g.do_it(false, false, false, &mut svg);
-    svg.finalize()
+    fit_height(&svg.finalize())
+}
+
+/// The number after `key="` in `tag`.
+fn attribute(tag: &str, key: &str) -> Option<f64> {
+    let at = tag.find(&format!(" {key}=\""))? + key.len() + 3;
+    tag[at..].split('"').next()?.parse().ok()
+}
+
+/// The drawing with its height cut to its lowest node plus a margin: layout-rs reserves room
+/// below for each label as tall as the label is wide.
+fn fit_height(svg: &str) -> String {
+    let mut bottom: f64 = 0.0;
+    for (open, low) in [("<rect", ["y", "height"]), ("<ellipse", ["cy", "ry"])] {
+        for piece in svg.split(open).skip(1) {
+            let tag = piece.split('>').next().unwrap_or_default();
+            if let (Some(a), Some(b)) = (attribute(tag, low[0]), attribute(tag, low[1])) {
+                bottom = bottom.max(a + b);
+            }
+        }
+    }
+    let Some(head_end) = svg
+        .find("<svg")
+        .and_then(|i| svg[i..].find('>').map(|j| i + j))
+    else {
+        return svg.to_string();
+    };
+    let head = &svg[..head_end];
+    let (Some(width), Some(height)) = (attribute(head, "width"), attribute(head, "height")) else {
+        return svg.to_string();
+    };
+    let fitted = (bottom + 20.0).min(height);
+    let new_head = head
+        .replace(
+            &format!(" height=\"{height}\""),
+            &format!(" height=\"{fitted}\""),
+        )
+        .replace(
+            &format!(" viewBox=\"0 0 {width} {height}\""),
+            &format!(" viewBox=\"0 0 {width} {fitted}\""),
+        );
+    format!("{new_head}{}", &svg[head_end..])
 }
 
 #[cfg(test)]

@@ -59,11 +59,11 @@ pub fn page_start(title: &str) -> String {
     )
 }
 
-/// The end of the page: three.js's licence, the status line the viewer fills in.
+/// The end of the page: three.js's licence.
 pub fn page_end() -> String {
     format!(
         "<footer><p>3-D view: three.js r159, embedded.</p><details><summary>three.js licence</summary><pre>{}</pre></details>\
-         <pre id=\"status\"></pre></footer>\n</body></html>\n",
+         </footer>\n</body></html>\n",
         escape(THREE_LICENSE)
     )
 }
@@ -193,7 +193,8 @@ pub fn replay_section(stage: &Stage) -> String {
         "<section id=\"replay\"><h2>3-D replay</h2><p class=\"hint\">Drag to orbit, wheel to zoom.</p>\
          <canvas id=\"view\" width=\"800\" height=\"450\"></canvas>\
          <div class=\"controls\"><button id=\"play\">Pause</button>\
-         <input id=\"scrub\" type=\"range\" min=\"0\" max=\"0\" value=\"0\"><span id=\"clock\"></span></div></section>\n\
+         <input id=\"scrub\" type=\"range\" min=\"0\" max=\"0\" value=\"0\"><span id=\"clock\"></span></div>\
+         <pre id=\"status\" hidden></pre></section>\n\
          <script>{THREE}</script>\n<script id=\"replay-data\" type=\"application/json\">{}</script>\n<script>{VIEWER}</script>\n",
         replay_json(stage)
     )
@@ -212,33 +213,33 @@ pub fn write_run_report(job: &Job, dir: &Path) -> Result<PathBuf, ReportError> {
     let stage = Stage::of(job, &episode).map_err(render::RenderError::from)?;
     let mut html = page_start(&format!("{}: run report", job.file.name));
     let summary = read("summary.toml").unwrap_or_default();
-    let _ = write!(
+    let _ = writeln!(
         html,
-        "<section id=\"summary\"><h2>Run</h2><pre>{}</pre><p>Champion: generation {}, fitness {}, replayed {:.2} s.</p></section>\n",
+        "<section id=\"summary\"><h2>Run</h2><pre>{}</pre><p>Champion: generation {}, fitness {}, replayed {:.2} s.</p></section>",
         escape(&summary),
         best.generation,
         best.fitness,
         episode.rows.last().map_or(0.0, |r| r[0])
     );
-    let _ = write!(
+    let _ = writeln!(
         html,
-        "<section id=\"plot\"><h2>Fitness</h2>{}</section>\n",
+        "<section id=\"plot\"><h2>Fitness</h2>{}</section>",
         inline_svg(&read("fitness.svg")?)
     );
-    let _ = write!(
+    let _ = writeln!(
         html,
-        "<section id=\"network\"><h2>The champion's network</h2>{}</section>\n",
+        "<section id=\"network\"><h2>The champion's network</h2>{}</section>",
         inline_svg(&crate::network_svg::network_svg(&best.network))
     );
-    let _ = write!(
+    let _ = writeln!(
         html,
-        "<section id=\"filmstrip\"><h2>Filmstrip</h2>{}</section>\n",
+        "<section id=\"filmstrip\"><h2>Filmstrip</h2>{}</section>",
         filmstrip_img(&stage)?
     );
     html.push_str(&replay_section(&stage));
-    let _ = write!(
+    let _ = writeln!(
         html,
-        "<section id=\"job\"><h2>Job</h2><details><summary>{}</summary><pre>{}</pre></details></section>\n",
+        "<section id=\"job\"><h2>Job</h2><details><summary>{}</summary><pre>{}</pre></details></section>",
         escape(&job.file.name),
         escape(&job.source)
     );
@@ -264,5 +265,94 @@ mod tests {
         for i in 0..4 {
             assert!((q[i] - expect[i]).abs() < 1e-12, "{q:?}");
         }
+    }
+}
+
+/// A Markdown text as HTML: its pipe tables as `<table>`, every other paragraph as `<p>`,
+/// `## ` lines as headings (the subset `compare`'s table uses).
+fn markdown_html(md: &str) -> String {
+    let mut html = String::new();
+    for block in md.split("\n\n") {
+        let lines: Vec<&str> = block.lines().filter(|l| !l.trim().is_empty()).collect();
+        if lines.is_empty() {
+            continue;
+        }
+        if lines.iter().all(|l| l.trim_start().starts_with('|')) {
+            html.push_str("<table>\n");
+            for (i, line) in lines.iter().enumerate() {
+                let cells: Vec<&str> = line.trim().trim_matches('|').split('|').collect();
+                if cells
+                    .iter()
+                    .all(|c| c.trim().chars().all(|ch| "-: ".contains(ch)))
+                {
+                    continue;
+                }
+                let tag = if i == 0 { "th" } else { "td" };
+                html.push_str("<tr>");
+                for c in cells {
+                    let _ = write!(
+                        html,
+                        "<{tag}>{}</{tag}>",
+                        escape(c.trim().trim_matches('`'))
+                    );
+                }
+                html.push_str("</tr>\n");
+            }
+            html.push_str("</table>\n");
+        } else if let Some(h) = block.strip_prefix("## ") {
+            let _ = writeln!(html, "<h2>{}</h2>", escape(h));
+        } else {
+            let _ = writeln!(html, "<p>{}</p>", escape(block));
+        }
+    }
+    html
+}
+
+/// Writes `comparison.html` in `out`: the comparison's table and a link to every run's
+/// `report.html` (the run directories under `out`).
+pub fn write_comparison(out: &Path, name: &str, markdown: &str) -> Result<PathBuf, ReportError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| ReportError::Io { path, source }
+    };
+    let mut runs: Vec<String> = std::fs::read_dir(out)
+        .map_err(io(out))?
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().join("report.html").is_file())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    runs.sort();
+    let mut html = page_start(&format!("{name}: comparison"));
+    let _ = writeln!(
+        html,
+        "<section id=\"table\">{}</section>",
+        markdown_html(markdown)
+    );
+    html.push_str("<section id=\"runs\"><h2>Runs</h2><ul>\n");
+    for r in &runs {
+        let r = escape(r);
+        let _ = writeln!(html, "<li><a href=\"{r}/report.html\">{r}</a></li>");
+    }
+    html.push_str("</ul></section>\n</body></html>\n");
+    let path = out.join("comparison.html");
+    std::fs::write(&path, html).map_err(io(&path))?;
+    Ok(path)
+}
+
+#[cfg(test)]
+mod comparison_tests {
+    use super::*;
+
+    #[test]
+    fn a_markdown_table_becomes_an_html_table() {
+        let md = "## c\n\nSeeds 1, 2.\n\n| job | final |\n| --- | ---: |\n| `a` | 1.0 |\n";
+        let html = markdown_html(md);
+        assert!(html.contains("<h2>c</h2>"), "{html}");
+        assert!(
+            html.contains("<tr><th>job</th><th>final</th></tr>"),
+            "{html}"
+        );
+        assert!(html.contains("<tr><td>a</td><td>1.0</td></tr>"), "{html}");
+        assert!(!html.contains("---"), "{html}");
     }
 }

@@ -202,6 +202,30 @@ fn part(name: &str, solid: Solid, color: [u8; 3]) -> Part {
     }
 }
 
+/// The obstacles and targets of `model`, appended to `parts`: their poses, which never change.
+fn surroundings(model: &Robot, parts: &mut Vec<Part>) -> Vec<Pose> {
+    let mut fixed = Vec::new();
+    for o in &model.obstacles {
+        parts.push(part(
+            &o.name,
+            Solid::Cuboid(o.size.map(|s| s / 2.0)),
+            [175, 165, 150],
+        ));
+        fixed.push(Pose {
+            position: o.position,
+            rotation: rpy(o.rotation),
+        });
+    }
+    for t in &model.targets {
+        parts.push(Part {
+            alpha: 150,
+            ..part(&t.name, Solid::Ball(t.radius.max(0.02)), TARGET)
+        });
+        fixed.push(Pose::at(t.position));
+    }
+    fixed
+}
+
 /// A robot: its bodies where the sensors put them, its obstacles and targets where they stand.
 fn robot(model: &Robot, episode: &Episode, column: &Column) -> Result<Stage, StageError> {
     let mut parts = Vec::new();
@@ -243,25 +267,7 @@ fn robot(model: &Robot, episode: &Episode, column: &Column) -> Result<Stage, Sta
             c("yaw")?,
         ]);
     }
-    let mut fixed = Vec::new();
-    for o in &model.obstacles {
-        parts.push(part(
-            &o.name,
-            Solid::Cuboid(o.size.map(|s| s / 2.0)),
-            [175, 165, 150],
-        ));
-        fixed.push(Pose {
-            position: o.position,
-            rotation: rpy(o.rotation),
-        });
-    }
-    for t in &model.targets {
-        parts.push(Part {
-            alpha: 150,
-            ..part(&t.name, Solid::Ball(t.radius.max(0.02)), TARGET)
-        });
-        fixed.push(Pose::at(t.position));
-    }
+    let fixed = surroundings(model, &mut parts);
     let com = [column("com.x")?, column("com.y")?, column("com.z")?];
     let frames = episode
         .rows
