@@ -41,21 +41,11 @@ fn nodes(
     is_live: &dyn Fn(&str) -> bool,
 ) -> HashMap<String, NodeHandle> {
     let mut handles = HashMap::new();
-    let root = node(
-        &mut g,
-        ShapeKind::DoubleCircle("root".into()),
-        true,
-        "#fff3c4",
-    );
+    let root = node(g, ShapeKind::DoubleCircle("root".into()), true, "#fff3c4");
     handles.insert(ROOT.to_string(), root);
     for s in &network.subnetworks {
         let label = format!("{}\np {:.2}", s.name, s.priority);
-        let h = node(
-            &mut g,
-            ShapeKind::Circle(label),
-            is_live(&s.name),
-            "#dde8f7",
-        );
+        let h = node(g, ShapeKind::Circle(label), is_live(&s.name), "#dde8f7");
         handles.insert(s.name.clone(), h);
     }
     for a in &network.actions {
@@ -68,7 +58,7 @@ fn nodes(
     }
     for r in &network.resets {
         let h = node(
-            &mut g,
+            g,
             ShapeKind::Box(format!("reset {}", r.name)),
             is_live(&r.name),
             "#f7e0dd",

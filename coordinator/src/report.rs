@@ -309,18 +309,24 @@ fn markdown_html(md: &str) -> String {
 }
 
 /// Writes `comparison.html` in `out`: the comparison's table and a link to every run's
-/// `report.html` (the run directories under `out`).
+/// `report.html` (the run directories `out/<job>/<seed>`).
 pub fn write_comparison(out: &Path, name: &str, markdown: &str) -> Result<PathBuf, ReportError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| ReportError::Io { path, source }
     };
-    let mut runs: Vec<String> = std::fs::read_dir(out)
-        .map_err(io(out))?
-        .filter_map(|e| e.ok())
-        .filter(|e| e.path().join("report.html").is_file())
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .collect();
+    let mut runs = Vec::new();
+    for job in std::fs::read_dir(out).map_err(io(out))?.flatten() {
+        let Ok(seeds) = std::fs::read_dir(job.path()) else {
+            continue;
+        };
+        for seed in seeds.flatten() {
+            if seed.path().join("report.html").is_file() {
+                let (j, s) = (job.file_name(), seed.file_name());
+                runs.push(format!("{}/{}", j.to_string_lossy(), s.to_string_lossy()));
+            }
+        }
+    }
     runs.sort();
     let mut html = page_start(&format!("{name}: comparison"));
     let _ = writeln!(
