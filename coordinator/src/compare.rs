@@ -558,6 +558,9 @@ fn write_report(
         error,
     })?;
     write_csv(&out.join("comparison.csv"), results)?;
+    if let Err(e) = crate::report::write_comparison(&out, &c.file.name, &markdown) {
+        tracing::warn!("comparison.html not written: {e}");
+    }
     Ok(Report { out, markdown })
 }
 

@@ -159,6 +159,11 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
     summary.dispatch = counters.unwrap_or_default();
     dir.write_summary(&summary)?;
     dir.write_plot(&format!("{} (seed {})", config.job.file.name, config.seed))?;
+    if state.evolution.champion().is_some() {
+        if let Err(e) = crate::report::write_run_report(&config.job, &dir.path) {
+            tracing::warn!("report.html not written: {e}");
+        }
+    }
     if let Some(bus) = bus {
         drop(bus.dispatcher);
         drop(bus.local);
