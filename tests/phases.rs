@@ -145,3 +145,84 @@ fn a_truncated_or_damaged_checkpoint_is_refused_and_kept() {
         );
     }
 }
+
+/// A run killed (SIGKILL) right after a checkpoint written in the middle of a generation
+/// resumes to the undisturbed `generations.csv` and the same totals in `summary.toml`, the
+/// evaluations flagged non-finite included (they reach the checkpoint with their fitness).
+/// `--checkpoint-every 0` writes a checkpoint after every result; the coordinator is stopped
+/// (SIGSTOP) as soon as one holds part of a generation, and killed if its latest still does.
+#[test]
+fn a_run_killed_mid_generation_resumes_to_the_same_result() {
+    use coordinator::checkpoint::Checkpoint;
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(job("pendulum-divzero.toml")).unwrap();
+    let file = tmp.path().join("divzero-wide.toml");
+    std::fs::write(&file, text.replace("population = 12", "population = 60")).unwrap();
+    let quiet = tmp.path().join("quiet");
+    let port = free_port();
+    let c = coordinator(port, &file, &quiet, 2);
+    let _w = [worker(port, "qa"), worker(port, "qb")];
+    finish(c, |_| {});
+
+    let dir = tmp.path().join("killed");
+    let port = free_port();
+    let _w = [worker(port, "ka"), worker(port, "kb")];
+    let every = ["--checkpoint-every".as_ref(), "0".as_ref()];
+    let args = [
+        &[
+            "--job".as_ref(),
+            file.as_os_str(),
+            "--out".as_ref(),
+            dir.as_os_str(),
+        ][..],
+        &every[..],
+    ]
+    .concat();
+    let mut c = coordinator_with(port, &args, 2);
+    let mid = |d: &std::path::Path| {
+        Checkpoint::load(d).ok().filter(|s| {
+            let n = s.evolution.recorded();
+            n > 0 && n < s.evolution.population().len() && !s.evolution.finished()
+        })
+    };
+    let deadline = std::time::Instant::now() + RUN_LIMIT;
+    let caught = loop {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no mid-generation checkpoint seen"
+        );
+        assert!(
+            c.0.try_wait().unwrap().is_none(),
+            "the run ended before a mid-generation checkpoint was seen"
+        );
+        if mid(&dir).is_some() {
+            c.signal("STOP");
+            match mid(&dir) {
+                Some(state) => break state,
+                None => c.signal("CONT"),
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    };
+    c.signal("KILL");
+    let _ = c.0.wait();
+    let resumed = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
+    finish(resumed, |_| {});
+    assert_eq!(
+        read(&dir, "generations.csv"),
+        read(&quiet, "generations.csv")
+    );
+    for name in ["evaluations", "exploded", "not_finite", "generations"] {
+        assert_eq!(
+            counter(&dir, name),
+            counter(&quiet, name),
+            "{name} (killed with {} of generation {} recorded)",
+            caught.evolution.recorded(),
+            caught.evolution.generation()
+        );
+    }
+    assert!(
+        counter(&quiet, "not_finite") > 0,
+        "the job flags some evaluations"
+    );
+}

@@ -111,6 +111,7 @@ async fn measure(
         progress: false,
         lines: false,
         resume: None,
+        checkpoint_every: crate::run::CHECKPOINT_EVERY,
     };
     info!(job = %name, evaluators = %label, "measuring");
     let cpu = process_cpu();

@@ -137,6 +137,9 @@ pub struct EvalArgs {
     /// No progress bar.
     #[arg(long)]
     pub no_progress: bool,
+    /// Seconds between checkpoints while a generation runs on the bus (0: after every result).
+    #[arg(long, default_value_t = crate::run::CHECKPOINT_EVERY.as_secs_f64())]
+    pub checkpoint_every: f64,
     #[command(flatten)]
     pub bus: BusArgs,
 }
@@ -155,6 +158,8 @@ pub enum CliError {
     Io(#[from] std::io::Error),
     #[error("--eval-timeout must be a positive number of seconds, found {0}")]
     Timeout(f64),
+    #[error("--checkpoint-every must be a number of seconds >= 0, found {0}")]
+    CheckpointEvery(f64),
 }
 
 fn default_run_id() -> String {
@@ -239,6 +244,8 @@ impl RunArgs {
             progress: !self.eval.no_progress,
             lines: true,
             resume,
+            checkpoint_every: Duration::try_from_secs_f64(self.eval.checkpoint_every)
+                .map_err(|_| CliError::CheckpointEvery(self.eval.checkpoint_every))?,
         })
     }
 }

@@ -148,7 +148,9 @@ impl RunDir {
         std::fs::create_dir_all(path).map_err(io(path))?;
         let csv_path = path.join("generations.csv");
         let file = std::fs::File::create(&csv_path).map_err(io(&csv_path))?;
-        let csv = csv_writer(file).map_err(|e| csv_error(&csv_path, e))?;
+        let mut csv = csv_writer(file).map_err(|e| csv_error(&csv_path, e))?;
+        // The header on disk at once: a run killed in its first generation leaves a valid file.
+        csv.flush().map_err(io(&csv_path))?;
         Ok(Self {
             path: path.to_path_buf(),
             csv,
@@ -159,7 +161,11 @@ impl RunDir {
     /// (a row written after the last checkpoint is dropped: its generation runs again).
     pub fn resume(path: &Path, rows: u32) -> Result<Self, OutputError> {
         let csv_path = path.join("generations.csv");
-        let mut kept = read_generations(&csv_path)?;
+        // Killed in its first generation, a run of an older build may have left no header.
+        let mut kept = match rows {
+            0 => Vec::new(),
+            _ => read_generations(&csv_path)?,
+        };
         if kept.len() < rows as usize {
             return Err(OutputError::Format {
                 path: csv_path,

@@ -45,6 +45,8 @@ pub struct RunConfig {
     pub lines: bool,
     /// Continue from this state (`--resume`) instead of starting afresh.
     pub resume: Option<Box<Checkpoint>>,
+    /// How often a checkpoint is written while a generation runs on the bus.
+    pub checkpoint_every: Duration,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -113,8 +115,25 @@ impl Flags {
     }
 }
 
-/// A checkpoint is also written while a generation runs, at most this often.
-const CHECKPOINT_EVERY: Duration = Duration::from_secs(2);
+/// Records the score of individual `index` into the state, the flags into both the
+/// generation's `flags` and the run's totals: a checkpoint written in the middle of a
+/// generation then holds the flags of every fitness it holds.
+fn record(
+    state: &mut Checkpoint,
+    flags: &mut Flags,
+    index: usize,
+    score: &Score,
+) -> Result<(), GaError> {
+    state.evolution.record(index, score.fitness)?;
+    flags.count(score);
+    state.exploded += u64::from(score.exploded);
+    state.not_finite += u64::from(score.not_finite);
+    Ok(())
+}
+
+/// A checkpoint is also written while a generation runs, at most this often (the default of
+/// `--checkpoint-every`).
+pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(2);
 /// Between generations a checkpoint is written at most this often (and after the first and
 /// the last): for short generations, writing it is most of their cost.
 const CHECKPOINT_BETWEEN: Duration = Duration::from_millis(100);
@@ -275,9 +294,17 @@ async fn run_generation(
     let started = Instant::now();
     let (flags, workers) = match (bus, &config.evaluators) {
         (Some(bus), _) => {
-            let flags =
-                evaluate_on_bus(&mut bus.dispatcher, state, &dir.path, tasks, &bar, shutdown)
-                    .await?;
+            let every = config.checkpoint_every;
+            let flags = evaluate_on_bus(
+                &mut bus.dispatcher,
+                state,
+                &dir.path,
+                tasks,
+                &bar,
+                every,
+                shutdown,
+            )
+            .await?;
             (flags, bus.dispatcher.worker_count())
         }
         (None, Evaluators::InProcess { threads }) => {
@@ -286,8 +313,7 @@ async fn run_generation(
                 .iter()
                 .zip(evaluate_in_process(job, &tasks, *threads, &bar)?)
             {
-                flags.count(&score);
-                state.evolution.record(task.index, score.fitness)?;
+                record(state, &mut flags, task.index, &score)?;
             }
             (flags, *threads)
         }
@@ -310,6 +336,7 @@ async fn evaluate_on_bus(
     dir: &Path,
     tasks: Vec<Task>,
     bar: &ProgressBar,
+    every: Duration,
     shutdown: &CancellationToken,
 ) -> Result<Flags, RunError> {
     let mut flags = Flags::default();
@@ -319,11 +346,10 @@ async fn evaluate_on_bus(
     let generation = state.evolution.generation();
     dispatcher
         .evaluate(generation, tasks, shutdown, |index, score, workers| {
-            flags.count(score);
-            if let Err(err) = state.evolution.record(index, score.fitness) {
+            if let Err(err) = record(state, &mut flags, index, score) {
                 failure.get_or_insert(err);
             }
-            if saved.elapsed() >= CHECKPOINT_EVERY {
+            if saved.elapsed() >= every {
                 if let Err(err) = state.save(dir) {
                     warn!(error = %err, "checkpoint not written");
                 }
@@ -359,8 +385,6 @@ fn close_generation(
         .phases
         .get(state.evolution.phase())
         .map(|p| p.name.clone());
-    state.exploded += flags.exploded;
-    state.not_finite += flags.not_finite;
     let before = state.evolution.champion().map(|c| (c.phase, c.generation));
     let stats = state.evolution.advance()?;
     let improved = state.evolution.champion().map(|c| (c.phase, c.generation)) != before;

@@ -216,6 +216,11 @@ impl Evolution {
         &self.population
     }
 
+    /// Fitness values recorded so far in the current generation.
+    pub fn recorded(&self) -> usize {
+        self.fitness.iter().filter(|f| f.is_some()).count()
+    }
+
     /// Evaluations recorded so far over the run.
     pub fn evaluations(&self) -> u64 {
         self.evaluations
