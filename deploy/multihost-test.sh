@@ -152,7 +152,7 @@ case_refused() {
     if grep -q "connected to the bus" "$log"; then
       say "FAIL [refused]: the $w worker joined"; ok=1
     else
-      say "[refused] $w worker says: $(grep -m1 'nobody reachable' "$log" | sed 's/^.*WARN //')"
+      say "[refused] $w worker says: $(grep -m1 'not on the bus' "$log" | sed 's/^.*WARN //')"
     fi
   done
   if grep -q "rogue\|plain" "$work/direct/summary.toml" 2> /dev/null; then

@@ -21,7 +21,9 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     let shutdown = CancellationToken::new();
     cancel_on_signal(shutdown.clone());
     match cli.command {
-        Some(Command::Worker(args)) => worker::serve::run(args.into_config()?, shutdown).await?,
+        Some(Command::Worker(args)) => {
+            worker::cli::serve_retrying(args.into_config()?, shutdown).await?
+        }
         Some(Command::Compare(args)) => {
             let report = coordinator::compare::compare(args, shutdown).await?;
             println!(

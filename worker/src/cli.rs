@@ -31,6 +31,31 @@ impl WorkerArgs {
     }
 }
 
+/// How long a worker that could not open its session waits before it tries again.
+pub const REOPEN_DELAY: std::time::Duration = std::time::Duration::from_secs(5);
+
+/// Serves until `shutdown`; a session that does not open (a client whose router is unreachable
+/// or refuses it) is reported in one line and tried again every [`REOPEN_DELAY`].
+pub async fn serve_retrying(
+    config: WorkerConfig,
+    shutdown: tokio_util::sync::CancellationToken,
+) -> Result<(), crate::serve::ServeError> {
+    loop {
+        match crate::serve::run(config.clone(), shutdown.clone()).await {
+            Err(e) if !shutdown.is_cancelled() => tracing::warn!(
+                error = %e,
+                "could not open a session on the bus; retrying in {} s",
+                REOPEN_DELAY.as_secs()
+            ),
+            done => return done,
+        }
+        tokio::select! {
+            _ = shutdown.cancelled() => return Ok(()),
+            _ = tokio::time::sleep(REOPEN_DELAY) => {}
+        }
+    }
+}
+
 /// Logs to stderr, filtered by `RUST_LOG` (default `info`).
 pub fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()

@@ -14,4 +14,5 @@ pub use evaluate::{
 // The Zenoh side.
 pub mod bus;
 pub mod cli;
+pub mod credentials;
 pub mod serve;

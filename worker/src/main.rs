@@ -2,7 +2,7 @@
 
 use clap::Parser;
 use tokio_util::sync::CancellationToken;
-use worker::cli::{cancel_on_signal, init_tracing, WorkerArgs};
+use worker::cli::{cancel_on_signal, init_tracing, serve_retrying, WorkerArgs};
 
 #[derive(Parser)]
 #[command(about = "GGE cluster worker: simulates trigger networks and replies with fitness")]
@@ -27,6 +27,6 @@ async fn run() -> anyhow::Result<()> {
     let config = Cli::parse().worker.into_config()?;
     let shutdown = CancellationToken::new();
     cancel_on_signal(shutdown.clone());
-    worker::serve::run(config, shutdown).await?;
+    serve_retrying(config, shutdown).await?;
     Ok(())
 }

@@ -59,7 +59,9 @@ pub async fn run(config: WorkerConfig, shutdown: CancellationToken) -> Result<()
     if let Some(pid) = config.parent_pid {
         tokio::spawn(cancel_when_gone(pid, shutdown.clone()));
     }
+    let reachability = crate::bus::Reachability::of(&config.bus);
     let session = zenoh::open(config.bus).await?;
+    reachability.spawn(session.clone(), shutdown.clone());
     let hello = session
         .declare_queryable(keys::worker_hello(&config.id))
         .await?;

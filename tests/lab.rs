@@ -1,0 +1,210 @@
+//! Lab deployment on loopback: mutual TLS made by deploy/make-certs.sh admits the lab's workers
+//! and refuses others (each says why in one line), a worker whose endpoint is down says so and
+//! joins once it is up, and a run through a real `zenohd` router when one is installed.
+
+mod support;
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::mpsc::{channel, Receiver};
+use std::time::{Duration, Instant};
+use support::*;
+
+const JOB: &str = "pendulum-short.toml";
+/// No test waits longer than this for a log line.
+const LINE_LIMIT: Duration = Duration::from_secs(30);
+/// The workers' log filter: our lines and Zenoh's warnings.
+const INFO: &str = "info,zenoh=warn";
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Runs deploy/make-certs.sh into `out` for `hosts`.
+fn make_certs(out: &Path, hosts: &[&str]) {
+    let status = Command::new(repo().join("deploy/make-certs.sh"))
+        .arg(out)
+        .args(hosts)
+        .stdout(Stdio::null())
+        .status()
+        .expect("deploy/make-certs.sh runs (it needs openssl)");
+    assert!(status.success(), "make-certs.sh failed");
+}
+
+/// A process (stdout piped, for [`finish`]) whose stderr lines arrive on the receiver.
+fn spawn_logged<S: AsRef<std::ffi::OsStr>>(args: &[S], log: &str) -> (Proc, Receiver<String>) {
+    let mut child = Command::new(COORDINATOR)
+        .args(args)
+        .env("RUST_LOG", log)
+        .env("NO_COLOR", "1")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("process starts");
+    let stderr = child.stderr.take().expect("piped stderr");
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    (Proc(child), rx)
+}
+
+/// The first line containing `needle` (within [`LINE_LIMIT`]), keeping the ones read before it.
+fn wait_line(rx: &Receiver<String>, needle: &str, seen: &mut Vec<String>) -> String {
+    let deadline = Instant::now() + LINE_LIMIT;
+    while Instant::now() < deadline {
+        if let Ok(line) = rx.recv_timeout(Duration::from_millis(100)) {
+            if line.contains(needle) {
+                return line;
+            }
+            seen.push(line);
+        }
+    }
+    panic!("no line with {needle:?} within {LINE_LIMIT:?}; lines: {seen:#?}");
+}
+
+fn worker_args<'a>(endpoint: &'a str, id: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec!["worker", "--connect", endpoint, "--slots", "1", "--id", id];
+    args.extend_from_slice(extra);
+    args
+}
+
+fn coordinator_args<'a>(
+    job: &'a Path,
+    out: &'a Path,
+    workers: &'a str,
+) -> Vec<&'a std::ffi::OsStr> {
+    let mut args: Vec<&std::ffi::OsStr> = vec!["--job".as_ref(), job.as_os_str()];
+    args.extend(["--out".as_ref(), out.as_os_str()]);
+    for a in [
+        "--local-workers",
+        "0",
+        "--min-workers",
+        workers,
+        "--no-progress",
+    ] {
+        args.push(a.as_ref());
+    }
+    args
+}
+
+#[test]
+fn lab_workers_join_over_mutual_tls_and_a_foreign_certificate_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let quiet = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
+    let (lab, rogue) = (tmp.path().join("lab"), tmp.path().join("rogue"));
+    make_certs(&lab, &["coordinator", "w1", "w2"]);
+    make_certs(&rogue, &["intruder"]);
+    // The intruder trusts the lab's CA, but its own certificate is not the lab's.
+    std::fs::copy(lab.join("ca.pem"), rogue.join("intruder/ca.pem")).unwrap();
+    let endpoint = format!("tls/127.0.0.1:{}", free_port());
+    let creds = |host: &str, dir: &Path| dir.join(host).display().to_string();
+    let (coord_creds, out) = (creds("coordinator", &lab), tmp.path().join("run"));
+    let job = job(JOB);
+    let mut args = coordinator_args(&job, &out, "2");
+    for a in ["--listen", &endpoint, "--credentials", &coord_creds] {
+        args.push(a.as_ref());
+    }
+    let (coordinator, coordinator_log) = spawn_logged(&args, "warn");
+    let intruder_creds = creds("intruder", &rogue);
+    let intruder_args = worker_args(&endpoint, "intruder", &["--credentials", &intruder_creds]);
+    let (_intruder, intruder_log) = spawn_logged(&intruder_args, INFO);
+    let refused = wait_line(&intruder_log, "not on the bus", &mut Vec::new());
+    eprintln!("the intruder says: {refused}");
+    let (w1, w2) = (creds("w1", &lab), creds("w2", &lab));
+    let _w1 = spawn_logged(&worker_args(&endpoint, "w1", &["--credentials", &w1]), INFO);
+    let _w2 = spawn_logged(&worker_args(&endpoint, "w2", &["--credentials", &w2]), INFO);
+    finish(coordinator, |_| {});
+    assert_eq!(read(&out, "generations.csv"), quiet);
+    let coordinator_says: Vec<String> = coordinator_log.try_iter().collect();
+    eprintln!("the coordinator says: {coordinator_says:#?}");
+    assert!(
+        coordinator_says.iter().any(|l| l.contains("certificate")),
+        "{coordinator_says:#?}"
+    );
+    let mut seen = Vec::new();
+    while let Ok(line) = intruder_log.try_recv() {
+        seen.push(line);
+    }
+    assert!(
+        !seen.iter().any(|l| l.contains("connected to the bus")),
+        "the intruder joined: {seen:#?}"
+    );
+}
+
+#[test]
+fn a_worker_whose_endpoint_is_down_says_so_and_joins_once_it_is_up() {
+    let tmp = tempfile::tempdir().unwrap();
+    let quiet = run_with_workers(JOB, 1, &tmp.path().join("quiet"));
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let (_w, log) = spawn_logged(&worker_args(&endpoint, "early", &[]), INFO);
+    let line = wait_line(&log, "not on the bus", &mut Vec::new());
+    assert!(line.contains(&endpoint), "{line}");
+    let out = tmp.path().join("run");
+    let c = coordinator(port, &job(JOB), &out, 1);
+    wait_line(&log, "connected to the bus", &mut Vec::new());
+    finish(c, |_| {});
+    assert_eq!(read(&out, "generations.csv"), quiet);
+}
+
+/// `zenohd` on PATH or in .tools/bin (cargo install zenohd --version 1.10.2 --locked --root .tools).
+fn zenohd() -> Option<PathBuf> {
+    let local = repo().join(".tools/bin/zenohd");
+    if local.is_file() {
+        return Some(local);
+    }
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|d| d.join("zenohd"))
+        .find(|p| p.is_file())
+}
+
+#[test]
+fn two_runs_share_workers_through_a_real_zenohd_router() {
+    let Some(zenohd) = zenohd() else {
+        eprintln!(
+            "skipped: no zenohd (cargo install zenohd --version 1.10.2 --locked --root .tools)"
+        );
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let quiet_a = run_with_workers(JOB, 2, &tmp.path().join("quiet-a"));
+    let quiet_b = run_with_workers("pendulum-divzero.toml", 2, &tmp.path().join("quiet-b"));
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let config = tmp.path().join("zenohd.json5");
+    let text = std::fs::read_to_string(repo().join("deploy/zenohd.json5")).unwrap();
+    std::fs::write(&config, text.replace("tcp/0.0.0.0:7447", &endpoint)).unwrap();
+    let _router = Proc(
+        Command::new(zenohd)
+            .arg("-c")
+            .arg(&config)
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let client = ["--mode", "client", "--connect", endpoint.as_str()];
+    let run = |job_file: &str, out: &Path| {
+        let job = job(job_file);
+        let mut args = coordinator_args(&job, out, "2");
+        args.extend(client.iter().map(std::ffi::OsStr::new));
+        let c = coordinator_plain(&args);
+        std::thread::spawn(move || finish(c, |_| {}))
+    };
+    let (dir_a, dir_b) = (tmp.path().join("a"), tmp.path().join("b"));
+    let (a, b) = (run(JOB, &dir_a), run("pendulum-divzero.toml", &dir_b));
+    let _w: Vec<_> = ["shared-1", "shared-2"]
+        .iter()
+        .map(|id| spawn_logged(&worker_args(&endpoint, id, &["--mode", "client"]), INFO))
+        .collect();
+    a.join().unwrap();
+    b.join().unwrap();
+    assert_eq!(read(&dir_a, "generations.csv"), quiet_a);
+    assert_eq!(read(&dir_b, "generations.csv"), quiet_b);
+}
