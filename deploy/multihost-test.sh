@@ -3,7 +3,8 @@
 # coordinator, a router, two workers and a rogue; runs a short job with mutual TLS, cuts one
 # worker's link mid-run and restores it, and checks that generations.csv is the in-process one.
 #
-#   deploy/multihost-test.sh        (as root; uses target/release/{coordinator,worker}, building them if absent)
+#   deploy/multihost-test.sh        (as root; uses target/release/coordinator and its `worker`
+#                                    command, the build `cargo test --release` makes; builds it if absent)
 #
 # Cases: direct (workers connect to the coordinator), router (everyone a client of a zenohd; skipped
 # with the command to install it when zenohd is not on PATH or in .tools/bin), refused (a worker
@@ -12,7 +13,7 @@
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 bin=${GGE_BIN_DIR:-$repo/target/release}
-generations=${MULTIHOST_GENERATIONS:-30}
+generations=${MULTIHOST_GENERATIONS:-200}
 tag=g$$
 work=$(mktemp -d "/tmp/gge-multihost.XXXXXX")
 declare -A addr=([coord]=10.77.0.1 [router]=10.77.0.2 [w1]=10.77.0.11 [w2]=10.77.0.12 [rogue]=10.77.0.13)
@@ -63,7 +64,9 @@ make_hosts() {
 
 # reaches HOST IP: a TCP connection from HOST to IP's port 9 is refused (not timed out).
 reaches() {
-  ip netns exec "$(ns "$1")" timeout 2 bash -c "exec 3<>/dev/tcp/$2/9" 2>&1 | grep -q refused
+  local out
+  out=$(ip netns exec "$(ns "$1")" timeout 2 bash -c "exec 3<>/dev/tcp/$2/9" 2>&1)
+  [[ $out == *refused* ]]
 }
 
 # start HOST LOG COMMAND...: runs COMMAND in HOST's namespace in the background.
@@ -85,9 +88,9 @@ rows() { [ -f "$1/generations.csv" ] && [ "$(wc -l < "$1/generations.csv")" -ge 
 gone() { ! kill -0 "$1" 2> /dev/null; }
 
 setup() {
-  [ -x "$bin/coordinator" ] && [ -x "$bin/worker" ] || {
-    say "building the binaries"
-    (cd "$repo" && cargo build --release -p coordinator -p worker) || { say "FAIL: build"; exit 1; }
+  [ -x "$bin/coordinator" ] || {
+    say "building the coordinator"
+    (cd "$repo" && cargo build --release -p coordinator) || { say "FAIL: build"; exit 1; }
   }
   "$repo/deploy/make-certs.sh" "$work/certs" "${addr[coord]}" "${addr[router]}" "${addr[w1]}" "${addr[w2]}" > /dev/null
   # The rogue trusts the lab's CA but its own certificate comes from another CA.
@@ -110,7 +113,7 @@ run_job() {
     $coord_flags --credentials "$(creds coord)"
   local coord_pid=$last_pid
   for w in w1 w2; do
-    start "$w" "$work/$case-$w.log" "$bin/worker" --mode "$wmode" --connect "$wendpoint" \
+    start "$w" "$work/$case-$w.log" "$bin/coordinator" worker --mode "$wmode" --connect "$wendpoint" \
       --credentials "$(creds "$w")" --slots 1 --id "$case-$w"
   done
   if ! wait_for 120 rows "$out" 3; then
@@ -139,9 +142,9 @@ run_job() {
 case_direct() {
   local ep="tls/${addr[coord]}:7447"
   # The refused case's processes try to join this run from the start.
-  start rogue "$work/refused-rogue.log" "$bin/worker" --connect "$ep" \
+  start rogue "$work/refused-rogue.log" "$bin/coordinator" worker --connect "$ep" \
     --credentials "$work/rogue-certs/${addr[rogue]}" --slots 1 --id rogue
-  start rogue "$work/refused-plain.log" "$bin/worker" --connect "$ep" --slots 1 --id plain
+  start rogue "$work/refused-plain.log" "$bin/coordinator" worker --connect "$ep" --slots 1 --id plain
   run_job direct "--listen $ep" peer "$ep"
 }
 
@@ -149,6 +152,7 @@ case_refused() {
   local ok=0
   for w in rogue plain; do
     local log="$work/refused-$w.log"
+    wait_for 15 grep -q 'not on the bus' "$log"
     if grep -q "connected to the bus" "$log"; then
       say "FAIL [refused]: the $w worker joined"; ok=1
     else
@@ -158,7 +162,9 @@ case_refused() {
   if grep -q "rogue\|plain" "$work/direct/summary.toml" 2> /dev/null; then
     say "FAIL [refused]: the coordinator used a refused worker"; ok=1
   fi
-  say "[refused] coordinator says: $(grep -m1 -i 'tls\|handshake\|certificate' "$work/direct-coordinator.log" | sed 's/^.*WARN //')"
+  for what in certificate alert; do
+    say "[refused] coordinator says: $(grep -m1 "WARN.*$what" "$work/direct-coordinator.log" | sed 's/^.*WARN //')"
+  done
   [ $ok = 0 ] && say "PASS [refused]: neither the rogue-CA worker nor the plain one joined"
   return $ok
 }
@@ -182,8 +188,8 @@ make_hosts
 setup
 t0=$SECONDS
 case_direct || failed=1
-stop_all
 case_refused || failed=1
+stop_all
 case_router || failed=1
 stop_all
 say "SKIP [lying]: TODO: a lying worker quarantined needs the coordinator's result verification (issue 12, part 2)"
