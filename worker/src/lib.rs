@@ -16,4 +16,5 @@ pub use guarded::{evaluate_guarded, evaluate_item};
 // The Zenoh side.
 pub mod bus;
 pub mod cli;
+pub mod credentials;
 pub mod serve;
