@@ -101,6 +101,21 @@ fn in_b2(name: &str) -> bool {
         .any(|p| name.starts_with(p))
 }
 
+/// `plan` with b2's genes drawn uniformly in their initialisation intervals, as the second
+/// phase's `new_genes = "draw"` draws them.
+fn with_random_b2(job: &Job, plan: &[f64], rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
+    use rand::Rng;
+    job.layout
+        .genes()
+        .iter()
+        .zip(plan)
+        .map(|(g, &p)| match in_b2(&g.name) {
+            true => rng.random_range(g.init.lo..=g.init.hi),
+            false => p,
+        })
+        .collect()
+}
+
 /// The thesis's plan (§5.4.3, Fig. 5.11), by hand: b1 (a1 holding the lower part upright, a3
 /// levelling the upper part over 2 s) brings the tip in front of the opening; b2 (a5, a7
 /// together over 2 s, from when a1 and a3 end) leans the lower part forward while the upper part
@@ -300,22 +315,13 @@ fn the_shoulder_follows_its_command_with_the_lower_part_resting_on_the_base() {
 /// the wall or the ground, one in a thousand gets the tip into the tunnel, none to the target.
 #[test]
 fn random_b2s_after_the_plans_b1_rarely_enter_the_tunnel() {
-    use rand::{Rng, SeedableRng};
+    use rand::SeedableRng;
     let job = job();
     let plan = through_the_tunnel(&job);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     let (n, mut touched, mut entered, mut deep, mut best) = (1000, 0, 0, 0, f64::MAX);
     for _ in 0..n {
-        let genome: Vec<f64> = job
-            .layout
-            .genes()
-            .iter()
-            .zip(&plan)
-            .map(|(g, &p)| match in_b2(&g.name) {
-                true => rng.random_range(g.init.lo..=g.init.hi),
-                false => p,
-            })
-            .collect();
+        let genome = with_random_b2(&job, &plan, &mut rng);
         let f = worker::evaluate_phase(&job, &genome, 0, whole(&job))
             .unwrap()
             .fitness;
@@ -338,23 +344,14 @@ fn random_b2s_after_the_plans_b1_rarely_enter_the_tunnel() {
 /// and reach the target (tip within 0.1 m, no touch) about twice in a thousand.
 #[test]
 fn tied_random_b2s_after_the_plans_b1_get_deep_and_seldom_reach_the_target() {
-    use rand::{Rng, SeedableRng};
+    use rand::SeedableRng;
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/tunnel-arm-guided.toml");
     let job = Job::load(&path).unwrap_or_else(|e| panic!("{e}"));
     let plan = genome(&job, &PLANS_B1);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     let (n, mut touched, mut deep, mut reached, mut best) = (1000, 0, 0, 0, f64::MAX);
     for _ in 0..n {
-        let genome: Vec<f64> = job
-            .layout
-            .genes()
-            .iter()
-            .zip(&plan)
-            .map(|(g, &p)| match in_b2(&g.name) {
-                true => rng.random_range(g.init.lo..=g.init.hi),
-                false => p,
-            })
-            .collect();
+        let genome = with_random_b2(&job, &plan, &mut rng);
         let e = worker::evaluate_phase(&job, &genome, 0, whole(&job)).unwrap();
         best = best.min(e.fitness);
         touched += usize::from(e.fitness >= 1e5);
