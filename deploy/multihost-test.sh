@@ -15,7 +15,7 @@ repo=$(cd "$(dirname "$0")/.." && pwd)
 bin=${GGE_BIN_DIR:-$repo/target/release}
 generations=${MULTIHOST_GENERATIONS:-200}
 tag=g$$
-work=$(mktemp -d "/tmp/gge-multihost.XXXXXX")
+work=$(mktemp -d -t gge-multihost.XXXXXX)   # under $TMPDIR
 declare -A addr=([coord]=10.77.0.1 [router]=10.77.0.2 [w1]=10.77.0.11 [w2]=10.77.0.12 [rogue]=10.77.0.13)
 pids=() failed=0 bridge="$tag-br"
 
