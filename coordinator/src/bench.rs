@@ -97,7 +97,10 @@ async fn measure(
                 exe: std::env::current_exe()?,
                 endpoint,
                 min_workers: n,
+                trusted: Vec::new(),
                 initial_lease: Duration::from_secs(30),
+                // Only its own local workers: nothing is repeated.
+                verify: crate::verify::VerifyConfig::default(),
             }
         }
     };

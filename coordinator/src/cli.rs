@@ -2,6 +2,7 @@
 
 use crate::checkpoint::Checkpoint;
 use crate::run::{Evaluators, RunConfig};
+use crate::verify::{VerifyConfig, VerifyError};
 use clap::{Args, Parser, Subcommand};
 use protocol::Job;
 use std::path::PathBuf;
@@ -140,6 +141,15 @@ pub struct EvalArgs {
     /// Seconds between checkpoints while a generation runs on the bus (0: after every result).
     #[arg(long, default_value_t = crate::run::CHECKPOINT_EVERY.as_secs_f64())]
     pub checkpoint_every: f64,
+    /// Share of a verified worker's results repeated on another worker and compared bit for
+    /// bit (workers this coordinator did not start are on probation first); 0 trusts every
+    /// worker.
+    #[arg(long, value_name = "FRACTION", default_value_t = VerifyConfig::DEFAULT_FRACTION)]
+    pub verify: f64,
+    /// Results of a new worker, each repeated elsewhere, that must match before it is sampled
+    /// at `--verify` only.
+    #[arg(long, value_name = "N", default_value_t = VerifyConfig::DEFAULT_PROBATION)]
+    pub probation: u32,
     #[command(flatten)]
     pub bus: BusArgs,
 }
@@ -160,6 +170,8 @@ pub enum CliError {
     Timeout(f64),
     #[error("--checkpoint-every must be a number of seconds >= 0, found {0}")]
     CheckpointEvery(f64),
+    #[error(transparent)]
+    Verify(#[from] VerifyError),
 }
 
 fn default_run_id() -> String {
@@ -226,12 +238,19 @@ impl RunArgs {
                 Some(l) => l.replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]"),
                 None => self.eval.bus.connect[0].clone(),
             };
+            let verify = VerifyConfig {
+                fraction: self.eval.verify,
+                probation: self.eval.probation,
+            };
+            verify.validate()?;
             Evaluators::Bus {
+                verify,
                 bus: Box::new(self.eval.bus.to_config()?),
                 local,
                 exe: std::env::current_exe()?,
                 endpoint,
                 min_workers: self.eval.min_workers.max(1),
+                trusted: Vec::new(),
                 initial_lease: Duration::from_secs_f64(self.eval.eval_timeout),
             }
         };

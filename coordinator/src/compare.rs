@@ -523,6 +523,7 @@ fn start_local_once(
         local,
         exe,
         endpoint,
+        trusted,
         ..
     } = evaluators
     else {
@@ -536,6 +537,9 @@ fn start_local_once(
                 error,
             })?;
         *workers = Some(spawned);
+    }
+    if let Some(w) = workers {
+        trusted.clone_from(&w.ids);
     }
     *local = 0;
     Ok(())

@@ -2,6 +2,7 @@
 //! [`Scheduler`] events, its commands into queries.
 
 use crate::scheduler::{Command, Counters, Event, Failing, HelloFailure, QueryId, Scheduler, Task};
+use crate::verify::Verifier;
 use protocol::message::{Score, WorkerHello};
 use protocol::{keys, Envelope, Message};
 use std::collections::HashMap;
@@ -32,6 +33,16 @@ pub enum DispatchError {
     Encode(#[from] protocol::MessageError),
 }
 
+/// How a generation's evaluation ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RoundEnd {
+    /// Every task has its result.
+    Complete,
+    /// A quarantined worker's results taken on trust shaped this generation and maybe later
+    /// ones: the run must go back to this generation's state.
+    RollBack { generation: u32 },
+}
+
 /// Sends evaluations to the workers it discovers; one per run.
 pub struct Dispatcher {
     session: Session,
@@ -41,6 +52,8 @@ pub struct Dispatcher {
     events_rx: mpsc::UnboundedReceiver<Event>,
     /// The reading task of each request in flight, to stop when the scheduler cancels it.
     queries: HashMap<QueryId, AbortHandle>,
+    /// Set when the scheduler asks for a roll-back; ends the round.
+    rolled_back: Option<u32>,
     liveliness: AbortHandle,
     _token: LivelinessToken,
 }
@@ -59,6 +72,7 @@ impl Dispatcher {
         job_digest: String,
         simulator: String,
         initial_lease: Duration,
+        verifier: Verifier,
     ) -> Result<Self, DispatchError> {
         let subscriber = session
             .liveliness()
@@ -100,11 +114,13 @@ impl Dispatcher {
         .abort_handle();
         Ok(Self {
             session,
-            scheduler: Scheduler::new(run_id, job_digest, simulator, initial_lease),
+            scheduler: Scheduler::new(run_id, job_digest, simulator, initial_lease)
+                .with_verifier(verifier),
             origin: Instant::now(),
             events_tx,
             events_rx,
             queries: HashMap::new(),
+            rolled_back: None,
             liveliness,
             _token: token,
         })
@@ -117,6 +133,11 @@ impl Dispatcher {
 
     pub fn counters(&self) -> &Counters {
         &self.scheduler.counters
+    }
+
+    /// The oldest generation a roll-back may go back to, if any.
+    pub fn oldest_unconfirmed(&self) -> Option<u32> {
+        self.scheduler.oldest_unconfirmed()
     }
 
     /// Waits until at least `n` workers are alive and accepted.
@@ -141,9 +162,9 @@ impl Dispatcher {
         Ok(())
     }
 
-    /// Evaluates every task of one generation, whatever workers
-    /// come and go. `on_done(index, score, workers)` is called once per task, when its first
-    /// valid answer lands.
+    /// Evaluates every task of one generation, whatever workers come and go. `on_done(index,
+    /// score, workers)` is called once per task, when its result is accepted; after a
+    /// [`RoundEnd::RollBack`] those calls are void.
     #[instrument(skip_all, fields(generation, tasks = tasks.len()))]
     pub async fn evaluate(
         &mut self,
@@ -151,7 +172,8 @@ impl Dispatcher {
         tasks: Vec<Task>,
         shutdown: &CancellationToken,
         mut on_done: impl FnMut(usize, &Score, usize),
-    ) -> Result<(), DispatchError> {
+    ) -> Result<RoundEnd, DispatchError> {
+        self.rolled_back = None;
         let commands = self.scheduler.start_round(self.now(), generation, tasks);
         self.execute(commands, &mut on_done)?;
         let mut last_notice = Instant::now();
@@ -166,7 +188,10 @@ impl Dispatcher {
             let event = self.next_event(shutdown).await?;
             self.handle(event, &mut on_done)?;
         }
-        Ok(())
+        Ok(match self.rolled_back.take() {
+            Some(generation) => RoundEnd::RollBack { generation },
+            None => RoundEnd::Complete,
+        })
     }
 
     fn now(&self) -> Duration {
@@ -233,6 +258,7 @@ impl Dispatcher {
                     on_done(index, &score, self.scheduler.worker_count())
                 }
                 Command::GiveUp(failing) => return Err(failing.into()),
+                Command::RollBack { generation } => self.rolled_back = Some(generation),
             }
         }
         Ok(())

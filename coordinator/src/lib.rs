@@ -13,8 +13,10 @@ pub mod output;
 pub mod plot;
 pub mod render;
 pub mod replay;
+pub mod rollback;
 pub mod report;
 pub mod run;
 pub mod scheduler;
+pub mod verify;
 
 pub use run::{run, RunConfig, Summary};

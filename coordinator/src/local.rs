@@ -13,17 +13,23 @@ pub fn free_loopback_port() -> std::io::Result<u16> {
 /// Local workers; they are killed when this is dropped.
 pub struct LocalWorkers {
     pub children: Vec<Child>,
+    /// Their worker ids: the coordinator trusts these results without repeating them. Each
+    /// has a random part, so a process elsewhere does not guess one.
+    pub ids: Vec<String>,
 }
 
 impl LocalWorkers {
     /// Starts `n` workers, each `exe worker --connect ENDPOINT --slots 1`: the same build as the coordinator.
     pub fn spawn(exe: &Path, n: usize, endpoint: &str) -> std::io::Result<Self> {
         let run_tag = std::process::id();
-        let children = (0..n)
-            .map(|i| {
+        let ids: Vec<String> = (0..n)
+            .map(|i| format!("local-{run_tag}-{i}-{:016x}", rand::random::<u64>()))
+            .collect();
+        let children = ids
+            .iter()
+            .map(|id| {
                 Command::new(exe)
-                    .args(["worker", "--connect", endpoint, "--slots", "1", "--id"])
-                    .arg(format!("local-{run_tag}-{i}"))
+                    .args(["worker", "--connect", endpoint, "--slots", "1", "--id", id])
                     .args(["--parent-pid", &run_tag.to_string()])
                     .stdin(Stdio::null())
                     .stdout(Stdio::null())
@@ -31,6 +37,6 @@ impl LocalWorkers {
                     .spawn()
             })
             .collect::<std::io::Result<Vec<_>>>()?;
-        Ok(Self { children })
+        Ok(Self { children, ids })
     }
 }

@@ -2,11 +2,13 @@
 //! advance the GA, write the run directory.
 
 use crate::checkpoint::Checkpoint;
-use crate::dispatch::{DispatchError, Dispatcher};
+use crate::dispatch::{DispatchError, Dispatcher, RoundEnd};
 use crate::ga::{Evolution, GaError, GenerationStats};
 use crate::local::LocalWorkers;
 use crate::output::{generation_line, Best, OutputError, RunDir};
+use crate::rollback::{RollBackError, Snapshots};
 use crate::scheduler::{Counters, Task};
+use crate::verify::{Verifier, VerifyConfig};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use protocol::message::{EvalFailure, JobBundle, Score};
 use protocol::{keys, Envelope, Job, Message, MessageError};
@@ -30,6 +32,11 @@ pub enum Evaluators {
         endpoint: String,
         min_workers: usize,
         initial_lease: Duration,
+        /// How the results of workers that are not `local` (or `trusted`) are checked.
+        verify: VerifyConfig,
+        /// Ids of workers this process started before the run (a comparison's), trusted as
+        /// `local` ones are.
+        trusted: Vec<String>,
     },
 }
 
@@ -72,6 +79,8 @@ pub enum RunError {
     Bundle { job: String, error: MessageError },
     #[error("replaying the champion: {0}")]
     Replay(#[from] crate::replay::ReplayError),
+    #[error(transparent)]
+    RollBack(#[from] RollBackError),
 }
 
 /// What a finished run reports (also written to `summary.toml`).
@@ -138,6 +147,13 @@ pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(2);
 /// the last): for short generations, writing it is most of their cost.
 const CHECKPOINT_BETWEEN: Duration = Duration::from_millis(100);
 
+/// How a generation's evaluation ended: evaluated, or to be evaluated again from the state of
+/// an earlier one (a quarantined worker's results taken on trust shaped it).
+enum Generation {
+    Evaluated(Evaluated),
+    RollBack { generation: u32 },
+}
+
 /// A generation evaluated: what its line reports.
 struct Evaluated {
     flags: Flags,
@@ -163,8 +179,18 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
     let started = Instant::now();
     let evaluations_before = state.evolution.evaluations();
     let mut saved = None;
+    let mut snapshots = Snapshots::default();
     let last = loop {
-        let done = run_generation(&config, &mut state, &dir, bus.as_mut(), &shutdown).await?;
+        if let Some(b) = bus.as_ref().filter(|_| verifying(&config)) {
+            snapshots.keep(&state, b.dispatcher.oldest_unconfirmed());
+        }
+        let done = match run_generation(&config, &mut state, &dir, bus.as_mut(), &shutdown).await? {
+            Generation::Evaluated(done) => done,
+            Generation::RollBack { generation } => {
+                snapshots.roll_back(generation, &config.job, &mut state, &mut dir)?;
+                continue;
+            }
+        };
         let stats = close_generation(&config, &mut state, &mut dir, done, &mut saved)?;
         if state.evolution.finished() || shutdown.is_cancelled() {
             break stats;
@@ -189,6 +215,11 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         bus.session.close().await?;
     }
     Ok(summary)
+}
+
+/// Whether the run checks untrusted workers' results (and so may roll back).
+fn verifying(config: &RunConfig) -> bool {
+    matches!(&config.evaluators, Evaluators::Bus { verify, .. } if verify.on())
 }
 
 /// The run's state and directory: from its checkpoint with `--resume`, else afresh.
@@ -229,6 +260,8 @@ async fn start_bus(config: &RunConfig, shutdown: &CancellationToken) -> Result<B
         endpoint,
         min_workers,
         initial_lease,
+        verify,
+        trusted,
     } = &config.evaluators
     else {
         unreachable!("called for a bus run")
@@ -246,6 +279,7 @@ async fn start_bus(config: &RunConfig, shutdown: &CancellationToken) -> Result<B
         job.digest.clone(),
         worker::SIMULATOR.to_string(),
         *initial_lease,
+        Verifier::new(verify.clone(), workers.ids.iter().chain(trusted).cloned()),
     )
     .await?;
     info!(wanted = *min_workers, "waiting for workers");
@@ -280,7 +314,7 @@ async fn run_generation(
     dir: &RunDir,
     bus: Option<&mut Bus>,
     shutdown: &CancellationToken,
-) -> Result<Evaluated, RunError> {
+) -> Result<Generation, RunError> {
     let job = &config.job;
     let generation = state.evolution.generation();
     let phase = state.evolution.phase();
@@ -295,7 +329,7 @@ async fn run_generation(
     let (flags, workers) = match (bus, &config.evaluators) {
         (Some(bus), _) => {
             let every = config.checkpoint_every;
-            let flags = evaluate_on_bus(
+            let (flags, end) = evaluate_on_bus(
                 &mut bus.dispatcher,
                 state,
                 &dir.path,
@@ -305,6 +339,10 @@ async fn run_generation(
                 shutdown,
             )
             .await?;
+            if let RoundEnd::RollBack { generation } = end {
+                bar.finish_and_clear();
+                return Ok(Generation::RollBack { generation });
+            }
             (flags, bus.dispatcher.worker_count())
         }
         (None, Evaluators::InProcess { threads }) => {
@@ -321,15 +359,15 @@ async fn run_generation(
     };
     bar.finish_and_clear();
     let rate = count as f64 / started.elapsed().as_secs_f64().max(1e-9);
-    Ok(Evaluated {
+    Ok(Generation::Evaluated(Evaluated {
         flags,
         rate,
         workers,
-    })
+    }))
 }
 
 /// Evaluates `tasks` on the workers, recording each fitness as it lands and checkpointing
-/// now and then.
+/// now and then. After a roll-back the state is the caller's to replace.
 async fn evaluate_on_bus(
     dispatcher: &mut Dispatcher,
     state: &mut Checkpoint,
@@ -338,13 +376,13 @@ async fn evaluate_on_bus(
     bar: &ProgressBar,
     every: Duration,
     shutdown: &CancellationToken,
-) -> Result<Flags, RunError> {
+) -> Result<(Flags, RoundEnd), RunError> {
     let mut flags = Flags::default();
     let mut saved = Instant::now();
     let mut failure = None;
     let started = Instant::now();
     let generation = state.evolution.generation();
-    dispatcher
+    let end = dispatcher
         .evaluate(generation, tasks, shutdown, |index, score, workers| {
             if let Err(err) = record(state, &mut flags, index, score) {
                 failure.get_or_insert(err);
@@ -362,7 +400,7 @@ async fn evaluate_on_bus(
         .await?;
     match failure {
         Some(err) => Err(err.into()),
-        None => Ok(flags),
+        None => Ok((flags, end)),
     }
 }
 

@@ -12,10 +12,16 @@
 //! the queue unless another request still holds them. With the queue empty, an idle worker takes
 //! a copy of a request that has run [`STRAGGLER_FACTOR`] times longer than expected; the first
 //! valid answer wins.
+//!
+//! With verification on (`verify.rs`), a result from a worker that is not trusted waits for a
+//! second opinion from another worker before it is recorded (on probation, or when sampled); a
+//! worker whose result differs from the accepted one is quarantined, and if any of its results
+//! were taken on trust, the run is told to roll back to the generation of the oldest.
 
 use protocol::message::{EvalItem, EvalReply, EvalRequest, Score, WorkerHello};
 use protocol::{Envelope, Message, MessageError};
-use std::collections::{BTreeMap, VecDeque};
+use crate::verify::{Verdict, Verifier, VerifyConfig};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::time::Duration;
 use tracing::{debug, info, warn};
 
@@ -84,6 +90,19 @@ pub struct Counters {
     pub refused_workers: u64,
     /// Evaluations sent as copies of ones still running elsewhere.
     pub straggler_duplicates: u64,
+    /// Evaluations sent again to check an untrusted worker's result (verification).
+    pub repeated: u64,
+    /// Untrusted workers' results that another worker's repeat matched bit for bit.
+    pub confirmed: u64,
+    /// Results that differed from the accepted one: a lie, or a broken worker.
+    pub mismatches: u64,
+    /// Workers quarantined for a mismatch; their later replies are not read.
+    pub quarantined_workers: u64,
+    /// Results of quarantined workers thrown away: waiting for a second opinion, or taken on
+    /// trust (those roll the run back).
+    pub discarded_results: u64,
+    /// Times the run went back to an earlier generation's state to drop results taken on trust.
+    pub rollbacks: u64,
 }
 
 /// The lease and the typical evaluation time, both measured: until enough evaluation times are
@@ -189,6 +208,9 @@ pub enum Command {
     Record { index: usize, score: Score },
     /// An evaluation keeps failing; the run cannot go on.
     GiveUp(Failing),
+    /// Results a quarantined worker gave, taken on trust, shaped generation `generation` and
+    /// maybe later ones: restart from that generation's state. The round is dropped.
+    RollBack { generation: u32 },
 }
 
 #[derive(Debug)]
@@ -231,7 +253,8 @@ struct Item {
 #[derive(Debug)]
 struct Lease {
     worker: String,
-    generation: u32,
+    /// The round it belongs to ([`Round::serial`]).
+    round: u64,
     items: Vec<Item>,
     started: Time,
     deadline: Time,
@@ -243,6 +266,8 @@ struct Lease {
 
 /// One generation's evaluations.
 struct Round {
+    /// Distinguishes a generation evaluated again after a roll-back from its first attempt.
+    serial: u64,
     generation: u32,
     tasks: Vec<Task>,
     results: Vec<Option<Score>>,
@@ -254,6 +279,10 @@ struct Round {
     errors: Vec<u32>,
     /// A task failed too often: nothing more is sent.
     given_up: bool,
+    /// Per task, results waiting for a second opinion (verification), by worker.
+    opinions: Vec<Vec<(String, Score)>>,
+    /// A repeat waits for a worker other than the one that answered; said once per round.
+    told_waiting: bool,
 }
 
 /// How a request was settled.
@@ -275,7 +304,9 @@ pub struct Scheduler {
     /// Answered requests whose reply stream is still open, to judge what else comes on it.
     streaming: BTreeMap<QueryId, Lease>,
     next_query: u64,
+    rounds: u64,
     round: Option<Round>,
+    verifier: Verifier,
     pub clock: LeaseClock,
     pub counters: Counters,
 }
@@ -290,10 +321,23 @@ impl Scheduler {
             leases: BTreeMap::new(),
             streaming: BTreeMap::new(),
             next_query: 0,
+            rounds: 0,
             round: None,
+            verifier: Verifier::new(VerifyConfig::off(), []),
             clock: LeaseClock::new(initial),
             counters: Counters::default(),
         }
+    }
+
+    /// Checks untrusted workers' results with `verifier` (off by default).
+    pub fn with_verifier(mut self, verifier: Verifier) -> Self {
+        self.verifier = verifier;
+        self
+    }
+
+    /// The oldest generation whose state a roll-back may need (see [`Verifier::oldest_unconfirmed`]).
+    pub fn oldest_unconfirmed(&self) -> Option<u32> {
+        self.verifier.oldest_unconfirmed()
     }
 
     /// Workers alive and accepted.
@@ -310,7 +354,9 @@ impl Scheduler {
     /// task by its [`Task::index`].
     pub fn start_round(&mut self, now: Time, generation: u32, tasks: Vec<Task>) -> Vec<Command> {
         let n = tasks.len();
+        self.rounds += 1;
         self.round = Some(Round {
+            serial: self.rounds,
             generation,
             tasks,
             results: vec![None; n],
@@ -319,6 +365,8 @@ impl Scheduler {
             holders: vec![0; n],
             errors: vec![0; n],
             given_up: false,
+            opinions: vec![Vec::new(); n],
+            told_waiting: false,
         });
         let mut out = Vec::new();
         self.assign(now, &mut out);
@@ -363,6 +411,10 @@ impl Scheduler {
 
     fn on_hello(&mut self, worker: String, hello: Result<WorkerHello, HelloFailure>) {
         match hello {
+            Ok(_) if self.verifier.is_quarantined(&worker) => {
+                self.counters.refused_workers += 1;
+                warn!(worker = %worker, "refusing worker: it is quarantined (a result of it differed from the accepted one)");
+            }
             Ok(h) if h.simulator == self.simulator => {
                 let slots = h.slots.max(1) as usize;
                 let state = self.workers.entry(worker.clone()).or_insert(WorkerState {
@@ -388,6 +440,7 @@ impl Scheduler {
         if self.workers.remove(worker).is_none() {
             return;
         }
+        self.verifier.forget(worker);
         info!(worker = %worker, alive = self.workers.len(), "worker gone");
         let gone: Vec<QueryId> = self
             .leases
@@ -413,10 +466,10 @@ impl Scheduler {
         };
         match message {
             Message::Reply(reply) => {
-                let current = self.round.as_ref().map(|r| r.generation);
+                let current = self.round.as_ref().map(|r| r.serial);
                 match judge(lease, &reply) {
                     Err(reason) => self.malformed(query, reason),
-                    Ok(()) if current == Some(lease.generation) => {
+                    Ok(()) if current == Some(lease.round) => {
                         self.on_answer(query, reply, out)
                     }
                     Ok(()) => {
@@ -474,21 +527,19 @@ impl Scheduler {
             .round
             .as_mut()
             .expect("the answer is of the current round");
+        let mut liars = BTreeSet::new();
         for (item, result) in lease.items.iter_mut().zip(reply.results) {
             item.answered = true;
             match result.outcome {
                 Ok(score) => {
                     self.clock.observe(Duration::from_micros(result.micros));
-                    if round.results[item.index].is_some() {
-                        self.counters.duplicate_replies += 1;
-                        continue;
-                    }
-                    round.results[item.index] = Some(score);
-                    round.remaining -= 1;
-                    out.push(Command::Record {
-                        index: round.tasks[item.index].index,
-                        score,
-                    });
+                    let mut opinion = Opinion {
+                        round: &mut *round,
+                        verifier: &mut self.verifier,
+                        counters: &mut self.counters,
+                        out: &mut *out,
+                    };
+                    liars.extend(opinion.take(item.index, &lease.worker, score));
                 }
                 Err(failure) => {
                     self.counters.failed_evaluations += 1;
@@ -501,6 +552,36 @@ impl Scheduler {
             w.suspect = false;
         }
         self.settle(query, Settled::Answered, out);
+        for liar in liars {
+            self.quarantine(&liar, out);
+        }
+    }
+
+    /// Quarantines `worker` for a result that differed: drops it and its requests, throws
+    /// away its results waiting for a second opinion, and rolls the run back if any of its
+    /// results were taken on trust.
+    fn quarantine(&mut self, worker: &str, out: &mut Vec<Command>) {
+        if self.verifier.is_quarantined(worker) {
+            return;
+        }
+        let (oldest, taken) = self.verifier.quarantine(worker);
+        self.counters.quarantined_workers += 1;
+        self.counters.discarded_results += u64::from(taken);
+        warn!(worker, taken_on_trust = taken, "worker quarantined: its requests are cancelled, its later replies not read, its hello refused");
+        self.on_left(worker, out);
+        if let Some(round) = self.round.as_mut() {
+            for opinions in &mut round.opinions {
+                let before = opinions.len();
+                opinions.retain(|(w, _)| w != worker);
+                self.counters.discarded_results += (before - opinions.len()) as u64;
+            }
+        }
+        if let Some(generation) = oldest {
+            self.counters.rollbacks += 1;
+            warn!(worker, generation, "results taken on trust from the quarantined worker shaped generation {generation} on: rolling back to it");
+            self.round = None;
+            out.push(Command::RollBack { generation });
+        }
     }
 
     /// Expires the leases due by `now`.
@@ -546,7 +627,7 @@ impl Scheduler {
         let Some(round) = self
             .round
             .as_mut()
-            .filter(|r| r.generation == lease.generation)
+            .filter(|r| r.serial == lease.round)
         else {
             return;
         };
@@ -572,7 +653,10 @@ impl Scheduler {
             }
             if round.results[item.index].is_none() && round.holders[item.index] == 0 {
                 round.queue.push_front(item.index);
-                self.counters.redispatched += 1;
+                match item.answered && item.failure.is_none() {
+                    true => self.counters.repeated += 1,
+                    false => self.counters.redispatched += 1,
+                }
             }
         }
     }
@@ -586,21 +670,28 @@ impl Scheduler {
         }
         let mut free: usize = self.workers.values().map(WorkerState::free_slots).sum();
         let by_time = self.batch_by_time();
+        // Workers with room that may take none of the queued tasks (they gave the first opinion).
+        let mut skip = BTreeSet::new();
         loop {
             let round = self.round.as_mut().expect("a round in progress");
             let waiting = queued(round);
             let (worker, indices) = if waiting > 0 {
-                let Some(worker) = self.pick_worker() else {
-                    return;
+                let Some(worker) = self.pick_worker(&skip) else {
+                    return self.tell_waiting(&skip);
                 };
                 let n = waiting.div_ceil(free.max(1)).min(by_time).max(1);
+                let batch = self.next_batch(n, &worker);
+                if batch.is_empty() {
+                    skip.insert(worker);
+                    continue;
+                }
                 free = free.saturating_sub(1);
-                (worker, self.next_batch(n))
+                (worker, batch)
             } else {
                 let Some(worker) = self.idle_worker() else {
                     return;
                 };
-                let Some(indices) = self.straggler(now) else {
+                let Some(indices) = self.straggler(now, &worker) else {
                     return;
                 };
                 self.counters.straggler_duplicates += indices.len() as u64;
@@ -610,17 +701,41 @@ impl Scheduler {
         }
     }
 
-    /// Takes up to `n` eligible tasks from the front of the queue.
-    fn next_batch(&mut self, n: usize) -> Vec<usize> {
+    /// Says once per round that queued repeats wait for a worker other than the one whose
+    /// result they check.
+    fn tell_waiting(&mut self, skip: &BTreeSet<String>) {
+        let round = self.round.as_mut().expect("a round in progress");
+        if skip.len() == self.workers.len() && !skip.is_empty() && !round.told_waiting {
+            round.told_waiting = true;
+            let waiting = queued(round);
+            warn!(waiting, workers = ?skip, "results wait for another worker to repeat them (verification is on for workers that are not this coordinator's own; start another, or --verify 0)");
+        }
+    }
+
+    /// Takes up to `n` eligible tasks for `worker` from the front of the queue; a result
+    /// waiting for a second opinion stays queued for another worker: a trusted one while one
+    /// is here (so two colluding workers cannot confirm each other's lies).
+    fn next_batch(&mut self, n: usize, worker: &str) -> Vec<usize> {
+        let trusted_here = self.workers.keys().any(|w| self.verifier.is_trusted(w));
+        let may_repeat = self.verifier.is_trusted(worker) || !trusted_here;
         let round = self.round.as_mut().expect("a round in progress");
         let mut batch = Vec::with_capacity(n);
+        let mut theirs = Vec::new();
         while batch.len() < n {
             let Some(i) = round.queue.pop_front() else {
                 break;
             };
-            if round.results[i].is_none() && round.holders[i] == 0 && !batch.contains(&i) {
-                batch.push(i);
+            if round.results[i].is_some() || round.holders[i] > 0 || batch.contains(&i) {
+                continue;
             }
+            let waiting = !round.opinions[i].is_empty();
+            match has_opinion(round, i, worker) || (waiting && !may_repeat) {
+                true => theirs.push(i),
+                false => batch.push(i),
+            }
+        }
+        for i in theirs.into_iter().rev() {
+            round.queue.push_front(i);
         }
         batch
     }
@@ -633,12 +748,12 @@ impl Scheduler {
         })
     }
 
-    /// The worker with the most free capacity (ties to the first id).
-    fn pick_worker(&self) -> Option<String> {
+    /// The worker not in `skip` with the most free capacity (ties to the first id).
+    fn pick_worker(&self, skip: &BTreeSet<String>) -> Option<String> {
         let pipelined = self.clock.typical().is_none_or(|t| t < PIPELINE_BELOW);
         self.workers
             .iter()
-            .filter(|(_, w)| w.requests < w.capacity(pipelined))
+            .filter(|(id, w)| w.requests < w.capacity(pipelined) && !skip.contains(*id))
             .min_by(|(a_id, a), (b_id, b)| {
                 (a.requests * b.capacity(pipelined))
                     .cmp(&(b.requests * a.capacity(pipelined)))
@@ -657,12 +772,16 @@ impl Scheduler {
 
     /// The unanswered, singly held tasks of the oldest request of this round that has run
     /// [`STRAGGLER_FACTOR`] times as long as expected.
-    fn straggler(&self, now: Time) -> Option<Vec<usize>> {
+    fn straggler(&self, now: Time, worker: &str) -> Option<Vec<usize>> {
         let round = self.round.as_ref()?;
         self.leases
             .values()
             .filter(|l| now >= l.started + (l.expected * STRAGGLER_FACTOR).max(STRAGGLER_FLOOR))
-            .map(|l| (l.started, open_items(round, l)))
+            .map(|l| {
+                let mut open = open_items(round, l);
+                open.retain(|&i| !has_opinion(round, i, worker));
+                (l.started, open)
+            })
             .filter(|(_, open)| !open.is_empty())
             .min_by_key(|(started, _)| *started)
             .map(|(_, open)| open)
@@ -704,7 +823,7 @@ impl Scheduler {
             query,
             Lease {
                 worker: worker.clone(),
-                generation: round.generation,
+                round: round.serial,
                 items: indices
                     .iter()
                     .zip(&evals)
@@ -766,6 +885,64 @@ fn judge(lease: &Lease, reply: &EvalReply) -> Result<(), String> {
     Ok(())
 }
 
+/// Whether `worker` gave one of the opinions on task `i` that wait for a second.
+fn has_opinion(round: &Round, i: usize, worker: &str) -> bool {
+    round.opinions[i].iter().any(|(w, _)| w == worker)
+}
+
+/// One worker's valid score for a task of the current round, and what it changes.
+struct Opinion<'a> {
+    round: &'a mut Round,
+    verifier: &'a mut Verifier,
+    counters: &'a mut Counters,
+    out: &'a mut Vec<Command>,
+}
+
+impl Opinion<'_> {
+    /// Task `i`'s score from `worker`: recorded, held for a second opinion (the task goes back
+    /// to the queue when its request is settled), or deciding the opinions before it. Returns
+    /// the workers shown to have lied.
+    fn take(&mut self, i: usize, worker: &str, score: Score) -> Vec<String> {
+        let round = &mut *self.round;
+        if round.results[i].is_some() || has_opinion(round, i, worker) {
+            self.counters.duplicate_replies += 1;
+            return Vec::new();
+        }
+        round.opinions[i].push((worker.to_string(), score));
+        let opinions = &round.opinions[i];
+        match self.verifier.verdict(opinions, round.generation) {
+            Verdict::Repeat => Vec::new(),
+            Verdict::Disputed => {
+                round.given_up = true;
+                self.out.push(Command::GiveUp(Failing {
+                    generation: round.generation,
+                    index: round.tasks[i].index,
+                    tries: opinions.len() as u32,
+                    reason: format!("{} workers gave {} different results", opinions.len(), opinions.len()),
+                }));
+                Vec::new()
+            }
+            Verdict::Accept { score, liars, .. } => {
+                if opinions.len() > 1 {
+                    self.counters.confirmed += 1;
+                }
+                self.counters.mismatches += liars.len() as u64;
+                for (w, theirs) in opinions.iter().filter(|(w, _)| liars.contains(w)) {
+                    warn!(worker = %w, generation = round.generation, index = round.tasks[i].index, theirs = theirs.fitness, accepted = score.fitness, "a result differs from the accepted one");
+                }
+                round.opinions[i].clear();
+                round.results[i] = Some(score);
+                round.remaining -= 1;
+                self.out.push(Command::Record {
+                    index: round.tasks[i].index,
+                    score,
+                });
+                liars
+            }
+        }
+    }
+}
+
 /// Eligible queued tasks: without a result and held by no request.
 fn queued(round: &Round) -> usize {
     round
@@ -777,7 +954,7 @@ fn queued(round: &Round) -> usize {
 
 /// A request's tasks of `round` that a copy could take: without a result, held by it alone.
 fn open_items(round: &Round, lease: &Lease) -> Vec<usize> {
-    if lease.generation != round.generation {
+    if lease.round != round.serial {
         return Vec::new();
     }
     lease
@@ -934,6 +1111,128 @@ mod tests {
         assert_eq!((s.counters.timeouts, s.counters.redispatched), (1, 1));
         // The worker is suspect, but it may still take the evaluation again, one at a time.
         assert_eq!(sends(&out).len(), 1);
+    }
+
+    fn verifying(trusted: &[&str], fraction: f64, probation: u32) -> Scheduler {
+        let config = VerifyConfig {
+            fraction,
+            probation,
+        };
+        let trusted = trusted.iter().map(|t| t.to_string());
+        Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5))
+            .with_verifier(Verifier::new(config, trusted))
+    }
+
+    /// Answers every request in `out` (and those the answers bring) with `score_of(worker,
+    /// id)`; the commands the answers gave, and the workers each evaluation went to.
+    fn answer_all(
+        s: &mut Scheduler,
+        out: Vec<Command>,
+        score_of: impl Fn(&str, u64) -> f64,
+    ) -> (Vec<Command>, BTreeMap<u64, Vec<String>>) {
+        let (mut pending, mut given, mut went) = (sends(&out), Vec::new(), BTreeMap::new());
+        while let Some((query, worker, ids)) = pending.pop() {
+            for id in &ids {
+                went.entry(*id).or_insert_with(Vec::new).push(worker.clone());
+            }
+            let reply = Ok(answer(&worker, &ids, |id| {
+                Ok(Score {
+                    fitness: score_of(&worker, id),
+                    ..score(id).unwrap()
+                })
+            }));
+            let mut out = s.handle(Duration::ZERO, Event::Reply { query, reply });
+            out.extend(s.handle(Duration::ZERO, Event::Ended { query }));
+            pending.extend(sends(&out));
+            given.extend(out);
+        }
+        (given, went)
+    }
+
+    fn records(commands: &[Command]) -> BTreeMap<usize, f64> {
+        commands
+            .iter()
+            .filter_map(|c| match c {
+                Command::Record { index, score } => Some((*index, score.fitness)),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_result_on_probation_is_recorded_once_a_trusted_worker_repeats_it() {
+        let mut s = verifying(&["local"], 0.05, 10);
+        s.handle(Duration::ZERO, hello("remote"));
+        let out = s.start_round(Duration::ZERO, 0, tasks(4));
+        assert!(sends(&out).iter().all(|(_, w, _)| w == "remote"));
+        let (given, went) = answer_all(&mut s, out, |_, id| id as f64);
+        assert!(records(&given).is_empty(), "nothing recorded unconfirmed");
+        assert!(!s.round_done());
+        // A second untrusted worker may check while no trusted one is here.
+        let out = s.handle(Duration::ZERO, hello("other"));
+        let (given, went2) = answer_all(&mut s, out, |_, id| id as f64);
+        assert_eq!(records(&given).len(), 4);
+        assert!(s.round_done());
+        for (id, w) in went2 {
+            assert_eq!((w, &went[&id]), (vec!["other".to_string()], &vec!["remote".to_string()]));
+        }
+        assert_eq!((s.counters.repeated, s.counters.confirmed), (4, 4));
+        assert_eq!(s.counters.mismatches, 0);
+    }
+
+    #[test]
+    fn a_liar_is_quarantined_its_lies_never_recorded_and_its_hello_refused() {
+        let mut s = verifying(&["local"], 0.05, 10);
+        s.handle(Duration::ZERO, hello("liar"));
+        s.handle(Duration::ZERO, hello("local"));
+        s.handle(Duration::ZERO, hello("colluder"));
+        let out = s.start_round(Duration::ZERO, 0, tasks(6));
+        let lie = |w: &str, id: u64| if w == "local" { id as f64 } else { 1e12 };
+        let (given, went) = answer_all(&mut s, out, lie);
+        assert!(s.round_done());
+        let want: BTreeMap<usize, f64> = (0..6).map(|i| (i, i as f64)).collect();
+        assert_eq!(records(&given), want, "every result is the trusted one");
+        assert!(went.values().all(|w| w.len() <= 2));
+        assert_eq!(s.counters.quarantined_workers, 2, "{:?}", s.counters);
+        assert_eq!(s.counters.rollbacks, 0, "nothing was taken on trust");
+        assert!(!given.iter().any(|c| matches!(c, Command::RollBack { .. })));
+        s.handle(Duration::ZERO, hello("liar"));
+        assert_eq!(s.worker_count(), 1);
+        assert_eq!(s.counters.refused_workers, 1);
+    }
+
+    #[test]
+    fn a_verified_worker_caught_lying_by_a_sample_rolls_back_to_its_first_result_taken_on_trust() {
+        let mut s = verifying(&["local"], 0.5, 2);
+        s.handle(Duration::ZERO, hello("local"));
+        s.handle(Duration::ZERO, hello("remote"));
+        let honest = |_: &str, id: u64| id as f64;
+        // Generation 0: probation, both results checked; "local" is busy only with repeats.
+        let out = s.start_round(Duration::ZERO, 0, tasks(2));
+        answer_all(&mut s, out, honest);
+        assert!(s.round_done());
+        // Generation 1: verified, about half its results taken on trust.
+        let mut taken = 0;
+        for generation in 1..=3 {
+            let out = s.start_round(Duration::ZERO, generation, tasks(8));
+            let (given, _) = answer_all(&mut s, out, honest);
+            assert!(s.round_done());
+            taken += records(&given).len() as u64 - s.counters.confirmed;
+            if s.oldest_unconfirmed().is_some() {
+                break;
+            }
+        }
+        let oldest = s.oldest_unconfirmed().expect("a result taken on trust");
+        assert!(taken > 0);
+        // It now lies: the first sampled lie quarantines it and rolls back.
+        let out = s.start_round(Duration::ZERO, 9, tasks(20));
+        let (given, _) = answer_all(&mut s, out, |w, id| if w == "local" { id as f64 } else { -1.0 });
+        assert!(given.contains(&Command::RollBack { generation: oldest }), "{given:?}");
+        let after = given.iter().skip_while(|c| !matches!(c, Command::RollBack { .. }));
+        assert!(!after.skip(1).any(|c| matches!(c, Command::Record { .. } | Command::Send { .. })));
+        assert_eq!((s.counters.quarantined_workers, s.counters.rollbacks), (1, 1));
+        assert!(s.round_done(), "the round is dropped for the roll-back");
+        assert_eq!(s.oldest_unconfirmed(), None);
     }
 
     #[test]

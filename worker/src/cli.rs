@@ -17,6 +17,10 @@ pub struct WorkerArgs {
     /// Stop when this process ends (how a coordinator's local workers follow it, even after a kill -9).
     #[arg(long, hide = true)]
     pub parent_pid: Option<u32>,
+    /// For testing a coordinator's verification only: answer every evaluation with this
+    /// fitness instead of the simulated one (a lying worker).
+    #[arg(long, hide = true, value_name = "FITNESS")]
+    pub lie: Option<f64>,
 }
 
 impl WorkerArgs {
@@ -27,6 +31,7 @@ impl WorkerArgs {
             id: self.id.unwrap_or_else(default_worker_id),
             slots: self.slots.unwrap_or(cores).max(1),
             parent_pid: self.parent_pid,
+            lie: self.lie,
         })
     }
 }

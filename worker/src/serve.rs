@@ -24,6 +24,8 @@ pub struct WorkerConfig {
     pub slots: usize,
     /// Stop when this process is gone.
     pub parent_pid: Option<u32>,
+    /// A lying worker, for testing verification: every fitness replaced by this one.
+    pub lie: Option<f64>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -51,6 +53,7 @@ struct Worker {
     slots: Arc<Semaphore>,
     rejected: AtomicU64,
     evaluated: AtomicU64,
+    lie: Option<f64>,
 }
 
 /// Serves evaluations until `shutdown` is cancelled.
@@ -80,7 +83,11 @@ pub async fn run(config: WorkerConfig, shutdown: CancellationToken) -> Result<()
         slots: Arc::new(Semaphore::new(config.slots.max(1))),
         rejected: AtomicU64::new(0),
         evaluated: AtomicU64::new(0),
+        lie: config.lie,
     });
+    if let Some(fitness) = config.lie {
+        warn!(fitness, "this worker lies: every fitness it reports is {fitness} (--lie, for tests)");
+    }
     info!(simulator = crate::SIMULATOR, "worker ready");
     let hello_msg = Message::Hello(WorkerHello {
         worker_id: config.id.clone(),
@@ -157,7 +164,7 @@ impl Worker {
             .await
             .map_err(|e| e.to_string())?;
         let evals = req.evals;
-        let results = tokio::task::spawn_blocking(move || {
+        let mut results = tokio::task::spawn_blocking(move || {
             evals
                 .iter()
                 .map(|item| evaluate_item(&job, item))
@@ -165,6 +172,11 @@ impl Worker {
         })
         .await
         .map_err(|e| format!("evaluation task failed: {e}"))?;
+        if let Some(lie) = self.lie {
+            for score in results.iter_mut().filter_map(|r| r.outcome.as_mut().ok()) {
+                score.fitness = lie;
+            }
+        }
         self.evaluated
             .fetch_add(results.len() as u64, Ordering::Relaxed);
         Ok(EvalReply {
