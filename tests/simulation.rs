@@ -208,6 +208,9 @@ impl Sim {
                     self.ledger.settle_expected(&mut expected);
                     self.on_send(query, worker, request, lease)
                 }
+                Command::RollBack { generation } => {
+                    self.fail(format!("a roll-back to {generation} with verification off"))
+                }
                 Command::GiveUp(f) => {
                     self.ledger.settle_expected(&mut expected);
                     let pos = self.ledger.position(f.index);

@@ -18,9 +18,9 @@
 //! worker whose result differs from the accepted one is quarantined, and if any of its results
 //! were taken on trust, the run is told to roll back to the generation of the oldest.
 
+use crate::verify::{Verdict, Verifier, VerifyConfig};
 use protocol::message::{EvalItem, EvalReply, EvalRequest, Score, WorkerHello};
 use protocol::{Envelope, Message, MessageError};
-use crate::verify::{Verdict, Verifier, VerifyConfig};
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::time::Duration;
 use tracing::{debug, info, warn};
@@ -469,9 +469,7 @@ impl Scheduler {
                 let current = self.round.as_ref().map(|r| r.serial);
                 match judge(lease, &reply) {
                     Err(reason) => self.malformed(query, reason),
-                    Ok(()) if current == Some(lease.round) => {
-                        self.on_answer(query, reply, out)
-                    }
+                    Ok(()) if current == Some(lease.round) => self.on_answer(query, reply, out),
                     Ok(()) => {
                         // An answer for a generation already complete: only its slot matters.
                         self.counters.stale_replies += 1;
@@ -624,11 +622,7 @@ impl Scheduler {
     /// Gives a settled request's tasks back to its round: re-queued unless answered or held
     /// elsewhere, a failure counted towards giving up.
     fn release(&mut self, lease: &Lease, out: &mut Vec<Command>) {
-        let Some(round) = self
-            .round
-            .as_mut()
-            .filter(|r| r.serial == lease.round)
-        else {
+        let Some(round) = self.round.as_mut().filter(|r| r.serial == lease.round) else {
             return;
         };
         for item in &lease.items {
@@ -918,7 +912,11 @@ impl Opinion<'_> {
                     generation: round.generation,
                     index: round.tasks[i].index,
                     tries: opinions.len() as u32,
-                    reason: format!("{} workers gave {} different results", opinions.len(), opinions.len()),
+                    reason: format!(
+                        "{} workers gave {} different results",
+                        opinions.len(),
+                        opinions.len()
+                    ),
                 }));
                 Vec::new()
             }
@@ -1133,7 +1131,9 @@ mod tests {
         let (mut pending, mut given, mut went) = (sends(&out), Vec::new(), BTreeMap::new());
         while let Some((query, worker, ids)) = pending.pop() {
             for id in &ids {
-                went.entry(*id).or_insert_with(Vec::new).push(worker.clone());
+                went.entry(*id)
+                    .or_insert_with(Vec::new)
+                    .push(worker.clone());
             }
             let reply = Ok(answer(&worker, &ids, |id| {
                 Ok(Score {
@@ -1174,7 +1174,10 @@ mod tests {
         assert_eq!(records(&given).len(), 4);
         assert!(s.round_done());
         for (id, w) in went2 {
-            assert_eq!((w, &went[&id]), (vec!["other".to_string()], &vec!["remote".to_string()]));
+            assert_eq!(
+                (w, &went[&id]),
+                (vec!["other".to_string()], &vec!["remote".to_string()])
+            );
         }
         assert_eq!((s.counters.repeated, s.counters.confirmed), (4, 4));
         assert_eq!(s.counters.mismatches, 0);
@@ -1226,11 +1229,25 @@ mod tests {
         assert!(taken > 0);
         // It now lies: the first sampled lie quarantines it and rolls back.
         let out = s.start_round(Duration::ZERO, 9, tasks(20));
-        let (given, _) = answer_all(&mut s, out, |w, id| if w == "local" { id as f64 } else { -1.0 });
-        assert!(given.contains(&Command::RollBack { generation: oldest }), "{given:?}");
-        let after = given.iter().skip_while(|c| !matches!(c, Command::RollBack { .. }));
-        assert!(!after.skip(1).any(|c| matches!(c, Command::Record { .. } | Command::Send { .. })));
-        assert_eq!((s.counters.quarantined_workers, s.counters.rollbacks), (1, 1));
+        let (given, _) = answer_all(
+            &mut s,
+            out,
+            |w, id| if w == "local" { id as f64 } else { -1.0 },
+        );
+        assert!(
+            given.contains(&Command::RollBack { generation: oldest }),
+            "{given:?}"
+        );
+        let after = given
+            .iter()
+            .skip_while(|c| !matches!(c, Command::RollBack { .. }));
+        assert!(!after
+            .skip(1)
+            .any(|c| matches!(c, Command::Record { .. } | Command::Send { .. })));
+        assert_eq!(
+            (s.counters.quarantined_workers, s.counters.rollbacks),
+            (1, 1)
+        );
         assert!(s.round_done(), "the round is dropped for the roll-back");
         assert_eq!(s.oldest_unconfirmed(), None);
     }

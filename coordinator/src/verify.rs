@@ -210,7 +210,11 @@ impl Verifier {
                 },
             };
             if *s == Standing::Verified {
-                info!(worker, matched = matched + 1, "worker verified: a sample of its results is repeated from now on");
+                info!(
+                    worker,
+                    matched = matched + 1,
+                    "worker verified: a sample of its results is repeated from now on"
+                );
             }
         }
     }
@@ -282,7 +286,10 @@ mod tests {
     #[test]
     fn a_trusted_workers_result_is_taken_and_an_untrusted_ones_repeated() {
         let mut v = Verifier::new(config(0.05, 2), ["local".to_string()]);
-        assert_eq!(v.verdict(&[op("local", 1.0)], 0), accept(s(1.0), None, vec![]));
+        assert_eq!(
+            v.verdict(&[op("local", 1.0)], 0),
+            accept(s(1.0), None, vec![])
+        );
         assert_eq!(v.verdict(&[op("remote", 1.0)], 0), Verdict::Repeat);
         assert_eq!(
             v.standing("remote"),
@@ -295,7 +302,10 @@ mod tests {
     fn verification_off_trusts_everyone() {
         let mut v = Verifier::new(VerifyConfig::off(), []);
         assert_eq!(v.standing("anyone"), Standing::Trusted);
-        assert_eq!(v.verdict(&[op("anyone", 1.0)], 0), accept(s(1.0), None, vec![]));
+        assert_eq!(
+            v.verdict(&[op("anyone", 1.0)], 0),
+            accept(s(1.0), None, vec![])
+        );
     }
 
     #[test]
@@ -369,11 +379,10 @@ mod tests {
 
     #[test]
     fn validate_names_the_bad_value() {
-        assert_eq!(
-            config(1.5, 3).validate(),
-            Err(VerifyError::Fraction(1.5))
+        assert_eq!(config(1.5, 3).validate(), Err(VerifyError::Fraction(1.5)));
+        assert!(
+            matches!(config(f64::NAN, 3).validate(), Err(VerifyError::Fraction(f)) if f.is_nan())
         );
-        assert!(matches!(config(f64::NAN, 3).validate(), Err(VerifyError::Fraction(f)) if f.is_nan()));
         assert_eq!(config(0.1, 0).validate(), Err(VerifyError::Probation));
         assert_eq!(VerifyConfig::off().validate(), Ok(()));
         assert_eq!(VerifyConfig::default().validate(), Ok(()));

@@ -58,6 +58,16 @@ impl Proc {
 }
 
 pub fn worker(port: u16, id: &str) -> Proc {
+    worker_with(port, id, &[])
+}
+
+/// A worker that answers every evaluation after its first `after` with fitness `fitness`.
+pub fn lying_worker(port: u16, id: &str, fitness: f64, after: u64) -> Proc {
+    let (fitness, after) = (fitness.to_string(), after.to_string());
+    worker_with(port, id, &["--lie", &fitness, "--lie-after", &after])
+}
+
+pub fn worker_with(port: u16, id: &str, extra: &[&str]) -> Proc {
     let child = Command::new(COORDINATOR)
         .args([
             "worker",
@@ -68,6 +78,7 @@ pub fn worker(port: u16, id: &str) -> Proc {
             "--id",
             id,
         ])
+        .args(extra)
         .env("RUST_LOG", "warn")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -90,13 +101,14 @@ pub fn coordinator_plain(args: &[&std::ffi::OsStr]) -> Proc {
 }
 
 /// A coordinator listening on `port` that waits for `min_workers` workers; `args` select the
-/// job (`--job FILE --out DIR`) or the run to resume (`--resume DIR`).
+/// job (`--job FILE --out DIR`) or the run to resume (`--resume DIR`). Its workers are the
+/// test's, trusted as a cluster of its own machines (`--verify 0`) unless `args` say
+/// otherwise; `--local-workers 0` unless `args` say how many.
 pub fn coordinator_with(port: u16, args: &[&std::ffi::OsStr], min_workers: usize) -> Proc {
     let listen = format!("tcp/127.0.0.1:{port}");
     let min_workers = min_workers.to_string();
-    let bus = [
-        "--local-workers",
-        "0",
+    let has = |flag: &str| args.iter().any(|a| *a == flag);
+    let mut bus = vec![
         "--listen",
         &listen,
         "--min-workers",
@@ -105,6 +117,12 @@ pub fn coordinator_with(port: u16, args: &[&std::ffi::OsStr], min_workers: usize
         "--eval-timeout",
         "10",
     ];
+    if !has("--verify") {
+        bus.extend(["--verify", "0"]);
+    }
+    if !has("--local-workers") {
+        bus.extend(["--local-workers", "0"]);
+    }
     let all: Vec<&std::ffi::OsStr> = args
         .iter()
         .copied()

@@ -21,6 +21,9 @@ pub struct WorkerArgs {
     /// fitness instead of the simulated one (a lying worker).
     #[arg(long, hide = true, value_name = "FITNESS")]
     pub lie: Option<f64>,
+    /// With `--lie`: answer the first N evaluations honestly (a worker that passes probation).
+    #[arg(long, hide = true, value_name = "N", default_value_t = 0)]
+    pub lie_after: u64,
 }
 
 impl WorkerArgs {
@@ -31,7 +34,7 @@ impl WorkerArgs {
             id: self.id.unwrap_or_else(default_worker_id),
             slots: self.slots.unwrap_or(cores).max(1),
             parent_pid: self.parent_pid,
-            lie: self.lie,
+            lie: self.lie.map(|fitness| (fitness, self.lie_after)),
         })
     }
 }

@@ -24,8 +24,9 @@ pub struct WorkerConfig {
     pub slots: usize,
     /// Stop when this process is gone.
     pub parent_pid: Option<u32>,
-    /// A lying worker, for testing verification: every fitness replaced by this one.
-    pub lie: Option<f64>,
+    /// A lying worker, for testing verification: `(fitness, after)` replaces every fitness
+    /// after the first `after` evaluations by `fitness`.
+    pub lie: Option<(f64, u64)>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -53,7 +54,7 @@ struct Worker {
     slots: Arc<Semaphore>,
     rejected: AtomicU64,
     evaluated: AtomicU64,
-    lie: Option<f64>,
+    lie: Option<(f64, u64)>,
 }
 
 /// Serves evaluations until `shutdown` is cancelled.
@@ -85,8 +86,8 @@ pub async fn run(config: WorkerConfig, shutdown: CancellationToken) -> Result<()
         evaluated: AtomicU64::new(0),
         lie: config.lie,
     });
-    if let Some(fitness) = config.lie {
-        warn!(fitness, "this worker lies: every fitness it reports is {fitness} (--lie, for tests)");
+    if let Some((fitness, after)) = config.lie {
+        warn!(fitness, after, "this worker lies: after {after} evaluations every fitness it reports is {fitness} (--lie, for tests)");
     }
     info!(simulator = crate::SIMULATOR, "worker ready");
     let hello_msg = Message::Hello(WorkerHello {
@@ -172,13 +173,17 @@ impl Worker {
         })
         .await
         .map_err(|e| format!("evaluation task failed: {e}"))?;
-        if let Some(lie) = self.lie {
-            for score in results.iter_mut().filter_map(|r| r.outcome.as_mut().ok()) {
-                score.fitness = lie;
+        let before = self
+            .evaluated
+            .fetch_add(results.len() as u64, Ordering::Relaxed);
+        if let Some((lie, after)) = self.lie {
+            let scores = results.iter_mut().filter_map(|r| r.outcome.as_mut().ok());
+            for (k, score) in scores.enumerate() {
+                if before + k as u64 >= after {
+                    score.fitness = lie;
+                }
             }
         }
-        self.evaluated
-            .fetch_add(results.len() as u64, Ordering::Relaxed);
         Ok(EvalReply {
             worker_id: self.id.clone(),
             results,

@@ -1,0 +1,84 @@
+//! Verified results end to end: workers this coordinator did not start are on probation (every
+//! result repeated by its own local worker), then sampled; a worker that lies is quarantined,
+//! and the run's `generations.csv` is the undisturbed one, whether the lies were caught at once
+//! or after some were taken on trust (the run then rolls back).
+
+mod support;
+
+use support::*;
+
+const JOB: &str = "pendulum-short.toml";
+const LIE: f64 = 1e12;
+
+/// A coordinator with one trusted local worker, checking the others' results at `--verify
+/// 0.2` after a probation of 5; it starts once the local worker and two others have joined.
+fn verifying_coordinator(port: u16, dir: &std::path::Path) -> Proc {
+    let job = job(JOB);
+    let args = [
+        "--job".as_ref(),
+        job.as_os_str(),
+        "--out".as_ref(),
+        dir.as_os_str(),
+        "--local-workers".as_ref(),
+        "1".as_ref(),
+        "--verify".as_ref(),
+        "0.2".as_ref(),
+        "--probation".as_ref(),
+        "5".as_ref(),
+    ];
+    coordinator_with(port, &args, 3)
+}
+
+fn best_fitness(dir: &std::path::Path) -> f64 {
+    read(dir, "summary.toml")
+        .lines()
+        .find_map(|l| l.strip_prefix("best_fitness = "))
+        .expect("summary.toml has best_fitness")
+        .parse()
+        .unwrap()
+}
+
+#[test]
+fn a_worker_that_lies_on_every_evaluation_is_quarantined_and_changes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
+    let dir = tmp.path().join("liar");
+    let port = free_port();
+    let c = verifying_coordinator(port, &dir);
+    let _w = [worker(port, "honest"), lying_worker(port, "liar", LIE, 0)];
+    finish(c, |_| {});
+    assert_eq!(read(&dir, "generations.csv"), undisturbed);
+    assert!(best_fitness(&dir) < LIE);
+    assert_eq!(counter(&dir, "quarantined_workers"), 1);
+    assert!(counter(&dir, "mismatches") >= 1);
+    // Its first results were all on probation: none was taken on trust, nothing rolled back.
+    assert_eq!(counter(&dir, "rollbacks"), 0);
+    // The honest worker's results were repeated and matched.
+    assert!(
+        counter(&dir, "confirmed") >= 5,
+        "{}",
+        read(&dir, "summary.toml")
+    );
+    assert!(counter(&dir, "repeated") >= counter(&dir, "confirmed"));
+}
+
+#[test]
+fn a_worker_that_lies_once_verified_is_caught_by_a_sample_and_the_run_rolls_back() {
+    let tmp = tempfile::tempdir().unwrap();
+    let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
+    let dir = tmp.path().join("patient");
+    let port = free_port();
+    let c = verifying_coordinator(port, &dir);
+    let _w = [
+        worker(port, "honest"),
+        lying_worker(port, "patient", LIE, 12),
+    ];
+    finish(c, |_| {});
+    let summary = read(&dir, "summary.toml");
+    assert_eq!(read(&dir, "generations.csv"), undisturbed, "{summary}");
+    assert!(best_fitness(&dir) < LIE);
+    assert_eq!(counter(&dir, "quarantined_workers"), 1, "{summary}");
+    assert!(counter(&dir, "rollbacks") >= 1, "{summary}");
+    assert!(counter(&dir, "discarded_results") >= 1, "{summary}");
+    assert!(!read(&dir, "best.toml").contains("fitness = 1000000000000"));
+}
