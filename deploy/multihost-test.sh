@@ -1,14 +1,19 @@
 #!/usr/bin/env bash
 # A lab on one machine: hosts made of Linux network namespaces on one bridge (10.77.0.0/24), a
-# coordinator, a router, two workers and a rogue; runs a short job with mutual TLS, cuts one
-# worker's link mid-run and restores it, and checks that generations.csv is the in-process one.
+# coordinator, a router, two workers and a rogue; runs a short job with the lab's credentials,
+# cuts one worker's link mid-run and restores it, and checks that generations.csv is the
+# in-process one.
 #
 #   deploy/multihost-test.sh        (as root; uses target/release/coordinator and its `worker`
 #                                    command, the build `cargo test --release` makes; builds it if absent)
 #
-# Cases: direct (workers connect to the coordinator), router (everyone a client of a zenohd; skipped
-# with the command to install it when zenohd is not on PATH or in .tools/bin), refused (a worker
-# whose certificate is not the lab's, and one without credentials, never join), lying (TODO).
+# Cases: direct (workers connect to the coordinator), router (everyone a client of a zenohd;
+# skipped with the command to install it when zenohd is not on PATH or in .tools/bin), refused (a
+# worker with a wrong password and one without credentials never join), lying (a worker that
+# answers every evaluation with 1e12 is quarantined by the coordinator's verification against its
+# own local worker; the run is undisturbed). The runs use user-password authentication over TCP:
+# zenoh 1.10.2's TLS link can abort a process when a link is cut (eclipse-zenoh/zenoh#2557);
+# mutual TLS is tested without cuts in tests/lab.rs.
 # Exits 0 only if no case failed; where namespaces cannot be made it says why and exits 0.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
@@ -73,7 +78,7 @@ reaches() {
 start() {
   local host=$1 log=$2
   shift 2
-  ip netns exec "$(ns "$host")" env RUST_LOG="${RUST_LOG:-info}" NO_COLOR=1 "$@" > "$log" 2>&1 &
+  ip netns exec "$(ns "$host")" env ${RUST_LOG:+RUST_LOG="$RUST_LOG"} NO_COLOR=1 "$@" > "$log" 2>&1 &
   pids+=($!)
   last_pid=$!
 }
@@ -92,10 +97,12 @@ setup() {
     say "building the coordinator"
     (cd "$repo" && cargo build --release -p coordinator) || { say "FAIL: build"; exit 1; }
   }
-  "$repo/deploy/make-certs.sh" "$work/certs" "${addr[coord]}" "${addr[router]}" "${addr[w1]}" "${addr[w2]}" > /dev/null
-  # The rogue trusts the lab's CA but its own certificate comes from another CA.
-  "$repo/deploy/make-certs.sh" "$work/rogue-certs" "${addr[rogue]}" > /dev/null
-  cp "$work/certs/ca.pem" "$work/rogue-certs/${addr[rogue]}/ca.pem"
+  "$repo/deploy/make-certs.sh" --usrpwd "$work/certs" "${addr[coord]}" "${addr[router]}" "${addr[w1]}" "${addr[w2]}" > /dev/null
+  # User-password only (no PEM files): the lab's usrpwd line; the rogue's password is wrong.
+  for h in coord router w1 w2; do
+    mkdir -p "$work/pw/$h" && cp "$work/certs/${addr[$h]}/usrpwd" "$work/pw/$h/usrpwd"
+  done
+  mkdir -p "$work/pw/rogue" && echo "gge:not-the-labs-password" > "$work/pw/rogue/usrpwd"
   sed "s/^generations = .*/generations = $generations/" "$repo/tests/jobs/pendulum-short.toml" > "$work/job.toml"
   local t0=$SECONDS
   "$bin/coordinator" --job "$work/job.toml" --in-process --no-progress --out "$work/reference" > /dev/null 2>&1 \
@@ -103,18 +110,21 @@ setup() {
   say "reference: $generations generations in process in $((SECONDS - t0)) s"
 }
 
-creds() { echo "$work/certs/${addr[$1]}"; }
+creds() { echo "$work/pw/$1"; }
 
-# run_job CASE COORDINATOR_ENDPOINT_FLAGS WORKER_MODE WORKER_ENDPOINT: one run, w1's link cut mid-run.
+# run_job CASE COORDINATOR_FLAGS WORKER_MODE WORKER_ENDPOINT [W2_FLAGS]: one run, w1's link cut
+# mid-run.
 run_job() {
-  local case=$1 coord_flags=$2 wmode=$3 wendpoint=$4 out="$work/$1"
+  local case=$1 coord_flags=$2 wmode=$3 wendpoint=$4 w2_flags=${5:-} out="$work/$1"
   start coord "$work/$case-coordinator.log" timeout 300 "$bin/coordinator" --job "$work/job.toml" \
-    --out "$out" --local-workers 0 --min-workers 2 --no-progress --eval-timeout 10 \
+    --out "$out" --no-progress --eval-timeout 10 \
     $coord_flags --credentials "$(creds coord)"
   local coord_pid=$last_pid
   for w in w1 w2; do
+    local extra=""
+    [ "$w" = w2 ] && extra=$w2_flags
     start "$w" "$work/$case-$w.log" "$bin/coordinator" worker --mode "$wmode" --connect "$wendpoint" \
-      --credentials "$(creds "$w")" --slots 1 --id "$case-$w"
+      --credentials "$(creds "$w")" --slots 1 --id "$case-$w" $extra
   done
   if ! wait_for 120 rows "$out" 3; then
     say "FAIL [$case]: no generation within 120 s (see $work/$case-*.log)"
@@ -140,12 +150,26 @@ run_job() {
 }
 
 case_direct() {
-  local ep="tls/${addr[coord]}:7447"
+  local ep="tcp/${addr[coord]}:7447"
   # The refused case's processes try to join this run from the start.
   start rogue "$work/refused-rogue.log" "$bin/coordinator" worker --connect "$ep" \
-    --credentials "$work/rogue-certs/${addr[rogue]}" --slots 1 --id rogue
+    --credentials "$work/pw/rogue" --slots 1 --id rogue
   start rogue "$work/refused-plain.log" "$bin/coordinator" worker --connect "$ep" --slots 1 --id plain
-  run_job direct "--listen $ep" peer "$ep"
+  run_job direct "--listen $ep --local-workers 0 --min-workers 2" peer "$ep"
+}
+
+case_lying() {
+  local ep="tcp/${addr[coord]}:7447" out="$work/lying"
+  # One local worker of the coordinator's (trusted), w1 honest, w2 lies on every evaluation.
+  run_job lying "--listen $ep --local-workers 1 --min-workers 3" peer "$ep" "--lie 1e12" || return 1
+  local q; q=$(grep -m1 '^quarantined_workers = ' "$out/summary.toml" | cut -d' ' -f3)
+  if [ "$q" != 1 ]; then
+    say "FAIL [lying]: quarantined_workers = ${q:-none} in summary.toml"
+    return 1
+  fi
+  say "[lying] coordinator says: $(grep -m1 'differs from the accepted' "$work/lying-coordinator.log" | sed 's/^.*WARN //')"
+  say "[lying] summary: $(grep -E '^(repeated|confirmed|mismatches|quarantined_workers|discarded_results|rollbacks) = ' "$out/summary.toml" | tr '\n' ' ')"
+  say "PASS [lying]: the liar was quarantined and generations.csv is the in-process one"
 }
 
 case_refused() {
@@ -162,10 +186,13 @@ case_refused() {
   if grep -q "rogue\|plain" "$work/direct/summary.toml" 2> /dev/null; then
     say "FAIL [refused]: the coordinator used a refused worker"; ok=1
   fi
-  for what in certificate alert; do
-    say "[refused] coordinator says: $(grep -m1 "WARN.*$what" "$work/direct-coordinator.log" | sed 's/^.*WARN //')"
-  done
-  [ $ok = 0 ] && say "PASS [refused]: neither the rogue-CA worker nor the plain one joined"
+  local said; said=$(grep -i 'DEBUG.*accept.*UsrPwd' "$work/direct-coordinator.log" | sed -e 's/^.*DEBUG //' -e 's/ at .*$//' | sort -u)
+  if [ -z "$said" ]; then
+    say "FAIL [refused]: the coordinator's log does not say why it refused a session"; ok=1
+  else
+    while read -r line; do say "[refused] coordinator says: $line"; done <<< "$said"
+  fi
+  [ $ok = 0 ] && say "PASS [refused]: neither the wrong-password worker nor the plain one joined"
   return $ok
 }
 
@@ -176,12 +203,14 @@ case_router() {
     say "SKIP [router]: no zenohd (cargo install zenohd --version 1.10.2 --locked --root $repo/.tools)"
     return 0
   fi
-  local c; c=$(creds router)
-  sed -e "s|/etc/gge/credentials|$c|" -e "s|tls/0.0.0.0:7447|tls/${addr[router]}:7447|" \
-    "$repo/deploy/zenohd-tls.json5" > "$work/zenohd.json5"
+  local c line; c=$(creds router); line=$(head -n1 "$c/usrpwd")
+  sed -e "s|/etc/gge/credentials|$c|" -e "s|tcp/0.0.0.0:7447|tcp/${addr[router]}:7447|" \
+    -e "s|\"USER\"|\"${line%%:*}\"|" -e "s|\"PASSWORD\"|\"${line#*:}\"|" \
+    "$repo/deploy/zenohd-usrpwd.json5" > "$work/zenohd.json5"
   start router "$work/router-zenohd.log" "$zenohd" -c "$work/zenohd.json5"
-  local ep="tls/${addr[router]}:7447"
-  run_job router "--mode client --connect $ep" client "$ep"
+  local ep="tcp/${addr[router]}:7447"
+  say "[router] $("$zenohd" --version 2>&1 | head -n1) at $ep"
+  run_job router "--mode client --connect $ep --local-workers 0 --min-workers 2" client "$ep"
 }
 
 make_hosts
@@ -192,6 +221,7 @@ case_refused || failed=1
 stop_all
 case_router || failed=1
 stop_all
-say "SKIP [lying]: TODO: a lying worker quarantined needs the coordinator's result verification (issue 12, part 2)"
+case_lying || failed=1
+stop_all
 say "$( [ $failed = 0 ] && echo "all cases passed" || echo "some case FAILED (KEEP=1 keeps $work)") in $((SECONDS - t0)) s"
 exit $failed

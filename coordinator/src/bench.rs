@@ -98,6 +98,7 @@ async fn measure(
                 endpoint,
                 min_workers: n,
                 trusted: Vec::new(),
+                credentials: None,
                 initial_lease: Duration::from_secs(30),
                 // Only its own local workers: nothing is repeated.
                 verify: crate::verify::VerifyConfig::default(),

@@ -251,6 +251,7 @@ impl RunArgs {
                 endpoint,
                 min_workers: self.eval.min_workers.max(1),
                 trusted: Vec::new(),
+                credentials: self.eval.bus.credentials.clone(),
                 initial_lease: Duration::from_secs_f64(self.eval.eval_timeout),
             }
         };

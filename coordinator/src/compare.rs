@@ -524,6 +524,7 @@ fn start_local_once(
         exe,
         endpoint,
         trusted,
+        credentials,
         ..
     } = evaluators
     else {
@@ -531,11 +532,12 @@ fn start_local_once(
     };
     if workers.is_none() && *local > 0 {
         info!(workers = *local, endpoint = %endpoint, "starting local workers for the comparison");
-        let spawned =
-            LocalWorkers::spawn(exe, *local, endpoint).map_err(|error| CompareError::Spawn {
+        let spawned = LocalWorkers::spawn(exe, *local, endpoint, credentials.as_deref()).map_err(
+            |error| CompareError::Spawn {
                 exe: exe.clone(),
                 error,
-            })?;
+            },
+        )?;
         *workers = Some(spawned);
     }
     if let Some(w) = workers {

@@ -149,17 +149,26 @@ impl Dispatcher {
         let mut last_notice = Instant::now();
         while self.worker_count() < n {
             if last_notice.elapsed() >= NO_WORKER_NOTICE {
-                warn!(
-                    alive = self.worker_count(),
-                    wanted = n,
-                    "waiting for workers"
-                );
+                self.say_waiting(n).await;
                 last_notice = Instant::now();
             }
             let event = self.next_event(shutdown).await?;
             self.handle(event, &mut |_, _, _| {})?;
         }
         Ok(())
+    }
+
+    /// Says that the run waits for workers; connected to peers but to no router, also why
+    /// workers connected only to those peers are not seen (a peer does not route).
+    async fn say_waiting(&self, wanted: usize) {
+        let routers = self.session.info().routers_zid().await.count();
+        let peers = self.session.info().peers_zid().await.count();
+        let alive = self.worker_count();
+        if routers == 0 && peers > alive {
+            warn!(alive, wanted, peers, "waiting for workers; this peer session is linked to {peers} peer(s) and no router: a peer does not forward between two others, so workers linked only to another peer (another coordinator) are not seen here. Connect the workers to this coordinator, or everyone to a router (deploy/README.md)");
+        } else {
+            warn!(alive, wanted, routers, peers, "waiting for workers");
+        }
     }
 
     /// Evaluates every task of one generation, whatever workers come and go. `on_done(index,

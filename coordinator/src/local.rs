@@ -19,8 +19,14 @@ pub struct LocalWorkers {
 }
 
 impl LocalWorkers {
-    /// Starts `n` workers, each `exe worker --connect ENDPOINT --slots 1`: the same build as the coordinator.
-    pub fn spawn(exe: &Path, n: usize, endpoint: &str) -> std::io::Result<Self> {
+    /// Starts `n` workers, each `exe worker --connect ENDPOINT --slots 1`: the same build as the
+    /// coordinator, with its `credentials` (needed on a `tls/` endpoint).
+    pub fn spawn(
+        exe: &Path,
+        n: usize,
+        endpoint: &str,
+        credentials: Option<&Path>,
+    ) -> std::io::Result<Self> {
         let run_tag = std::process::id();
         let ids: Vec<String> = (0..n)
             .map(|i| format!("local-{run_tag}-{i}-{:016x}", rand::random::<u64>()))
@@ -30,6 +36,12 @@ impl LocalWorkers {
             .map(|id| {
                 Command::new(exe)
                     .args(["worker", "--connect", endpoint, "--slots", "1", "--id", id])
+                    .args(
+                        credentials
+                            .map(|c| ["--credentials".as_ref(), c.as_os_str()])
+                            .into_iter()
+                            .flatten(),
+                    )
                     .args(["--parent-pid", &run_tag.to_string()])
                     .stdin(Stdio::null())
                     .stdout(Stdio::null())

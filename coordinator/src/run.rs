@@ -37,6 +37,8 @@ pub enum Evaluators {
         /// Ids of workers this process started before the run (a comparison's), trusted as
         /// `local` ones are.
         trusted: Vec<String>,
+        /// The lab's credentials (`--credentials`), handed to the local workers.
+        credentials: Option<PathBuf>,
     },
 }
 
@@ -262,6 +264,7 @@ async fn start_bus(config: &RunConfig, shutdown: &CancellationToken) -> Result<B
         initial_lease,
         verify,
         trusted,
+        credentials,
     } = &config.evaluators
     else {
         unreachable!("called for a bus run")
@@ -269,10 +272,13 @@ async fn start_bus(config: &RunConfig, shutdown: &CancellationToken) -> Result<B
     let job = &config.job;
     let session = zenoh::open((**bus).clone()).await?;
     serve_job(&session, &config.run_id, job, shutdown.clone()).await?;
-    let workers = LocalWorkers::spawn(exe, *local, endpoint).map_err(|source| RunError::Spawn {
-        exe: exe.clone(),
-        source,
-    })?;
+    let workers =
+        LocalWorkers::spawn(exe, *local, endpoint, credentials.as_deref()).map_err(|source| {
+            RunError::Spawn {
+                exe: exe.clone(),
+                source,
+            }
+        })?;
     let mut dispatcher = Dispatcher::new(
         session.clone(),
         config.run_id.clone(),

@@ -64,10 +64,15 @@ pub async fn serve_retrying(
     }
 }
 
-/// Logs to stderr, filtered by `RUST_LOG` (default `info`).
+/// Zenoh says why it refused an incoming session (wrong password, wrong certificate) only at
+/// debug level, in this module; that and one line per accepted session are what it logs there.
+const ZENOH_ACCEPT: &str = "zenoh_transport::unicast::establishment::accept=debug";
+
+/// Logs to stderr, filtered by `RUST_LOG` (default `info`, Zenoh's warnings and its refusals).
 pub fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new(format!("info,zenoh=warn,{ZENOH_ACCEPT}"))
+    });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
