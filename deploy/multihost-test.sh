@@ -209,7 +209,7 @@ case_router() {
     "$repo/deploy/zenohd-usrpwd.json5" > "$work/zenohd.json5"
   start router "$work/router-zenohd.log" "$zenohd" -c "$work/zenohd.json5"
   local ep="tcp/${addr[router]}:7447"
-  say "[router] $("$zenohd" --version 2>&1 | head -n1) at $ep"
+  say "[router] $("$zenohd" --version 2>&1 | grep -o "zenohd v[0-9.]*" | head -n1) at $ep"
   run_job router "--mode client --connect $ep --local-workers 0 --min-workers 2" client "$ep"
 }
 

@@ -166,10 +166,37 @@ fn zenohd() -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-// Flaky: through zenohd 1.10.2 it failed 1 of 2 tries on this machine, cause not yet found;
-// run it with `cargo test --release --test lab -- --ignored` once zenohd is installed.
+/// Starts `zenohd` with `deploy/zenohd.json5` listening on a port it picks itself; returns it
+/// and the endpoint it says it can be reached at.
+fn start_zenohd(zenohd: &Path, dir: &Path) -> (Proc, String) {
+    let config = dir.join("zenohd.json5");
+    let text = std::fs::read_to_string(repo().join("deploy/zenohd.json5")).unwrap();
+    std::fs::write(&config, text.replace("tcp/0.0.0.0:7447", "tcp/127.0.0.1:0")).unwrap();
+    let mut child = Command::new(zenohd)
+        .arg("-c")
+        .arg(&config)
+        .env("RUST_LOG", "info")
+        .env("NO_COLOR", "1")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().expect("piped stdout");
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let router = Proc(child);
+    let line = wait_line(&rx, "can be reached at: tcp/127.0.0.1:", &mut Vec::new());
+    let endpoint = line.split("reached at: ").nth(1).unwrap().trim().to_string();
+    (router, endpoint)
+}
+
+/// Two runs of different jobs, as clients of one router, share two workers (as clients too):
+/// each run's `generations.csv` is its undisturbed one.
 #[test]
-#[ignore = "flaky through zenohd (1 of 2 tries failed), cause not found yet"]
 fn two_runs_share_workers_through_a_real_zenohd_router() {
     let Some(zenohd) = zenohd() else {
         eprintln!(
@@ -180,18 +207,7 @@ fn two_runs_share_workers_through_a_real_zenohd_router() {
     let tmp = tempfile::tempdir().unwrap();
     let quiet_a = run_with_workers(JOB, 2, &tmp.path().join("quiet-a"));
     let quiet_b = run_with_workers("pendulum-divzero.toml", 2, &tmp.path().join("quiet-b"));
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let config = tmp.path().join("zenohd.json5");
-    let text = std::fs::read_to_string(repo().join("deploy/zenohd.json5")).unwrap();
-    std::fs::write(&config, text.replace("tcp/0.0.0.0:7447", &endpoint)).unwrap();
-    let _router = Proc(
-        Command::new(zenohd)
-            .arg("-c")
-            .arg(&config)
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
+    let (_router, endpoint) = start_zenohd(&zenohd, tmp.path());
     let client = ["--mode", "client", "--connect", endpoint.as_str()];
     let run = |job_file: &str, out: &Path| {
         let job = job(job_file);

@@ -270,7 +270,7 @@ async fn start_bus(config: &RunConfig, shutdown: &CancellationToken) -> Result<B
         unreachable!("called for a bus run")
     };
     let job = &config.job;
-    let session = zenoh::open((**bus).clone()).await?;
+    let session = open_session(bus, shutdown).await?;
     serve_job(&session, &config.run_id, job, shutdown.clone()).await?;
     let workers =
         LocalWorkers::spawn(exe, *local, endpoint, credentials.as_deref()).map_err(|source| {
@@ -295,6 +295,36 @@ async fn start_bus(config: &RunConfig, shutdown: &CancellationToken) -> Result<B
         dispatcher,
         local: workers,
     })
+}
+
+/// How often a client whose router is not up yet tries again, and says so.
+const REOPEN: Duration = Duration::from_secs(1);
+const REOPEN_NOTICE: Duration = Duration::from_secs(5);
+
+/// Opens the session. A client whose router is not up (yet) tries again every [`REOPEN`] until
+/// `shutdown`, saying so; a peer's failure (a port in use) is an error at once.
+async fn open_session(
+    bus: &zenoh::Config,
+    shutdown: &CancellationToken,
+) -> Result<zenoh::Session, RunError> {
+    let client = bus.get_json("mode").is_ok_and(|m| m.contains("client"));
+    let mut said = None::<Instant>;
+    loop {
+        match zenoh::open(bus.clone()).await {
+            Ok(session) => return Ok(session),
+            Err(e) if client && !shutdown.is_cancelled() => {
+                if said.is_none_or(|t| t.elapsed() >= REOPEN_NOTICE) {
+                    warn!(error = %e, "no router reachable yet; trying again every {} s", REOPEN.as_secs());
+                    said = Some(Instant::now());
+                }
+            }
+            Err(e) => return Err(e.into()),
+        }
+        tokio::select! {
+            _ = shutdown.cancelled() => return Err(DispatchError::Cancelled.into()),
+            _ = tokio::time::sleep(REOPEN) => {}
+        }
+    }
 }
 
 /// The evaluations the current generation still needs (elites carried over, and evaluations
