@@ -97,7 +97,7 @@ setup() {
     say "building the coordinator"
     (cd "$repo" && cargo build --release -p coordinator) || { say "FAIL: build"; exit 1; }
   }
-  "$repo/deploy/make-certs.sh" --usrpwd "$work/certs" "${addr[coord]}" "${addr[router]}" "${addr[w1]}" "${addr[w2]}" > /dev/null
+  "$repo/deploy/make-certs.sh" --usrpwd "$work/certs" "coordinator=${addr[coord]}" "router=${addr[router]}" "${addr[w1]}" "${addr[w2]}" > /dev/null
   # User-password only (no PEM files): the lab's usrpwd line; the rogue's password is wrong.
   for h in coord router w1 w2; do
     mkdir -p "$work/pw/$h" && cp "$work/certs/${addr[$h]}/usrpwd" "$work/pw/$h/usrpwd"

@@ -166,12 +166,24 @@ fn zenohd() -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-/// Starts `zenohd` with `deploy/zenohd.json5` listening on a port it picks itself; returns it
-/// and the endpoint it says it can be reached at.
-fn start_zenohd(zenohd: &Path, dir: &Path) -> (Proc, String) {
+/// Starts `zenohd` with `deploy/zenohd.json5`, or with `deploy/zenohd-tls.json5` and the router
+/// credentials in `tls`, listening on a port it picks itself; returns it and the endpoint it
+/// says it can be reached at.
+fn start_zenohd(zenohd: &Path, dir: &Path, tls: Option<&Path>) -> (Proc, String) {
     let config = dir.join("zenohd.json5");
-    let text = std::fs::read_to_string(repo().join("deploy/zenohd.json5")).unwrap();
-    std::fs::write(&config, text.replace("tcp/0.0.0.0:7447", "tcp/127.0.0.1:0")).unwrap();
+    let (file, proto) = match tls {
+        Some(_) => ("deploy/zenohd-tls.json5", "tls"),
+        None => ("deploy/zenohd.json5", "tcp"),
+    };
+    let mut text = std::fs::read_to_string(repo().join(file)).unwrap();
+    text = text.replace(
+        &format!("{proto}/0.0.0.0:7447"),
+        &format!("{proto}/127.0.0.1:0"),
+    );
+    if let Some(creds) = tls {
+        text = text.replace("/etc/gge/credentials", &creds.display().to_string());
+    }
+    std::fs::write(&config, text).unwrap();
     let mut child = Command::new(zenohd)
         .arg("-c")
         .arg(&config)
@@ -189,8 +201,17 @@ fn start_zenohd(zenohd: &Path, dir: &Path) -> (Proc, String) {
         }
     });
     let router = Proc(child);
-    let line = wait_line(&rx, "can be reached at: tcp/127.0.0.1:", &mut Vec::new());
-    let endpoint = line.split("reached at: ").nth(1).unwrap().trim().to_string();
+    let line = wait_line(
+        &rx,
+        &format!("can be reached at: {proto}/127.0.0.1:"),
+        &mut Vec::new(),
+    );
+    let endpoint = line
+        .split("reached at: ")
+        .nth(1)
+        .unwrap()
+        .trim()
+        .to_string();
     (router, endpoint)
 }
 
@@ -207,7 +228,7 @@ fn two_runs_share_workers_through_a_real_zenohd_router() {
     let tmp = tempfile::tempdir().unwrap();
     let quiet_a = run_with_workers(JOB, 2, &tmp.path().join("quiet-a"));
     let quiet_b = run_with_workers("pendulum-divzero.toml", 2, &tmp.path().join("quiet-b"));
-    let (_router, endpoint) = start_zenohd(&zenohd, tmp.path());
+    let (_router, endpoint) = start_zenohd(&zenohd, tmp.path(), None);
     let client = ["--mode", "client", "--connect", endpoint.as_str()];
     let run = |job_file: &str, out: &Path| {
         let job = job(job_file);
@@ -226,4 +247,71 @@ fn two_runs_share_workers_through_a_real_zenohd_router() {
     b.join().unwrap();
     assert_eq!(read(&dir_a, "generations.csv"), quiet_a);
     assert_eq!(read(&dir_b, "generations.csv"), quiet_b);
+}
+
+/// Through a router with mutual TLS and deploy/zenohd-tls.json5's access-control rules, a
+/// process holding a lab worker's certificate runs as a coordinator but gets no worker: its
+/// queries to `gge/worker/**` are dropped by the router, while the real coordinator's run
+/// completes undisturbed.
+#[test]
+fn a_worker_certificate_may_not_ask_workers_for_evaluations() {
+    let Some(zenohd) = zenohd() else {
+        eprintln!("skipped: no zenohd (scripts/test installs it into .tools)");
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let quiet = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
+    let lab = tmp.path().join("lab");
+    make_certs(
+        &lab,
+        &["coordinator=coord", "router=router", "w1", "w2", "w3"],
+    );
+    let (_router, endpoint) = start_zenohd(&zenohd, tmp.path(), Some(&lab.join("router")));
+    let creds = |host: &str| lab.join(host).display().to_string();
+    let client = |c: String| {
+        vec![
+            "--mode".to_string(),
+            "client".into(),
+            "--connect".into(),
+            endpoint.clone(),
+            "--credentials".into(),
+            c,
+        ]
+    };
+    let job_file = job(JOB);
+    let run = |out: &Path, c: String, log: &str| {
+        let mut args: Vec<std::ffi::OsString> = coordinator_args(&job_file, out, "2")
+            .iter()
+            .map(|a| a.into())
+            .collect();
+        args.extend(client(c).into_iter().map(Into::into));
+        spawn_logged(&args, log)
+    };
+    let (rogue_out, out) = (tmp.path().join("rogue"), tmp.path().join("run"));
+    let (_rogue, rogue_log) = run(&rogue_out, creds("w3"), INFO);
+    let (coordinator, _) = run(&out, creds("coord"), "warn");
+    let _workers: Vec<_> = ["w1", "w2"]
+        .iter()
+        .map(|w| {
+            let mut args = vec![
+                "worker".to_string(),
+                "--slots".into(),
+                "1".into(),
+                "--id".into(),
+                w.to_string(),
+            ];
+            args.extend(client(creds(w)));
+            spawn_logged(&args, INFO)
+        })
+        .collect();
+    finish(coordinator, |_| {});
+    assert_eq!(read(&out, "generations.csv"), quiet);
+    let said: Vec<String> = rogue_log.try_iter().collect();
+    eprintln!("the rogue coordinator says: {said:#?}");
+    assert!(
+        !said.iter().any(|l| l.contains("worker joined")),
+        "{said:#?}"
+    );
+    let rows = std::fs::read_to_string(rogue_out.join("generations.csv")).unwrap_or_default();
+    assert!(rows.lines().count() <= 1, "the rogue evaluated: {rows}");
 }

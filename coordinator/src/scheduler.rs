@@ -981,6 +981,27 @@ mod tests {
         assert_eq!(c.lease(3), Duration::from_secs(15));
     }
 
+    #[test]
+    fn a_lease_is_never_below_its_floor_and_forgets_times_older_than_its_window() {
+        let mut c = LeaseClock::new(Duration::from_secs(30));
+        for _ in 0..LeaseClock::MIN_SAMPLES {
+            c.observe(Duration::from_millis(10));
+        }
+        // 5 × 10 ms is 50 ms: the floor holds it at 2 s.
+        assert_eq!(c.lease(1), Duration::from_secs(2));
+        assert_eq!(c.lease(10), Duration::from_secs(2));
+        c.observe(Duration::from_secs(1));
+        assert_eq!(c.lease(1), Duration::from_secs(5));
+        // The slow time stays for WINDOW observations, then drops out of the window.
+        for _ in 0..LeaseClock::WINDOW - 1 {
+            c.observe(Duration::from_millis(10));
+        }
+        assert_eq!(c.lease(1), Duration::from_secs(5));
+        c.observe(Duration::from_millis(10));
+        assert_eq!(c.lease(1), Duration::from_secs(2));
+        assert_eq!(c.typical(), Some(Duration::from_millis(10)));
+    }
+
     fn hello(worker: &str) -> Event {
         Event::Hello {
             worker: worker.into(),
