@@ -1,0 +1,162 @@
+//! A real worker refuses what it must not evaluate, each time with a `Refused` reply that names
+//! the reason: a job whose text does not have the digest asked for, a request that is not an
+//! evaluation, a frame that does not decode; and it says in its log when the coordinator asking
+//! for its hello runs another physics build.
+
+mod support;
+
+use protocol::message::{EvalItem, EvalRequest, JobBundle, WorkerHello};
+use protocol::{keys, Envelope, Job, Message};
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::sync::mpsc::Receiver;
+use std::time::{Duration, Instant};
+use support::*;
+
+const RUN: &str = "refusals";
+const WORKER: &str = "refuser";
+
+/// A peer session listening on a loopback port; the port.
+async fn session() -> (zenoh::Session, u16) {
+    let port = free_port();
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", r#""peer""#).unwrap();
+    let listen = format!(r#"["tcp/127.0.0.1:{port}"]"#);
+    config.insert_json5("listen/endpoints", &listen).unwrap();
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    (zenoh::open(config).await.unwrap(), port)
+}
+
+/// A worker connected to `port`, its stderr lines on the receiver.
+fn logged_worker(port: u16) -> (Proc, Receiver<String>) {
+    let mut child = Command::new(COORDINATOR)
+        .args(["worker", "--slots", "1", "--id", WORKER])
+        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
+        .env("RUST_LOG", "info")
+        .env("NO_COLOR", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    (Proc(child), rx)
+}
+
+fn wait_for(rx: &Receiver<String>, needle: &str) -> String {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while Instant::now() < deadline {
+        if let Ok(line) = rx.recv_timeout(Duration::from_millis(100)) {
+            if line.contains(needle) {
+                return line;
+            }
+        }
+    }
+    panic!("the worker never logged {needle:?}");
+}
+
+/// Sends `payload` to `key` and returns the decoded replies (within 20 s).
+async fn ask(session: &zenoh::Session, key: String, payload: Vec<u8>) -> Vec<Message> {
+    let replies = session
+        .get(key)
+        .payload(payload)
+        .timeout(Duration::from_secs(20))
+        .await
+        .unwrap();
+    let mut out = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        let sample = reply.into_result().expect("a reply, not an error");
+        out.push(Envelope::decode(&sample.payload().to_bytes()).unwrap());
+    }
+    out
+}
+
+fn refusal(replies: &[Message]) -> String {
+    match replies {
+        [Message::Refused(reason)] => reason.clone(),
+        other => panic!("expected one refusal, got {other:?}"),
+    }
+}
+
+fn request(digest: &str) -> Vec<u8> {
+    Envelope::encode(&Message::Evaluate(EvalRequest {
+        run_id: RUN.into(),
+        job_digest: digest.into(),
+        evals: vec![EvalItem {
+            eval_id: 1,
+            genome: vec![0.5, 0.0, 0.0],
+            seed: 1,
+            phase: 0,
+        }],
+    }))
+    .unwrap()
+}
+
+#[test]
+fn a_worker_refuses_a_foreign_job_a_non_evaluation_and_garbage_and_says_why() {
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let (session, port) = session().await;
+        let (_worker, log) = logged_worker(port);
+        // Its liveliness token is declared after its queryables.
+        let token = session
+            .liveliness()
+            .declare_subscriber(keys::worker(WORKER))
+            .history(true)
+            .await
+            .unwrap();
+        tokio::time::timeout(Duration::from_secs(30), token.recv_async())
+            .await
+            .expect("the worker's token within 30 s")
+            .unwrap();
+        // It is asked for its hello by a coordinator of another physics build.
+        let foreign = Envelope::encode(&Message::Hello(WorkerHello {
+            worker_id: "coordinator of another build".into(),
+            slots: 0,
+            simulator: "another-physics-build".into(),
+        }))
+        .unwrap();
+        let hello = ask(&session, keys::worker_hello(WORKER), foreign).await;
+        assert!(matches!(hello.as_slice(), [Message::Hello(h)] if h.worker_id == WORKER));
+        let line = wait_for(&log, "runs another simulator build");
+        assert!(line.contains("another-physics-build"), "{line}");
+
+        // A job served under a digest its text does not have.
+        let text = std::fs::read_to_string(job("pendulum-short.toml")).unwrap();
+        let real = Job::digest_of(&text, &Default::default());
+        let asked = "0".repeat(real.len());
+        let bundle = Envelope::encode(&Message::Job(JobBundle {
+            digest: asked.clone(),
+            source: text,
+            includes: Default::default(),
+        }))
+        .unwrap();
+        let served = session
+            .declare_queryable(keys::job(RUN, &asked))
+            .await
+            .unwrap();
+        tokio::spawn(async move {
+            while let Ok(q) = served.recv_async().await {
+                let _ = q.reply(q.key_expr().clone(), bundle.clone()).await;
+            }
+        });
+        let reason = refusal(&ask(&session, keys::worker_eval(WORKER), request(&asked)).await);
+        assert!(reason.contains(&format!("job text has digest {real}, asked for {asked}")), "{reason}");
+
+        // A request that is not an evaluation, and bytes that are no frame.
+        let hello_frame = Envelope::encode(&Message::Refused("not a request".into())).unwrap();
+        let reason = refusal(&ask(&session, keys::worker_eval(WORKER), hello_frame).await);
+        assert!(reason.contains("expected an evaluation request"), "{reason}");
+        let reason = refusal(&ask(&session, keys::worker_eval(WORKER), vec![0xde, 0xad]).await);
+        assert!(!reason.is_empty());
+        eprintln!("the worker refused garbage with: {reason}");
+        session.close().await.unwrap();
+    });
+}
