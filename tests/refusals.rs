@@ -148,12 +148,18 @@ fn a_worker_refuses_a_foreign_job_a_non_evaluation_and_garbage_and_says_why() {
             }
         });
         let reason = refusal(&ask(&session, keys::worker_eval(WORKER), request(&asked)).await);
-        assert!(reason.contains(&format!("job text has digest {real}, asked for {asked}")), "{reason}");
+        assert!(
+            reason.contains(&format!("job text has digest {real}, asked for {asked}")),
+            "{reason}"
+        );
 
         // A request that is not an evaluation, and bytes that are no frame.
         let hello_frame = Envelope::encode(&Message::Refused("not a request".into())).unwrap();
         let reason = refusal(&ask(&session, keys::worker_eval(WORKER), hello_frame).await);
-        assert!(reason.contains("expected an evaluation request"), "{reason}");
+        assert!(
+            reason.contains("expected an evaluation request"),
+            "{reason}"
+        );
         let reason = refusal(&ask(&session, keys::worker_eval(WORKER), vec![0xde, 0xad]).await);
         assert!(!reason.is_empty());
         eprintln!("the worker refused garbage with: {reason}");

@@ -267,7 +267,10 @@ impl Dispatcher {
                     on_done(index, &score, self.scheduler.worker_count())
                 }
                 Command::GiveUp(failing) => return Err(failing.into()),
-                Command::RollBack { generation } => self.rolled_back = Some(generation),
+                Command::RollBack { generation } => {
+                    let back = self.rolled_back.map_or(generation, |g| g.min(generation));
+                    self.rolled_back = Some(back);
+                }
             }
         }
         Ok(())

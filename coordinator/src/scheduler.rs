@@ -340,6 +340,11 @@ impl Scheduler {
         self.verifier.oldest_unconfirmed()
     }
 
+    /// Whether `worker` was quarantined for a result that differed from the accepted one.
+    pub fn is_quarantined(&self, worker: &str) -> bool {
+        self.verifier.is_quarantined(worker)
+    }
+
     /// Workers alive and accepted.
     pub fn worker_count(&self) -> usize {
         self.workers.len()
@@ -550,17 +555,22 @@ impl Scheduler {
             w.suspect = false;
         }
         self.settle(query, Settled::Answered, out);
-        for liar in liars {
-            self.quarantine(&liar, out);
+        let back = liars.iter().filter_map(|l| self.quarantine(l, out)).min();
+        if let Some(generation) = back {
+            self.counters.rollbacks += 1;
+            self.verifier.roll_back(generation);
+            warn!(generation, "results taken on trust from a quarantined worker shaped generation {generation} on: rolling back to it");
+            self.round = None;
+            out.push(Command::RollBack { generation });
         }
     }
 
     /// Quarantines `worker` for a result that differed: drops it and its requests, throws
-    /// away its results waiting for a second opinion, and rolls the run back if any of its
-    /// results were taken on trust.
-    fn quarantine(&mut self, worker: &str, out: &mut Vec<Command>) {
+    /// away its results waiting for a second opinion; the oldest generation holding one of its
+    /// results taken on trust (the run must roll back to it), if any.
+    fn quarantine(&mut self, worker: &str, out: &mut Vec<Command>) -> Option<u32> {
         if self.verifier.is_quarantined(worker) {
-            return;
+            return None;
         }
         let (oldest, taken) = self.verifier.quarantine(worker);
         self.counters.quarantined_workers += 1;
@@ -574,12 +584,7 @@ impl Scheduler {
                 self.counters.discarded_results += (before - opinions.len()) as u64;
             }
         }
-        if let Some(generation) = oldest {
-            self.counters.rollbacks += 1;
-            warn!(worker, generation, "results taken on trust from the quarantined worker shaped generation {generation} on: rolling back to it");
-            self.round = None;
-            out.push(Command::RollBack { generation });
-        }
+        oldest
     }
 
     /// Expires the leases due by `now`.

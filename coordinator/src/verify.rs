@@ -228,6 +228,15 @@ impl Verifier {
         (taken.keys().next().copied(), taken.values().sum())
     }
 
+    /// The run rolls back to the start of `generation`: every result taken on trust from it on
+    /// is gone with the generations that held it.
+    pub fn roll_back(&mut self, generation: u32) {
+        for taken in self.unconfirmed.values_mut() {
+            taken.retain(|g, _| *g < generation);
+        }
+        self.unconfirmed.retain(|_, taken| !taken.is_empty());
+    }
+
     /// `worker` left: its results taken on trust stand (it cannot be caught any more).
     pub fn forget(&mut self, worker: &str) {
         self.unconfirmed.remove(worker);
