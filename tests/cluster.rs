@@ -85,11 +85,15 @@ fn a_worker_killed_mid_run_changes_nothing() {
     let c = coordinator(port, &job("pendulum-short.toml"), &dir, 2);
     let mut victim = worker(port, "victim");
     let _survivor = worker(port, "survivor");
-    let mut killed = false;
+    let (mut stopped, mut killed) = (false, false);
     finish(c, |line| {
-        if !killed && line.starts_with("gen 2 ") {
-            // SIGKILL while generation 3 is being evaluated: at once, for a generation's
-            // batches take a few milliseconds.
+        if !stopped && line.starts_with("gen 2 ") {
+            // Stopped, it keeps the share of generation 3 (or, had it answered that before the
+            // signal landed, of generation 4) that it is given and never answers: that
+            // generation completes only once the survivor has taken the share over.
+            victim.signal("STOP");
+            stopped = true;
+        } else if stopped && !killed && line.starts_with("gen 4 ") {
             victim.0.kill().unwrap();
             killed = true;
         }
@@ -97,13 +101,12 @@ fn a_worker_killed_mid_run_changes_nothing() {
     assert!(killed, "the run ended before the worker could be killed");
     let csv = read(&dir, "generations.csv");
     assert_eq!(csv, undisturbed);
-    // The victim's evaluations in flight were sent again.
+    // The victim's evaluations were taken over: copied, sent again after their lease, or after
+    // its death.
     let summary = read(&dir, "summary.toml");
-    let redispatched: u64 = summary
-        .lines()
-        .find_map(|l| l.strip_prefix("redispatched = "))
-        .unwrap()
-        .parse()
-        .unwrap();
-    assert!(redispatched >= 1, "{summary}");
+    let taken_over = ["straggler_duplicates", "timeouts", "redispatched"]
+        .iter()
+        .map(|c| counter(&dir, c))
+        .sum::<u64>();
+    assert!(taken_over >= 1, "{summary}");
 }

@@ -75,10 +75,13 @@ fn a_killed_coordinator_resumes_to_the_same_result() {
     let tmp = tempfile::tempdir().unwrap();
     let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
     let dir = tmp.path().join("resumed");
-    let lines = killed_and_resumed(JOB, &dir, 3);
-    assert!(
-        !lines.iter().any(|l| l.starts_with("gen 0 ")),
-        "the resumed run started over: {lines:#?}"
+    let (lines, at) = killed_and_resumed(JOB, &dir, 3);
+    // Checkpoints between generations are at most 100 ms apart: it may be older than gen 3.
+    assert!(at >= 1, "no generation was checkpointed: {at}");
+    assert_eq!(
+        first_generation(&lines),
+        at,
+        "the resumed run did not start at its checkpoint: {lines:#?}"
     );
     assert_eq!(read(&dir, "generations.csv"), undisturbed);
 }

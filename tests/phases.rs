@@ -66,21 +66,15 @@ fn a_run_killed_before_its_phase_boundary_resumes_to_the_same_result() {
     let tmp = tempfile::tempdir().unwrap();
     let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
     let dir = tmp.path().join("resumed");
-    let lines = killed_and_resumed(JOB, &dir, 0);
-    let first: u32 = lines
-        .iter()
-        .find_map(|l| l.strip_prefix("gen "))
-        .and_then(|l| l.split(' ').next())
-        .unwrap()
-        .parse()
-        .unwrap();
-    // Killed while generation 1 ran (a generation takes ~20 ms): the resumed run crosses the
-    // boundary into generation 3 itself. Killed later, it resumes from a checkpoint already in
-    // phase b1+b2; either way the result is the uninterrupted run's.
-    assert!((1..=3).contains(&first), "{lines:#?}");
-    if first < 3 {
-        eprintln!("resumed at generation {first}, before the phase boundary");
-    }
+    // Stopped right after generation 0's line: its checkpoint is of generation 1 (the next is
+    // written 100 ms later at the earliest), before the boundary into phase b1+b2 at 3.
+    let (lines, at) = killed_and_resumed(JOB, &dir, 0);
+    assert!(
+        at < 3,
+        "the checkpoint is already past the phase boundary: {at}"
+    );
+    assert_eq!(first_generation(&lines), at, "{lines:#?}");
+    assert!(lines.iter().any(|l| l.starts_with("gen 3 ")), "{lines:#?}");
     assert_eq!(read(&dir, "generations.csv"), undisturbed);
 }
 

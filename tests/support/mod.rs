@@ -225,10 +225,12 @@ pub fn run_with_workers(job_file: &str, workers: usize, dir: &Path) -> String {
     read(dir, "generations.csv")
 }
 
-/// Runs `job_file` with 2 workers into `dir`, kills the coordinator (SIGKILL) as soon as it
-/// has printed generation `generation`'s line, resumes it from `dir` on the same workers and
-/// follows it to its end; returns the resumed run's stdout lines.
-pub fn killed_and_resumed(job_file: &str, dir: &Path, generation: u32) -> Vec<String> {
+/// Runs `job_file` with 2 workers into `dir`, stops the coordinator (SIGSTOP) as soon as it
+/// has printed generation `generation`'s line, reads the generation of the checkpoint it left,
+/// kills it (SIGKILL), resumes it from `dir` on the same workers and follows it to its end;
+/// returns the resumed run's stdout lines and the checkpoint's generation (where the resumed
+/// run must start).
+pub fn killed_and_resumed(job_file: &str, dir: &Path, generation: u32) -> (Vec<String>, u32) {
     let port = free_port();
     let _w = [worker(port, "a"), worker(port, "b")];
     let mut c = coordinator(port, &job(job_file), dir, 2);
@@ -238,11 +240,26 @@ pub fn killed_and_resumed(job_file: &str, dir: &Path, generation: u32) -> Vec<St
         seen.last().is_some_and(|l| l.starts_with(&line)),
         "{seen:#?}"
     );
+    c.signal("STOP");
+    let at = coordinator::checkpoint::Checkpoint::load(dir)
+        .expect("a checkpoint after the first generation")
+        .evolution
+        .generation();
     c.signal("KILL");
     let _ = c.0.wait();
     // The workers reconnect to the resumed coordinator on the same endpoint.
     let resumed = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
-    finish(resumed, |_| {})
+    (finish(resumed, |_| {}), at)
+}
+
+/// The generation of the first `gen N …` line.
+pub fn first_generation(lines: &[String]) -> u32 {
+    lines
+        .iter()
+        .find_map(|l| l.strip_prefix("gen "))
+        .and_then(|l| l.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no generation line: {lines:#?}"))
 }
 
 /// Replays the run's `best.toml` with `coordinator replay` into `<run>/episode.csv`, checks
