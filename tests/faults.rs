@@ -51,11 +51,18 @@ fn a_worker_joining_half_way_takes_work_and_changes_nothing() {
     let dir = tmp.path().join("joined");
     let port = free_port();
     let c = coordinator(port, &job(JOB), &dir, 2);
-    let _w = [worker(port, "first"), worker(port, "second")];
+    let w = [worker(port, "first"), worker(port, "second")];
     let mut third = None;
+    let mut resumed = false;
     let lines = finish(c, |line| {
         if line.starts_with("gen 2 ") && third.is_none() {
+            // The first two stop: the run goes on only once the third has joined and taken
+            // their work over (their liveliness outlasts that: Zenoh's lease is 10 s).
+            w.iter().for_each(|w| w.signal("STOP"));
             third = Some(worker(port, "third"));
+        } else if third.is_some() && !resumed && line.ends_with("workers 3") {
+            w.iter().for_each(|w| w.signal("CONT"));
+            resumed = true;
         }
     });
     assert!(
