@@ -211,32 +211,7 @@ fn schedule(seed: u64) -> Seen {
         fraction,
         probation: rng.random_range(1..=5),
     };
-    let mut workers = Vec::new();
-    for i in 0..trusted {
-        workers.push(Worker {
-            id: format!("local-{i}"),
-            kind: Kind::Trusted,
-            answered: 0,
-        });
-    }
-    for i in 0..honest {
-        workers.push(Worker {
-            id: format!("honest-{i}"),
-            kind: Kind::Honest,
-            answered: 0,
-        });
-    }
-    for i in 0..liars {
-        let kind = Kind::Liar {
-            after: rng.random_range(0..20),
-            offset: 1000.0 * (i + 1) as f64,
-        };
-        workers.push(Worker {
-            id: format!("liar-{i}"),
-            kind,
-            answered: 0,
-        });
-    }
+    let workers = workers(&mut rng, trusted, honest, liars);
     let ids: Vec<String> = workers
         .iter()
         .filter(|w| w.kind == Kind::Trusted)
@@ -293,6 +268,27 @@ fn schedule(seed: u64) -> Seen {
         quarantined: run.scheduler.counters.quarantined_workers,
         uncaught,
     }
+}
+
+/// `trusted` local workers, `honest` other ones and `liars`, each liar with its own lie.
+fn workers(rng: &mut ChaCha8Rng, trusted: usize, honest: usize, liars: usize) -> Vec<Worker> {
+    let worker = |id: String, kind| Worker {
+        id,
+        kind,
+        answered: 0,
+    };
+    let mut all: Vec<Worker> = (0..trusted)
+        .map(|i| worker(format!("local-{i}"), Kind::Trusted))
+        .chain((0..honest).map(|i| worker(format!("honest-{i}"), Kind::Honest)))
+        .collect();
+    for i in 0..liars {
+        let kind = Kind::Liar {
+            after: rng.random_range(0..20),
+            offset: 1000.0 * (i + 1) as f64,
+        };
+        all.push(worker(format!("liar-{i}"), kind));
+    }
+    all
 }
 
 /// The end state against the undisturbed run and the workers' kinds; the lies that stand.
