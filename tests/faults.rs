@@ -133,21 +133,14 @@ fn bad_frames(rng: &mut rand_chacha::ChaCha8Rng, eval_id: Option<u64>) -> Vec<Ve
     frames
 }
 
-/// A hostile peer on the run's network: fake workers, a queryable answering every evaluation
-/// request with bad frames, and bad queries and puts at every key our processes use.
-async fn flood(port: u16, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender<()>) {
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", r#""peer""#).unwrap();
-    config
-        .insert_json5("connect/endpoints", &format!(r#"["tcp/127.0.0.1:{port}"]"#))
-        .unwrap();
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    let session = zenoh::open(config).await.unwrap();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
-    // Fake workers: one answers its hello with garbage, one with another protocol version, one
-    // with another simulator build.
+/// Fake workers on `session`: one answers its hello with garbage, one with another protocol
+/// version, one with another simulator build, and a token whose key is no worker's.
+async fn fake_workers(
+    session: &zenoh::Session,
+) -> (
+    Vec<tokio::task::JoinHandle<()>>,
+    Vec<zenoh::liveliness::LivelinessToken>,
+) {
     let foreign = Envelope::encode(&Message::Hello(WorkerHello {
         worker_id: "foreign".into(),
         slots: 4,
@@ -189,6 +182,23 @@ async fn flood(port: u16, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender<
             .await
             .unwrap(),
     );
+    (keep, tokens)
+}
+
+/// A hostile peer on the run's network: fake workers, a queryable answering every evaluation
+/// request with bad frames, and bad queries and puts at every key our processes use.
+async fn flood(port: u16, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender<()>) {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", r#""peer""#).unwrap();
+    config
+        .insert_json5("connect/endpoints", &format!(r#"["tcp/127.0.0.1:{port}"]"#))
+        .unwrap();
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    let session = zenoh::open(config).await.unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
+    let (keep, tokens) = fake_workers(&session).await;
     // Answer every evaluation request of every worker with bad frames.
     let evals = session
         .declare_queryable("gge/worker/*/eval")
