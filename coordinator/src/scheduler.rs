@@ -918,8 +918,7 @@ impl Opinion<'_> {
                     index: round.tasks[i].index,
                     tries: opinions.len() as u32,
                     reason: format!(
-                        "{} workers gave {} different results",
-                        opinions.len(),
+                        "{} workers gave results of which no two agree (is every worker the same physics build?)",
                         opinions.len()
                     ),
                 }));
