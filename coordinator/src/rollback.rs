@@ -63,3 +63,89 @@ impl Snapshots {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ga::Evolution;
+    use std::path::Path;
+
+    fn job() -> Job {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../tests/jobs/pendulum-short.toml"
+        );
+        Job::load(Path::new(path)).unwrap()
+    }
+
+    /// Evaluates the current generation with made-up fitness, as a run would record it.
+    fn evaluate_and_advance(state: &mut Checkpoint, dir: &mut RunDir) {
+        for index in state.evolution.missing() {
+            let fitness = (index as f64 + 1.0) * f64::from(state.evolution.generation() + 1);
+            state.evolution.record(index, fitness).unwrap();
+        }
+        let stats = state.evolution.advance().unwrap();
+        dir.record(&stats).unwrap();
+        state.rows = stats.generation + 1;
+    }
+
+    fn rows(dir: &Path) -> usize {
+        crate::output::read_generations(&dir.join("generations.csv"))
+            .unwrap()
+            .len()
+    }
+
+    #[test]
+    fn a_roll_back_restores_the_generation_its_rows_and_keeps_older_states_for_another() {
+        let job = job();
+        let tmp = tempfile::tempdir().unwrap();
+        let genes = job.layout.genes().to_vec();
+        let evolution =
+            Evolution::try_with_phases(job.file.ga.clone(), genes, job.gene_phases(), 5).unwrap();
+        let mut state = Checkpoint::new(
+            "r".into(),
+            5,
+            job.file.name.clone(),
+            job.source.clone(),
+            job.includes.clone(),
+            evolution,
+        );
+        let mut dir = RunDir::create(tmp.path()).unwrap();
+        let mut snapshots = Snapshots::default();
+        let mut at = Vec::new();
+        for _ in 0..6 {
+            // A worker's results taken on trust since generation 1 keep the states from there.
+            snapshots.keep(
+                &state,
+                Some(1).filter(|_| state.evolution.generation() >= 1),
+            );
+            at.push(state.evolution.population().to_vec());
+            evaluate_and_advance(&mut state, &mut dir);
+        }
+        assert_eq!(rows(tmp.path()), 6);
+        snapshots.roll_back(4, &job, &mut state, &mut dir).unwrap();
+        assert_eq!(state.evolution.generation(), 4);
+        assert_eq!(state.evolution.population(), &at[4][..]);
+        assert_eq!(rows(tmp.path()), 4);
+        assert_eq!(
+            Checkpoint::load(tmp.path()).unwrap().evolution.generation(),
+            4
+        );
+        // Another liar's results from further back: the older state is still there.
+        snapshots.roll_back(2, &job, &mut state, &mut dir).unwrap();
+        assert_eq!(state.evolution.population(), &at[2][..]);
+        assert_eq!(rows(tmp.path()), 2);
+        // Generation 0 was never needed, so never kept.
+        let e = snapshots.roll_back(0, &job, &mut state, &mut dir);
+        assert!(
+            matches!(
+                e,
+                Err(RollBackError::NotKept {
+                    generation: 0,
+                    kept: Some(1)
+                })
+            ),
+            "{e:?}"
+        );
+    }
+}
