@@ -377,6 +377,23 @@ mod tests {
     }
 
     #[test]
+    fn a_roll_back_forgets_the_results_taken_on_trust_from_its_generation_on() {
+        let mut v = Verifier::new(config(0.0001, 1), ["local".to_string()]);
+        for w in ["a", "b"] {
+            v.verdict(&[op(w, 1.0), op("local", 1.0)], 0);
+        }
+        v.verdict(&[op("a", 1.0)], 2);
+        v.verdict(&[op("a", 1.0)], 5);
+        v.verdict(&[op("b", 1.0)], 3);
+        assert_eq!(v.oldest_unconfirmed(), Some(2));
+        v.roll_back(3);
+        // a's result of generation 2 stands; b's of 3 and a's of 5 went with the roll-back.
+        assert_eq!(v.oldest_unconfirmed(), Some(2));
+        assert_eq!(v.quarantine("b"), (None, 0));
+        assert_eq!(v.quarantine("a"), (Some(2), 1));
+    }
+
+    #[test]
     fn a_worker_that_left_has_its_trusted_results_kept() {
         let mut v = Verifier::new(config(0.0001, 1), ["local".to_string()]);
         v.verdict(&[op("r", 1.0), op("local", 1.0)], 0);
