@@ -7,13 +7,10 @@ mod support;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::mpsc::{channel, Receiver};
-use std::time::{Duration, Instant};
+use std::sync::mpsc::channel;
 use support::*;
 
 const JOB: &str = "pendulum-short.toml";
-/// No test waits longer than this for a log line.
-const LINE_LIMIT: Duration = Duration::from_secs(30);
 /// The workers' log filter: our lines and Zenoh's warnings.
 const INFO: &str = "info,zenoh=warn";
 
@@ -30,43 +27,6 @@ fn make_certs(out: &Path, hosts: &[&str]) {
         .status()
         .expect("deploy/make-certs.sh runs (it needs openssl)");
     assert!(status.success(), "make-certs.sh failed");
-}
-
-/// A process (stdout piped, for [`finish`]) whose stderr lines arrive on the receiver.
-fn spawn_logged<S: AsRef<std::ffi::OsStr>>(args: &[S], log: &str) -> (Proc, Receiver<String>) {
-    let mut child = Command::new(COORDINATOR)
-        .args(args)
-        .env("RUST_LOG", log)
-        .env("NO_COLOR", "1")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("process starts");
-    let stderr = child.stderr.take().expect("piped stderr");
-    let (tx, rx) = channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    (Proc(child), rx)
-}
-
-/// The first line containing `needle` (within [`LINE_LIMIT`]), keeping the ones read before it.
-fn wait_line(rx: &Receiver<String>, needle: &str, seen: &mut Vec<String>) -> String {
-    let deadline = Instant::now() + LINE_LIMIT;
-    while Instant::now() < deadline {
-        if let Ok(line) = rx.recv_timeout(Duration::from_millis(100)) {
-            if line.contains(needle) {
-                return line;
-            }
-            seen.push(line);
-        }
-    }
-    panic!("no line with {needle:?} within {LINE_LIMIT:?}; lines: {seen:#?}");
 }
 
 fn worker_args<'a>(endpoint: &'a str, id: &'a str, extra: &[&'a str]) -> Vec<&'a str> {

@@ -7,10 +7,8 @@ mod support;
 
 use protocol::message::{EvalItem, EvalRequest, JobBundle, WorkerHello};
 use protocol::{keys, Envelope, Job, Message};
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
 use std::sync::mpsc::Receiver;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use support::*;
 
 const RUN: &str = "refusals";
@@ -31,35 +29,21 @@ async fn session() -> (zenoh::Session, u16) {
 
 /// A worker connected to `port`, its stderr lines on the receiver.
 fn logged_worker(port: u16) -> (Proc, Receiver<String>) {
-    let mut child = Command::new(COORDINATOR)
-        .args(["worker", "--slots", "1", "--id", WORKER])
-        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
-        .env("RUST_LOG", "info")
-        .env("NO_COLOR", "1")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
-    (Proc(child), rx)
+    let connect = format!("tcp/127.0.0.1:{port}");
+    let args = [
+        "worker",
+        "--slots",
+        "1",
+        "--id",
+        WORKER,
+        "--connect",
+        &connect,
+    ];
+    spawn_logged(&args, "info")
 }
 
 fn wait_for(rx: &Receiver<String>, needle: &str) -> String {
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while Instant::now() < deadline {
-        if let Ok(line) = rx.recv_timeout(Duration::from_millis(100)) {
-            if line.contains(needle) {
-                return line;
-            }
-        }
-    }
-    panic!("the worker never logged {needle:?}");
+    wait_line(rx, needle, &mut Vec::new())
 }
 
 /// Sends `payload` to `key` and returns the decoded replies (within 20 s).

@@ -7,11 +7,14 @@ use std::io::{BufRead, BufReader};
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{channel, Receiver};
 use std::time::{Duration, Instant};
 
 pub const COORDINATOR: &str = env!("CARGO_BIN_EXE_coordinator");
 /// No test waits longer than this for a run.
 pub const RUN_LIMIT: Duration = Duration::from_secs(240);
+/// No test waits longer than this for a log line.
+pub const LINE_LIMIT: Duration = Duration::from_secs(30);
 
 pub fn job(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -315,4 +318,41 @@ pub fn counter(dir: &Path, name: &str) -> u64 {
         .unwrap_or_else(|| panic!("no {name} in {summary}"))
         .parse()
         .unwrap()
+}
+
+/// A process (stdout piped, for [`finish`]) whose stderr lines arrive on the receiver.
+pub fn spawn_logged<S: AsRef<std::ffi::OsStr>>(args: &[S], log: &str) -> (Proc, Receiver<String>) {
+    let mut child = Command::new(COORDINATOR)
+        .args(args)
+        .env("RUST_LOG", log)
+        .env("NO_COLOR", "1")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("process starts");
+    let stderr = child.stderr.take().expect("piped stderr");
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    (Proc(child), rx)
+}
+
+/// The first line containing `needle` (within [`LINE_LIMIT`]), keeping the ones read before it.
+pub fn wait_line(rx: &Receiver<String>, needle: &str, seen: &mut Vec<String>) -> String {
+    let deadline = Instant::now() + LINE_LIMIT;
+    while Instant::now() < deadline {
+        if let Ok(line) = rx.recv_timeout(Duration::from_millis(100)) {
+            if line.contains(needle) {
+                return line;
+            }
+            seen.push(line);
+        }
+    }
+    panic!("no line with {needle:?} within {LINE_LIMIT:?}; lines: {seen:#?}");
 }
