@@ -650,6 +650,75 @@ mod tests {
         }
     }
 
+    fn result(job: &str, seed: u64, final_mean: f64) -> RunResult {
+        RunResult {
+            job: job.into(),
+            seed,
+            final_mean,
+            final_best: final_mean + 1.0,
+            best_ever: final_mean + 2.0,
+            generations: 3,
+            evaluations: 36,
+            wall_s: 0.5,
+        }
+    }
+
+    fn row<'a>(md: &'a str, job: &str) -> Vec<&'a str> {
+        let line = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| {job} |")))
+            .unwrap_or_else(|| panic!("no row for {job}: {md}"));
+        line.split('|').map(str::trim).collect()
+    }
+
+    #[test]
+    fn ratios_are_final_means_over_the_baselines_and_the_thesis_ratio_needs_both_figures() {
+        let c = Comparison::parse(GOOD, "c.toml", &jobs_dir(), None).unwrap();
+        let results = [
+            result("pendulum-short", 1, 2.0),
+            result("pendulum-short", 2, 4.0),
+            result("pendulum-short-wide", 1, 6.0),
+            result("pendulum-short-wide", 2, 12.0),
+        ];
+        let md = table(&c, &results);
+        // | job | seeds | final mean | final best | best ever | ratio | thesis | thesis ratio | wall |
+        let base = row(&md, "pendulum-short");
+        assert_eq!(
+            &base[2..10],
+            [
+                "2",
+                "3.0 ± 1.4",
+                "4.0 ± 1.4",
+                "5.0 ± 1.4",
+                "1.00",
+                "—",
+                "—",
+                "1.0"
+            ]
+        );
+        let wide = row(&md, "pendulum-short-wide");
+        // 9 / 3; the baseline has no thesis figure, so no thesis ratio.
+        assert_eq!(
+            &wide[2..10],
+            [
+                "2",
+                "9.0 ± 4.2",
+                "10.0 ± 4.2",
+                "11.0 ± 4.2",
+                "3.00",
+                "10",
+                "—",
+                "1.0"
+            ]
+        );
+        // A baseline whose final mean is 0 gives no ratio rather than inf.
+        let zero = [
+            result("pendulum-short", 1, 0.0),
+            result("pendulum-short-wide", 1, 6.0),
+        ];
+        assert_eq!(row(&table(&c, &zero), "pendulum-short-wide")[6], "—");
+    }
+
     #[test]
     fn mean_and_sample_std() {
         assert_eq!(mean_std(&[3.0]), (3.0, None));
