@@ -8,7 +8,11 @@ use std::path::Path;
 use support::*;
 
 fn compare(file: &Path, out: &Path) -> Vec<String> {
-    let c = coordinator_plain(&[
+    finish(start_compare(file, out), |_| {})
+}
+
+fn start_compare(file: &Path, out: &Path) -> Proc {
+    coordinator_plain(&[
         "compare".as_ref(),
         file.as_os_str(),
         "--out".as_ref(),
@@ -18,8 +22,7 @@ fn compare(file: &Path, out: &Path) -> Vec<String> {
         "--no-progress".as_ref(),
         "--eval-timeout".as_ref(),
         "10".as_ref(),
-    ]);
-    finish(c, |_| {})
+    ])
 }
 
 /// The `mean` of the last row of a run's `generations.csv`.
@@ -139,4 +142,49 @@ fn two_jobs_over_two_seeds_make_one_table() {
     assert!(!again.iter().any(|l| l.starts_with("gen ")), "{again:#?}");
     assert_eq!(read(&out, "comparison.csv"), csv_text);
     assert_eq!(read(&out, "comparison.md"), md);
+}
+
+/// `comparison.csv` without its wall-time column.
+fn results(dir: &Path) -> Vec<String> {
+    read(dir, "comparison.csv")
+        .lines()
+        .map(|l| {
+            l.rsplit_once(',')
+                .map_or(l, |(rest, _wall)| rest)
+                .to_string()
+        })
+        .collect()
+}
+
+#[test]
+fn a_comparison_killed_in_a_run_continues_that_run_to_the_same_table() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = job("pendulum-short.compare.toml");
+    let quiet = tmp.path().join("quiet");
+    compare(&file, &quiet);
+    let out = tmp.path().join("killed");
+    let mut c = start_compare(&file, &out);
+    // Killed (stopped first, so no line is half-written) once the third run has generations.
+    let mut third = false;
+    let seen = follow(&mut c, |l| {
+        third |= l.starts_with("run 3/4");
+        !(third && l.starts_with("gen 2 "))
+    });
+    assert!(
+        third && seen.last().is_some_and(|l| l.starts_with("gen 2 ")),
+        "{seen:#?}"
+    );
+    c.signal("STOP");
+    c.signal("KILL");
+    let _ = c.0.wait();
+    let again = compare(&file, &out);
+    let finished = again.iter().filter(|l| l.contains("finished already"));
+    assert_eq!(finished.count(), 2, "{again:#?}");
+    assert!(
+        again
+            .iter()
+            .any(|l| l.starts_with("run 3/4") && l.contains("(continued)")),
+        "{again:#?}"
+    );
+    assert_eq!(results(&out), results(&quiet));
 }
