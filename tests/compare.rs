@@ -33,6 +33,49 @@ fn last_mean(run_dir: &Path) -> f64 {
     last[mean.unwrap()].parse().unwrap()
 }
 
+/// The comparison's `comparison.md` and `comparison.html` (also printed in `lines`): the
+/// baseline's row, a ratio for the other job, links to every run's report. Returns the Markdown.
+fn check_report(out: &Path, lines: &[String]) -> String {
+    let md = read(out, "comparison.md");
+    // The same table as a page, linking every run's report.
+    let html = read(out, "comparison.html");
+    assert!(
+        html.contains("<table>") && html.contains("pendulum-short-wide"),
+        "{html}"
+    );
+    assert!(html.matches("/report.html\"").count() >= 2, "{html}");
+    let row_of = |name: &str| {
+        md.lines()
+            .find(|l| l.starts_with(&format!("| {name} |")))
+            .unwrap_or_else(|| panic!("no row for {name} in\n{md}"))
+            .to_string()
+    };
+    let baseline: Vec<String> = row_of("pendulum-short-wide")
+        .split('|')
+        .map(|c| c.trim().to_string())
+        .collect();
+    // | job | seeds | final mean | final best | best ever | ratio | thesis | thesis ratio | wall |
+    assert_eq!(baseline[2], "2", "{md}");
+    assert_eq!(baseline[6], "1.00", "{md}");
+    assert_eq!(baseline[7], "—", "{md}");
+    assert!(
+        row_of("pendulum-short")
+            .split('|')
+            .nth(6)
+            .unwrap()
+            .trim()
+            .parse::<f64>()
+            .is_ok(),
+        "{md}"
+    );
+    assert!(
+        lines.iter().any(|l| l.starts_with("| pendulum-short |")),
+        "the table is printed too"
+    );
+
+    md
+}
+
 #[test]
 fn two_jobs_over_two_seeds_make_one_table() {
     let tmp = tempfile::tempdir().unwrap();
@@ -92,42 +135,7 @@ fn two_jobs_over_two_seeds_make_one_table() {
         assert!(dir.join("summary.toml").is_file() && dir.join("best.toml").is_file());
     }
 
-    let md = read(&out, "comparison.md");
-    // The same table as a page, linking every run's report.
-    let html = read(&out, "comparison.html");
-    assert!(
-        html.contains("<table>") && html.contains("pendulum-short-wide"),
-        "{html}"
-    );
-    assert!(html.matches("/report.html\"").count() >= 2, "{html}");
-    let row_of = |name: &str| {
-        md.lines()
-            .find(|l| l.starts_with(&format!("| {name} |")))
-            .unwrap_or_else(|| panic!("no row for {name} in\n{md}"))
-            .to_string()
-    };
-    let baseline: Vec<String> = row_of("pendulum-short-wide")
-        .split('|')
-        .map(|c| c.trim().to_string())
-        .collect();
-    // | job | seeds | final mean | final best | best ever | ratio | thesis | thesis ratio | wall |
-    assert_eq!(baseline[2], "2", "{md}");
-    assert_eq!(baseline[6], "1.00", "{md}");
-    assert_eq!(baseline[7], "—", "{md}");
-    assert!(
-        row_of("pendulum-short")
-            .split('|')
-            .nth(6)
-            .unwrap()
-            .trim()
-            .parse::<f64>()
-            .is_ok(),
-        "{md}"
-    );
-    assert!(
-        lines.iter().any(|l| l.starts_with("| pendulum-short |")),
-        "the table is printed too"
-    );
+    let md = check_report(&out, &lines);
 
     // Run again: every run is finished, nothing runs, the same table comes out.
     let again = compare(&file, &out);
