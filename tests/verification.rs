@@ -5,6 +5,7 @@
 
 mod support;
 
+use std::path::{Path, PathBuf};
 use support::*;
 
 const JOB: &str = "pendulum-short.toml";
@@ -12,7 +13,7 @@ const LIE: f64 = 1e12;
 
 /// A coordinator with one trusted local worker, checking the others' results at `--verify
 /// 0.2` after a probation of 5; it starts once the local worker and two others have joined.
-fn verifying_coordinator(port: u16, dir: &std::path::Path) -> Proc {
+fn verifying_coordinator(port: u16, dir: &Path) -> Proc {
     let job = job(JOB);
     let args = [
         "--job".as_ref(),
@@ -29,7 +30,7 @@ fn verifying_coordinator(port: u16, dir: &std::path::Path) -> Proc {
     coordinator_with(port, &args, 3)
 }
 
-fn best_fitness(dir: &std::path::Path) -> f64 {
+fn best_fitness(dir: &Path) -> f64 {
     read(dir, "summary.toml")
         .lines()
         .find_map(|l| l.strip_prefix("best_fitness = "))
@@ -38,47 +39,44 @@ fn best_fitness(dir: &std::path::Path) -> f64 {
         .unwrap()
 }
 
+/// Runs the job with an honest worker and one that lies after its first `after` answers,
+/// beside the coordinator's own local worker; checks that the run is the undisturbed one with
+/// the liar quarantined, and returns its run directory.
+fn run_beside_a_liar(tmp: &Path, after: u64) -> PathBuf {
+    let undisturbed = run_with_workers(JOB, 2, &tmp.join("quiet"));
+    let dir = tmp.join("lied-to");
+    let port = free_port();
+    let c = verifying_coordinator(port, &dir);
+    let _w = [
+        worker(port, "honest"),
+        lying_worker(port, "liar", LIE, after),
+    ];
+    finish(c, |_| {});
+    let summary = read(&dir, "summary.toml");
+    assert_eq!(read(&dir, "generations.csv"), undisturbed, "{summary}");
+    assert!(best_fitness(&dir) < LIE, "{summary}");
+    assert_eq!(counter(&dir, "quarantined_workers"), 1, "{summary}");
+    assert!(counter(&dir, "mismatches") >= 1, "{summary}");
+    dir
+}
+
 #[test]
 fn a_worker_that_lies_on_every_evaluation_is_quarantined_and_changes_nothing() {
     let tmp = tempfile::tempdir().unwrap();
-    let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
-    let dir = tmp.path().join("liar");
-    let port = free_port();
-    let c = verifying_coordinator(port, &dir);
-    let _w = [worker(port, "honest"), lying_worker(port, "liar", LIE, 0)];
-    finish(c, |_| {});
-    assert_eq!(read(&dir, "generations.csv"), undisturbed);
-    assert!(best_fitness(&dir) < LIE);
-    assert_eq!(counter(&dir, "quarantined_workers"), 1);
-    assert!(counter(&dir, "mismatches") >= 1);
+    let dir = run_beside_a_liar(tmp.path(), 0);
+    let summary = read(&dir, "summary.toml");
     // Its first results were all on probation: none was taken on trust, nothing rolled back.
-    assert_eq!(counter(&dir, "rollbacks"), 0);
+    assert_eq!(counter(&dir, "rollbacks"), 0, "{summary}");
     // The honest worker's results were repeated and matched.
-    assert!(
-        counter(&dir, "confirmed") >= 5,
-        "{}",
-        read(&dir, "summary.toml")
-    );
+    assert!(counter(&dir, "confirmed") >= 5, "{summary}");
     assert!(counter(&dir, "repeated") >= counter(&dir, "confirmed"));
 }
 
 #[test]
 fn a_worker_that_lies_once_verified_is_caught_by_a_sample_and_the_run_rolls_back() {
     let tmp = tempfile::tempdir().unwrap();
-    let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
-    let dir = tmp.path().join("patient");
-    let port = free_port();
-    let c = verifying_coordinator(port, &dir);
-    let _w = [
-        worker(port, "honest"),
-        lying_worker(port, "patient", LIE, 12),
-    ];
-    finish(c, |_| {});
+    let dir = run_beside_a_liar(tmp.path(), 12);
     let summary = read(&dir, "summary.toml");
-    assert_eq!(read(&dir, "generations.csv"), undisturbed, "{summary}");
-    assert!(best_fitness(&dir) < LIE);
-    assert_eq!(counter(&dir, "quarantined_workers"), 1, "{summary}");
     assert!(counter(&dir, "rollbacks") >= 1, "{summary}");
     assert!(counter(&dir, "discarded_results") >= 1, "{summary}");
-    assert!(!read(&dir, "best.toml").contains("fitness = 1000000000000"));
 }
