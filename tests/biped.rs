@@ -50,8 +50,7 @@ fn a_two_phase_biped_run_is_the_same_on_two_workers_and_in_process() {
     let tmp = tempfile::tempdir().unwrap();
     let job = short_biped(tmp.path());
     let bus = tmp.path().join("bus");
-    let port = free_port();
-    let c = coordinator(port, &job, &bus, 2);
+    let (c, port) = coordinator(&job, &bus, 2);
     let _w = [worker(port, "a"), worker(port, "b")];
     let lines = finish(c, |_| {});
     let local = tmp.path().join("local");

@@ -11,8 +11,7 @@ use support::*;
 fn two_workers_run_a_short_job_to_the_end() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
-    let port = free_port();
-    let c = coordinator(port, &job("pendulum-short.toml"), &dir, 2);
+    let (c, port) = coordinator(&job("pendulum-short.toml"), &dir, 2);
     let _w = [worker(port, "a"), worker(port, "b")];
     let lines = finish(c, |_| {});
     let gen_lines: Vec<&String> = lines.iter().filter(|l| l.starts_with("gen ")).collect();
@@ -81,8 +80,7 @@ fn a_worker_killed_mid_run_changes_nothing() {
     let undisturbed = run_with_workers("pendulum-short.toml", 2, &tmp.path().join("quiet"));
 
     let dir = tmp.path().join("killed");
-    let port = free_port();
-    let c = coordinator(port, &job("pendulum-short.toml"), &dir, 2);
+    let (c, port) = coordinator(&job("pendulum-short.toml"), &dir, 2);
     let mut victim = worker(port, "victim");
     let _survivor = worker(port, "survivor");
     let (mut stopped, mut killed) = (false, false);
@@ -94,7 +92,7 @@ fn a_worker_killed_mid_run_changes_nothing() {
             victim.signal("STOP");
             stopped = true;
         } else if stopped && !killed && line.starts_with("gen 4 ") {
-            victim.0.kill().unwrap();
+            victim.child.kill().unwrap();
             killed = true;
         }
     });

@@ -184,7 +184,7 @@ fn a_comparison_killed_in_a_run_continues_that_run_to_the_same_table() {
     );
     c.signal("STOP");
     c.signal("KILL");
-    let _ = c.0.wait();
+    let _ = c.child.wait();
     let again = compare(&file, &out);
     let finished = again.iter().filter(|l| l.contains("finished already"));
     assert_eq!(finished.count(), 2, "{again:#?}");

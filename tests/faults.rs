@@ -19,8 +19,7 @@ fn a_stopped_worker_is_worked_around_and_its_return_changes_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
     let dir = tmp.path().join("stopped");
-    let port = free_port();
-    let c = coordinator(port, &job(JOB), &dir, 2);
+    let (c, port) = coordinator(&job(JOB), &dir, 2);
     let hung = worker(port, "hung");
     let _other = worker(port, "other");
     let mut stopped_at = None;
@@ -49,8 +48,7 @@ fn a_worker_joining_half_way_takes_work_and_changes_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
     let dir = tmp.path().join("joined");
-    let port = free_port();
-    let c = coordinator(port, &job(JOB), &dir, 2);
+    let (c, port) = coordinator(&job(JOB), &dir, 2);
     let w = [worker(port, "first"), worker(port, "second")];
     let mut third = None;
     let mut resumed = false;
@@ -249,8 +247,7 @@ fn a_flood_of_bad_messages_changes_nothing_and_is_counted() {
     let tmp = tempfile::tempdir().unwrap();
     let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
     let dir = tmp.path().join("flooded");
-    let port = free_port();
-    let c = coordinator(port, &job(JOB), &dir, 2);
+    let (c, port) = coordinator(&job(JOB), &dir, 2);
     let stop = Arc::new(AtomicBool::new(false));
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (ready_tx, ready) = std::sync::mpsc::channel();
@@ -295,8 +292,7 @@ fn non_finite_fitness_and_exploding_simulations_are_reported() {
         ("pendulum-explodes.toml", "exploded", "exploded"),
     ] {
         let dir = tmp.path().join(job_file);
-        let port = free_port();
-        let c = coordinator(port, &job(job_file), &dir, 2);
+        let (c, port) = coordinator(&job(job_file), &dir, 2);
         let _w = [worker(port, "a"), worker(port, "b")];
         let lines = finish(c, |_| {});
         assert!(
@@ -327,10 +323,9 @@ fn two_runs_share_one_network_and_its_workers_without_seeing_each_other() {
     let quiet_b = run_with_workers("pendulum-divzero.toml", 2, &tmp.path().join("quiet-b"));
     assert_ne!(quiet_a, quiet_b);
     // Two coordinators, each listening on its own port; both workers connect to both.
-    let (port_a, port_b) = (free_port(), free_port());
     let (dir_a, dir_b) = (tmp.path().join("a"), tmp.path().join("b"));
-    let a = coordinator(port_a, &job(JOB), &dir_a, 2);
-    let b = coordinator(port_b, &job("pendulum-divzero.toml"), &dir_b, 2);
+    let (a, port_a) = coordinator(&job(JOB), &dir_a, 2);
+    let (b, port_b) = coordinator(&job("pendulum-divzero.toml"), &dir_b, 2);
     let shared = |id: &str| {
         let child = std::process::Command::new(COORDINATOR)
             .args(["worker", "--slots", "1", "--id", id])
@@ -340,7 +335,7 @@ fn two_runs_share_one_network_and_its_workers_without_seeing_each_other() {
             .stdout(std::process::Stdio::null())
             .spawn()
             .unwrap();
-        Proc(child)
+        Proc::new(child)
     };
     let _w = [shared("shared-1"), shared("shared-2")];
     let b = std::thread::spawn(move || finish(b, |_| {}));

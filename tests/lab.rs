@@ -63,15 +63,15 @@ fn lab_workers_join_over_mutual_tls_and_a_foreign_certificate_is_refused() {
     make_certs(&rogue, &["intruder"]);
     // The intruder trusts the lab's CA, but its own certificate is not the lab's.
     std::fs::copy(lab.join("ca.pem"), rogue.join("intruder/ca.pem")).unwrap();
-    let endpoint = format!("tls/127.0.0.1:{}", free_port());
     let creds = |host: &str, dir: &Path| dir.join(host).display().to_string();
     let (coord_creds, out) = (creds("coordinator", &lab), tmp.path().join("run"));
     let job = job(JOB);
     let mut args = coordinator_args(&job, &out, "2");
-    for a in ["--listen", &endpoint, "--credentials", &coord_creds] {
+    for a in ["--listen", "tls/127.0.0.1:0", "--credentials", &coord_creds] {
         args.push(a.as_ref());
     }
-    let (coordinator, coordinator_log) = spawn_logged(&args, "warn");
+    let (mut coordinator, coordinator_log) = spawn_logged(&args, "warn");
+    let endpoint = format!("tls/127.0.0.1:{}", coordinator.bound_port());
     let intruder_creds = creds("intruder", &rogue);
     let intruder_args = worker_args(&endpoint, "intruder", &["--credentials", &intruder_creds]);
     let (_intruder, intruder_log) = spawn_logged(&intruder_args, INFO);
@@ -102,13 +102,22 @@ fn lab_workers_join_over_mutual_tls_and_a_foreign_certificate_is_refused() {
 fn a_worker_whose_endpoint_is_down_says_so_and_joins_once_it_is_up() {
     let tmp = tempfile::tempdir().unwrap();
     let quiet = run_with_workers(JOB, 1, &tmp.path().join("quiet"));
-    let port = free_port();
+    // A port a coordinator bound and left: the worker waits for the one restarted on it.
+    let gone = tmp.path().join("gone");
+    let (first, port) = coordinator(&job(JOB), &gone, 1);
+    drop(first);
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let (_w, log) = spawn_logged(&worker_args(&endpoint, "early", &[]), INFO);
     let line = wait_line(&log, "not on the bus", &mut Vec::new());
     assert!(line.contains(&endpoint), "{line}");
-    let out = tmp.path().join("run");
-    let c = coordinator(port, &job(JOB), &out, 1);
+    let (job, out) = (job(JOB), tmp.path().join("run"));
+    let args = [
+        "--job".as_ref(),
+        job.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ];
+    let (c, _) = coordinator_with(port, &args, 1);
     wait_line(&log, "connected to the bus", &mut Vec::new());
     finish(c, |_| {});
     assert_eq!(read(&out, "generations.csv"), quiet);
@@ -160,7 +169,7 @@ fn start_zenohd(zenohd: &Path, dir: &Path, tls: Option<&Path>) -> (Proc, String)
             let _ = tx.send(line);
         }
     });
-    let router = Proc(child);
+    let router = Proc::new(child);
     let line = wait_line(
         &rx,
         &format!("can be reached at: {proto}/127.0.0.1:"),

@@ -12,8 +12,7 @@ const JOB: &str = "pendulum-phases.toml";
 fn a_two_phase_job_runs_alike_on_the_bus_and_in_process() {
     let tmp = tempfile::tempdir().unwrap();
     let bus = tmp.path().join("bus");
-    let port = free_port();
-    let c = coordinator(port, &job(JOB), &bus, 2);
+    let (c, port) = coordinator(&job(JOB), &bus, 2);
     let _w = [worker(port, "a"), worker(port, "b")];
     let lines = finish(c, |_| {});
     let local = tmp.path().join("local");
@@ -153,14 +152,11 @@ fn a_run_killed_mid_generation_resumes_to_the_same_result() {
     let file = tmp.path().join("divzero-wide.toml");
     std::fs::write(&file, text.replace("population = 12", "population = 60")).unwrap();
     let quiet = tmp.path().join("quiet");
-    let port = free_port();
-    let c = coordinator(port, &file, &quiet, 2);
+    let (c, port) = coordinator(&file, &quiet, 2);
     let _w = [worker(port, "qa"), worker(port, "qb")];
     finish(c, |_| {});
 
     let dir = tmp.path().join("killed");
-    let port = free_port();
-    let _w = [worker(port, "ka"), worker(port, "kb")];
     let every = ["--checkpoint-every".as_ref(), "0".as_ref()];
     let args = [
         &[
@@ -172,7 +168,8 @@ fn a_run_killed_mid_generation_resumes_to_the_same_result() {
         &every[..],
     ]
     .concat();
-    let mut c = coordinator_with(port, &args, 2);
+    let (mut c, port) = coordinator_with(0, &args, 2);
+    let _w = [worker(port, "ka"), worker(port, "kb")];
     let mid = |d: &std::path::Path| {
         Checkpoint::load(d).ok().filter(|s| {
             let n = s.evolution.recorded();
@@ -186,7 +183,7 @@ fn a_run_killed_mid_generation_resumes_to_the_same_result() {
             "no mid-generation checkpoint seen"
         );
         assert!(
-            c.0.try_wait().unwrap().is_none(),
+            c.child.try_wait().unwrap().is_none(),
             "the run ended before a mid-generation checkpoint was seen"
         );
         if mid(&dir).is_some() {
@@ -199,8 +196,8 @@ fn a_run_killed_mid_generation_resumes_to_the_same_result() {
         std::thread::sleep(std::time::Duration::from_millis(1));
     };
     c.signal("KILL");
-    let _ = c.0.wait();
-    let resumed = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
+    let _ = c.child.wait();
+    let (resumed, _) = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
     finish(resumed, |_| {});
     assert_eq!(
         read(&dir, "generations.csv"),

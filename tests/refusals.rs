@@ -14,17 +14,22 @@ use support::*;
 const RUN: &str = "refusals";
 const WORKER: &str = "refuser";
 
-/// A peer session listening on a loopback port; the port.
+/// A peer session listening on a loopback port it binds; the port.
 async fn session() -> (zenoh::Session, u16) {
-    let port = free_port();
     let mut config = zenoh::Config::default();
     config.insert_json5("mode", r#""peer""#).unwrap();
-    let listen = format!(r#"["tcp/127.0.0.1:{port}"]"#);
-    config.insert_json5("listen/endpoints", &listen).unwrap();
+    let listen = r#"["tcp/127.0.0.1:0"]"#;
+    config.insert_json5("listen/endpoints", listen).unwrap();
     config
         .insert_json5("scouting/multicast/enabled", "false")
         .unwrap();
-    (zenoh::open(config).await.unwrap(), port)
+    let session = zenoh::open(config).await.unwrap();
+    let locators = session.info().locators().await;
+    let port = locators
+        .iter()
+        .find_map(|l| l.to_string().strip_prefix("tcp/127.0.0.1:")?.parse().ok())
+        .unwrap_or_else(|| panic!("no loopback TCP locator in {locators:?}"));
+    (session, port)
 }
 
 /// A worker connected to `port`, its stderr lines on the receiver.

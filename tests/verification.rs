@@ -13,7 +13,7 @@ const LIE: f64 = 1e12;
 
 /// A coordinator with one trusted local worker, checking the others' results at `--verify
 /// 0.2` after a probation of 5; it starts once the local worker and two others have joined.
-fn verifying_coordinator(port: u16, dir: &Path) -> Proc {
+fn verifying_coordinator(dir: &Path) -> (Proc, u16) {
     let job = job(JOB);
     let args = [
         "--job".as_ref(),
@@ -27,7 +27,7 @@ fn verifying_coordinator(port: u16, dir: &Path) -> Proc {
         "--probation".as_ref(),
         "5".as_ref(),
     ];
-    coordinator_with(port, &args, 3)
+    coordinator_with(0, &args, 3)
 }
 
 fn best_fitness(dir: &Path) -> f64 {
@@ -45,8 +45,7 @@ fn best_fitness(dir: &Path) -> f64 {
 fn run_beside_a_liar(tmp: &Path, after: u64) -> PathBuf {
     let undisturbed = run_with_workers(JOB, 2, &tmp.join("quiet"));
     let dir = tmp.join("lied-to");
-    let port = free_port();
-    let c = verifying_coordinator(port, &dir);
+    let (c, port) = verifying_coordinator(&dir);
     let _w = [
         worker(port, "honest"),
         lying_worker(port, "liar", LIE, after),

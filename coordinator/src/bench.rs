@@ -84,8 +84,8 @@ async fn measure(
     let evaluators = match workers {
         0 => Evaluators::InProcess { threads },
         n => {
-            let port = crate::local::free_loopback_port()?;
-            let endpoint = format!("tcp/127.0.0.1:{port}");
+            // The session binds a port the OS picks; local workers are told which.
+            let endpoint = "tcp/127.0.0.1:0".to_string();
             let bus = BusArgs {
                 listen: vec![endpoint.clone()],
                 mode: "peer".into(),

@@ -230,8 +230,8 @@ impl RunArgs {
                     0
                 });
             if self.eval.bus.connect.is_empty() && self.eval.bus.listen.is_empty() {
-                let port = crate::local::free_loopback_port()?;
-                self.eval.bus.listen.push(format!("tcp/127.0.0.1:{port}"));
+                // The session binds a port the OS picks; local workers are told which.
+                self.eval.bus.listen.push("tcp/127.0.0.1:0".into());
             }
             // Local workers connect to where the coordinator listens (on loopback), or where it connects.
             let endpoint = match self.eval.bus.listen.first() {

@@ -6,8 +6,29 @@ use std::process::Stdio;
 use tokio::process::{Child, Command};
 
 /// A free TCP port on loopback (the OS picks it; there is a short race until Zenoh binds it).
+/// Only `compare` needs one: its local workers start before its first run's session and
+/// reconnect to every later run on the same port. A single run listens on port 0 instead
+/// ([`bound_endpoint`]).
 pub fn free_loopback_port() -> std::io::Result<u16> {
     Ok(TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+/// Where local workers connect: `endpoint` (the coordinator's first listen endpoint, on
+/// loopback) with a port 0 replaced by the port its session bound, read from the session's
+/// `locators` (`tcp/127.0.0.1:41131`); `endpoint` itself when it names a port.
+pub fn bound_endpoint(endpoint: &str, locators: &[String]) -> String {
+    let Some(base) = endpoint.strip_suffix(":0") else {
+        return endpoint.to_string();
+    };
+    let proto = format!("{}/", base.split('/').next().unwrap_or_default());
+    locators
+        .iter()
+        .filter(|l| l.starts_with(&proto))
+        .find_map(|l| l.split(['?', '#']).next()?.rsplit_once(':'))
+        .map_or_else(
+            || endpoint.to_string(),
+            |(_, port)| format!("{base}:{port}"),
+        )
 }
 
 /// Local workers; they are killed when this is dropped.
@@ -50,5 +71,31 @@ impl LocalWorkers {
             })
             .collect::<std::io::Result<Vec<_>>>()?;
         Ok(Self { children, ids })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::bound_endpoint;
+
+    #[test]
+    fn port_zero_becomes_the_port_the_session_bound() {
+        let locators = ["udp/127.0.0.1:9".to_string(), "tcp/127.0.0.1:41131".into()];
+        assert_eq!(
+            bound_endpoint("tcp/127.0.0.1:0", &locators),
+            "tcp/127.0.0.1:41131"
+        );
+        // A listener on every interface is reported on each address; local workers stay on loopback.
+        let lan = ["tls/10.0.0.5:7000?iface=eth0".to_string()];
+        assert_eq!(
+            bound_endpoint("tls/127.0.0.1:0", &lan),
+            "tls/127.0.0.1:7000"
+        );
+        assert_eq!(
+            bound_endpoint("tcp/127.0.0.1:7447", &locators),
+            "tcp/127.0.0.1:7447"
+        );
+        // Nothing bound on that protocol: the endpoint as given (the workers' error names it).
+        assert_eq!(bound_endpoint("tcp/127.0.0.1:0", &[]), "tcp/127.0.0.1:0");
     }
 }

@@ -271,9 +271,22 @@ async fn start_bus(config: &RunConfig, shutdown: &CancellationToken) -> Result<B
     };
     let job = &config.job;
     let session = open_session(bus, shutdown).await?;
+    let locators: Vec<String> = session
+        .info()
+        .locators()
+        .await
+        .iter()
+        .map(|l| l.to_string())
+        .collect();
+    if config.lines {
+        for l in &locators {
+            println!("listening on {l}");
+        }
+    }
     serve_job(&session, &config.run_id, job, shutdown.clone()).await?;
+    let endpoint = crate::local::bound_endpoint(endpoint, &locators);
     let workers =
-        LocalWorkers::spawn(exe, *local, endpoint, credentials.as_deref()).map_err(|source| {
+        LocalWorkers::spawn(exe, *local, &endpoint, credentials.as_deref()).map_err(|source| {
             RunError::Spawn {
                 exe: exe.clone(),
                 source,

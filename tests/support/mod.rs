@@ -4,7 +4,6 @@
 #![allow(dead_code)]
 
 use std::io::{BufRead, BufReader};
-use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{channel, Receiver};
@@ -22,39 +21,73 @@ pub fn job(name: &str) -> PathBuf {
         .join(name)
 }
 
-pub fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
+/// A child process killed when dropped, so a failing test leaves nothing running. When its
+/// stdout is piped its lines arrive on `stdout`; lines read before [`follow`] wait in `early`.
+pub struct Proc {
+    pub child: Child,
+    stdout: Option<Receiver<String>>,
+    early: Vec<String>,
 }
 
-/// A child process killed when dropped, so a failing test leaves nothing running.
-pub struct Proc(pub Child);
-
 impl Proc {
+    pub fn new(child: Child) -> Self {
+        Proc {
+            child,
+            stdout: None,
+            early: Vec::new(),
+        }
+    }
+
+    /// A process whose piped stdout is read line by line from now on.
+    pub fn piped(mut child: Child) -> Self {
+        let stdout = child.stdout.take().expect("piped stdout");
+        let (tx, rx) = channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        Proc {
+            child,
+            stdout: Some(rx),
+            early: Vec::new(),
+        }
+    }
+
     pub fn signal(&self, signal: &str) {
         let ok = Command::new("kill")
-            .args([&format!("-{signal}"), &self.0.id().to_string()])
+            .args([&format!("-{signal}"), &self.child.id().to_string()])
             .status()
             .unwrap();
         assert!(ok.success(), "kill -{signal} failed");
+    }
+
+    /// The port the coordinator says it listens on (its `listening on tcp/127.0.0.1:PORT`
+    /// line), within [`LINE_LIMIT`].
+    pub fn bound_port(&mut self) -> u16 {
+        let rx = self
+            .stdout
+            .as_ref()
+            .expect("a coordinator with piped stdout");
+        let line = wait_line(rx, "listening on ", &mut self.early);
+        line.rsplit(':').next().unwrap().trim().parse().unwrap()
     }
 }
 
 impl Drop for Proc {
     fn drop(&mut self) {
         let _ = self.signal_quietly("CONT");
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        let _ = self.child.kill();
+        let _ = self.child.wait();
     }
 }
 
 impl Proc {
     fn signal_quietly(&self, signal: &str) -> std::io::Result<std::process::ExitStatus> {
         Command::new("kill")
-            .args([&format!("-{signal}"), &self.0.id().to_string()])
+            .args([&format!("-{signal}"), &self.child.id().to_string()])
             .stderr(Stdio::null())
             .status()
     }
@@ -87,7 +120,7 @@ pub fn worker_with(port: u16, id: &str, extra: &[&str]) -> Proc {
         .stdout(Stdio::null())
         .spawn()
         .expect("worker starts");
-    Proc(child)
+    Proc::new(child)
 }
 
 /// The coordinator with exactly `args` (no bus options of its own: `--in-process`, `compare
@@ -100,14 +133,15 @@ pub fn coordinator_plain(args: &[&std::ffi::OsStr]) -> Proc {
         .stdout(Stdio::piped())
         .spawn()
         .expect("coordinator starts");
-    Proc(child)
+    Proc::piped(child)
 }
 
-/// A coordinator listening on `port` that waits for `min_workers` workers; `args` select the
+/// A coordinator listening on loopback port `port` (0: one the OS picks when it binds) that
+/// waits for `min_workers` workers; returns it and the port it says it bound. `args` select the
 /// job (`--job FILE --out DIR`) or the run to resume (`--resume DIR`). Its workers are the
 /// test's, trusted as a cluster of its own machines (`--verify 0`) unless `args` say
 /// otherwise; `--local-workers 0` unless `args` say how many.
-pub fn coordinator_with(port: u16, args: &[&std::ffi::OsStr], min_workers: usize) -> Proc {
+pub fn coordinator_with(port: u16, args: &[&std::ffi::OsStr], min_workers: usize) -> (Proc, u16) {
     let listen = format!("tcp/127.0.0.1:{port}");
     let min_workers = min_workers.to_string();
     let has = |flag: &str| args.iter().any(|a| *a == flag);
@@ -131,12 +165,19 @@ pub fn coordinator_with(port: u16, args: &[&std::ffi::OsStr], min_workers: usize
         .copied()
         .chain(bus.iter().map(|a| a.as_ref()))
         .collect();
-    coordinator_plain(&all)
+    let mut c = coordinator_plain(&all);
+    let bound = c.bound_port();
+    assert!(
+        port == 0 || bound == port,
+        "asked for port {port}, bound {bound}"
+    );
+    (c, bound)
 }
 
-pub fn coordinator(port: u16, job: &Path, out: &Path, min_workers: usize) -> Proc {
+/// A coordinator of `job` into `out` on a port it binds itself; returns it and that port.
+pub fn coordinator(job: &Path, out: &Path, min_workers: usize) -> (Proc, u16) {
     coordinator_with(
-        port,
+        0,
         &[
             "--job".as_ref(),
             job.as_os_str(),
@@ -150,17 +191,16 @@ pub fn coordinator(port: u16, job: &Path, out: &Path, min_workers: usize) -> Pro
 /// Reads the coordinator's stdout until it exits (within [`RUN_LIMIT`]); `on_line` sees each
 /// line and may return `false` to stop reading (the process is then left to the caller).
 pub fn follow(c: &mut Proc, mut on_line: impl FnMut(&str) -> bool) -> Vec<String> {
-    let stdout = c.0.stdout.take().expect("piped stdout");
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
     let deadline = Instant::now() + RUN_LIMIT;
     let mut lines = Vec::new();
+    for line in std::mem::take(&mut c.early) {
+        let go_on = on_line(&line);
+        lines.push(line);
+        if !go_on {
+            return lines;
+        }
+    }
+    let rx = c.stdout.as_ref().expect("piped stdout");
     loop {
         match rx.recv_timeout(Duration::from_millis(100)) {
             Ok(line) => {
@@ -188,7 +228,7 @@ pub fn finish(mut c: Proc, mut on_line: impl FnMut(&str)) -> Vec<String> {
     });
     let deadline = Instant::now() + Duration::from_secs(30);
     let status = loop {
-        if let Some(status) = c.0.try_wait().unwrap() {
+        if let Some(status) = c.child.try_wait().unwrap() {
             break status;
         }
         assert!(Instant::now() < deadline, "the coordinator did not exit");
@@ -219,8 +259,7 @@ pub fn run_in_process(job: &Path, out: &Path) -> Vec<String> {
 
 /// Runs `job` with `workers` workers; returns the run directory's `generations.csv`.
 pub fn run_with_workers(job_file: &str, workers: usize, dir: &Path) -> String {
-    let port = free_port();
-    let c = coordinator(port, &job(job_file), dir, workers);
+    let (c, port) = coordinator(&job(job_file), dir, workers);
     let _ws: Vec<Proc> = (0..workers)
         .map(|i| worker(port, &format!("w{i}-{port}")))
         .collect();
@@ -234,9 +273,8 @@ pub fn run_with_workers(job_file: &str, workers: usize, dir: &Path) -> String {
 /// returns the resumed run's stdout lines and the checkpoint's generation (where the resumed
 /// run must start).
 pub fn killed_and_resumed(job_file: &str, dir: &Path, generation: u32) -> (Vec<String>, u32) {
-    let port = free_port();
+    let (mut c, port) = coordinator(&job(job_file), dir, 2);
     let _w = [worker(port, "a"), worker(port, "b")];
-    let mut c = coordinator(port, &job(job_file), dir, 2);
     let line = format!("gen {generation} ");
     let seen = follow(&mut c, |l| !l.starts_with(&line));
     assert!(
@@ -249,9 +287,9 @@ pub fn killed_and_resumed(job_file: &str, dir: &Path, generation: u32) -> (Vec<S
         .evolution
         .generation();
     c.signal("KILL");
-    let _ = c.0.wait();
+    let _ = c.child.wait();
     // The workers reconnect to the resumed coordinator on the same endpoint.
-    let resumed = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
+    let (resumed, _) = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
     (finish(resumed, |_| {}), at)
 }
 
@@ -340,7 +378,7 @@ pub fn spawn_logged<S: AsRef<std::ffi::OsStr>>(args: &[S], log: &str) -> (Proc, 
             }
         }
     });
-    (Proc(child), rx)
+    (Proc::piped(child), rx)
 }
 
 /// The first line containing `needle` (within [`LINE_LIMIT`]), keeping the ones read before it.
