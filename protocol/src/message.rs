@@ -149,8 +149,14 @@ pub fn kind(m: &Message) -> &'static str {
     }
 }
 
+/// Bincode's limit counts decoded bytes, not the frame's: a one-byte varint counts as the 8 of
+/// its `u64`, a string's length as 8. At `MAX_FRAME_BYTES` it refused frames below the frame
+/// limit (a 4 MiB refusal was 6 bytes over). [`Envelope`] checks the frame's size; this only
+/// bounds what decoding a frame may allocate.
+const DECODED_LIMIT: usize = 8 * MAX_FRAME_BYTES;
+
 fn config() -> impl bincode::config::Config {
-    bincode::config::standard().with_limit::<MAX_FRAME_BYTES>()
+    bincode::config::standard().with_limit::<DECODED_LIMIT>()
 }
 
 /// The frame format, as a type: `Envelope::encode(&msg)` / `Envelope::decode(&bytes)`.
@@ -251,5 +257,46 @@ mod tests {
         let mut garbage = PROTOCOL_VERSION.to_le_bytes().to_vec();
         garbage.extend([0xff; 64]);
         assert!(Envelope::decode(&garbage).is_err());
+        let mut longer = frame.clone();
+        longer.extend([0, 0, 0]);
+        assert!(matches!(
+            Envelope::decode(&longer),
+            Err(MessageError::Trailing(3))
+        ));
+    }
+
+    /// A refusal whose frame is `size` bytes: 2 of version, 1 of variant, 5 of string length
+    /// (bincode's varint for lengths from 2^16 on), the rest text.
+    fn refusal_of(size: usize) -> Message {
+        Message::Refused("x".repeat(size - 8))
+    }
+
+    #[test]
+    fn a_frame_of_exactly_the_limit_goes_through_and_one_byte_more_does_not() {
+        let at_limit = refusal_of(MAX_FRAME_BYTES);
+        let frame = Envelope::encode(&at_limit).unwrap();
+        assert_eq!(frame.len(), MAX_FRAME_BYTES);
+        assert_eq!(Envelope::decode(&frame).unwrap(), at_limit);
+        assert!(matches!(
+            Envelope::encode(&refusal_of(MAX_FRAME_BYTES + 1)),
+            Err(MessageError::TooLarge { size, limit }) if size == MAX_FRAME_BYTES + 1 && limit == MAX_FRAME_BYTES
+        ));
+    }
+
+    #[test]
+    fn each_kind_of_message_is_named_for_error_messages() {
+        let named: Vec<&str> = [
+            Message::Hello(WorkerHello {
+                worker_id: "w".into(),
+                slots: 1,
+                simulator: "s".into(),
+            }),
+            request(),
+            Message::Refused("no".into()),
+        ]
+        .iter()
+        .map(kind)
+        .collect();
+        assert_eq!(named, ["a hello", "an evaluation request", "a refusal"]);
     }
 }

@@ -379,7 +379,6 @@ impl Job {
             .unwrap_or(&self.formula)
     }
 
-    /// The control steps of an episode in phase `phase`: its own `steps`, or `[simulation] steps`.
     /// Control steps in `seconds` of simulated time (rounded to the nearest step).
     pub fn steps_in(&self, seconds: f64) -> u32 {
         (seconds / self.dt()).round().max(1.0) as u32
@@ -394,6 +393,7 @@ impl Job {
             .map_or(self.steps_of(phase), |s| self.steps_in(s))
     }
 
+    /// The control steps of an episode in phase `phase`: its own `steps`, or `[simulation] steps`.
     pub fn steps_of(&self, phase: usize) -> u32 {
         self.phases
             .get(phase)

@@ -345,3 +345,100 @@ fn a_scene_without_the_channel_refuses_a_direct_action() {
         "{e}"
     );
 }
+
+fn scenario_text(name: &str) -> String {
+    std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenarios")
+            .join(name),
+    )
+    .unwrap()
+}
+
+/// A strategy's `input_norm` and a boxes action's `force` must be positive and finite: zero
+/// and infinity are refused with the value, a small positive number is taken.
+#[test]
+fn input_norm_and_force_must_be_positive_and_finite() {
+    let strategy = scenario_text("pendulum-strategy.toml");
+    for (bad, shown) in [("0.0", "0"), ("inf", "inf"), ("-0.5", "-0.5")] {
+        let text = strategy.replacen("input_norm = 0.20944", &format!("input_norm = {bad}"), 1);
+        let e = refused(&text);
+        assert!(
+            e.contains(&format!(
+                "input_norm must be a positive number, found {shown}"
+            )),
+            "{bad}: {e}"
+        );
+    }
+    let text = strategy.replacen("input_norm = 0.20944", "input_norm = 1e-9", 1);
+    Job::parse(&text, "ok.toml").unwrap_or_else(|e| panic!("{e}"));
+    let boxes = scenario_text("pendulum-boxes.toml");
+    for (bad, shown) in [("0.0", "0"), ("inf", "inf")] {
+        let e = refused(&boxes.replacen("force = 10.0", &format!("force = {bad}"), 1));
+        assert!(
+            e.contains(&format!("force must be a positive number, found {shown}")),
+            "{bad}: {e}"
+        );
+    }
+    Job::parse(
+        &boxes.replacen("force = 10.0", "force = 1e-9", 1),
+        "ok.toml",
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+}
+
+/// Each box's gene pushes right from 0.5 up and left below it (scenarios/pendulum-boxes.toml).
+#[test]
+fn a_box_gene_of_one_half_or_more_pushes_right() {
+    let job = Job::parse(&scenario_text("pendulum-boxes.toml"), "boxes.toml").unwrap();
+    let mut genome = vec![0.0; job.layout.genes().len()];
+    genome[..4].copy_from_slice(&[0.5, 0.4999, 0.75, 1.0]);
+    let net = job.layout.decode(&genome).unwrap();
+    let ActionKind::Boxes { right, force, .. } = &net.actions[0].kind else {
+        panic!("{:?}", net.actions[0].kind)
+    };
+    assert_eq!(right[..5], [true, false, true, true, false]);
+    assert_eq!(right.len(), 162);
+    assert_eq!(*force, 10.0);
+}
+
+/// A genome of the wrong length, or with a gene that is not finite, is refused with what is
+/// wrong: the lengths, or the gene's index, name and value.
+#[test]
+fn a_genome_must_fit_the_layout() {
+    let job = test_job("pendulum-short.toml");
+    let n = job.layout.genes().len();
+    let ok = vec![0.5; n];
+    job.layout.check(&ok).unwrap();
+    let e = job.layout.check(&ok[..n - 1]).unwrap_err().to_string();
+    assert!(
+        e.contains(&n.to_string()) && e.contains(&(n - 1).to_string()),
+        "{e}"
+    );
+    let e = job
+        .layout
+        .decode(&vec![0.5; n + 1])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains(&(n + 1).to_string()), "{e}");
+    let mut bad = ok.clone();
+    bad[1] = f64::NAN;
+    let e = job.layout.check(&bad).unwrap_err().to_string();
+    let name = &job.layout.genes()[1].name;
+    assert!(e.contains("NaN") && e.contains(name.as_str()), "{e}");
+}
+
+/// A trigger-magnitude unit stands for one second unless `[network] time_unit` says otherwise
+/// (§4.3.6: a source without a duration triggers at t0 + magnitude · time unit).
+#[test]
+fn time_unit_is_one_second_unless_the_network_says() {
+    let net = |text: &str| {
+        let job = Job::parse(text, "t.toml").unwrap_or_else(|e| panic!("{e}"));
+        let n = job.layout.genes().len();
+        job.layout.decode(&vec![0.5; n]).unwrap()
+    };
+    let text = channels_job(HOLD);
+    assert_eq!(net(&text).time_unit, 1.0);
+    let text = text.replacen("[network]\n", "[network]\ntime_unit = 0.25\n", 1);
+    assert_eq!(net(&text).time_unit, 0.25);
+}

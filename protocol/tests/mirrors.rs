@@ -182,7 +182,8 @@ fn a_pid_mirror_negates_the_gains_and_reads_its_own_input() {
         gene_names(&job),
         ["l_knee.kp", "l_knee.ki", "l_knee.kd", "l_knee.duration"]
     );
-    let net = job.layout.decode(&[4.0, 0.5, -1.25, 0.8]).unwrap();
+    // Gains whose sum with the sign differs from their product (ki = 0.5 would not tell).
+    let net = job.layout.decode(&[4.0, 0.75, -1.25, 0.8]).unwrap();
     let r = action(&net, "r_knee");
     assert_eq!(
         r.kind,
@@ -190,7 +191,7 @@ fn a_pid_mirror_negates_the_gains_and_reads_its_own_input() {
             input: "r_knee.angle".into(),
             setpoint: 0.3,
             kp: -4.0,
-            ki: -0.5,
+            ki: -0.75,
             kd: 1.25
         }
     );
@@ -240,6 +241,12 @@ mirror = { of = "l_push", sign = -1 }
         action(&net, "l_push").kind,
         ActionKind::Strategy { function: StrategyFn::X3, scale, .. } if scale == 0.6
     ));
+    // `--describe` names the input the mirror reads: its own.
+    let text = job.layout.describe();
+    assert!(
+        text.contains("  action r_push       strategy on r_knee.angle -> r_knee.torque, mirror of l_push, sign -1\n"),
+        "{text}"
+    );
 }
 
 #[test]

@@ -510,3 +510,39 @@ fn the_test_job_in_phases_loads() {
         ["a_theta.function", "a_theta.scale"]
     );
 }
+
+/// `--describe` counts each subnetwork's actions and the vectors inside it, and sorts every
+/// vector into inside one subnetwork, between two, or touching the root, a reset or the top
+/// level. In NESTED: b1->a1, b2->a2 and b3->a3 are inside; a1 (in b1) -> b2 is between (a
+/// relay is counted in its own subnetwork); the other five touch the root or a reset.
+#[test]
+fn describe_counts_vectors_inside_between_and_outside_subnetworks() {
+    let text = job(NESTED).layout.describe();
+    for line in [
+        "nodes: 10 (root + 3 relays + 4 actions + 2 resets)\n",
+        "  subnetwork b1: 1 actions (1 genes), 1 vectors inside (1 genes), 1 relay genes\n",
+        "  subnetwork b2 in b1: 1 actions (1 genes), 1 vectors inside (1 genes), 1 relay genes\n",
+        "  subnetwork b3: 1 actions (1 genes), 1 vectors inside (1 genes), 1 relay genes\n",
+        "  action a1           hold -> j1 (in b1)\n",
+        "  reset r2 -> restarts b2\n",
+        "vectors: 9 (3 inside subnetworks, 1 between subnetworks, 5 with the root, a reset or the top level)\n",
+    ] {
+        assert!(text.contains(line), "no {line:?} in\n{text}");
+    }
+    assert!(text.ends_with("genes: 16"), "{text}");
+}
+
+/// Episode lengths from seconds: rounded to the nearest control step, at least one; the
+/// champion's replay lasts `[simulation] replay_seconds` when given, else its phase's episode.
+#[test]
+fn steps_in_seconds_round_to_the_control_step_and_the_replay_follows_replay_seconds() {
+    let timed = format!("{NESTED}[simulation]\ndt = 0.02\nsteps = 70\n");
+    let j = job(&timed);
+    assert_eq!(j.steps_in(1.0), 50);
+    assert_eq!(j.steps_in(0.031), 2, "1.55 steps round to 2");
+    assert_eq!(j.steps_in(0.029), 1);
+    assert_eq!(j.steps_in(0.001), 1, "at least one step");
+    assert_eq!(j.replay_steps(0), 70);
+    let j = job(&timed.replace("steps = 70\n", "steps = 70\nreplay_seconds = 7.0\n"));
+    assert_eq!(j.replay_steps(0), 350);
+}
