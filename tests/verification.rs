@@ -68,7 +68,12 @@ fn a_worker_that_lies_on_every_evaluation_is_quarantined_and_changes_nothing() {
     assert_eq!(counter(&dir, "rollbacks"), 0, "{summary}");
     // The honest worker's results were repeated and matched.
     assert!(counter(&dir, "confirmed") >= 5, "{summary}");
-    assert!(counter(&dir, "repeated") >= counter(&dir, "confirmed"));
+    // Each confirmation needed the evaluation sent a second time: as a repeat, or as a copy
+    // sent while the first was still out (a straggler's, or after a lease ran out).
+    let second_sends = counter(&dir, "repeated")
+        + counter(&dir, "straggler_duplicates")
+        + counter(&dir, "redispatched");
+    assert!(counter(&dir, "confirmed") <= second_sends, "{summary}");
 }
 
 #[test]

@@ -92,7 +92,8 @@ pub struct Counters {
     pub straggler_duplicates: u64,
     /// Evaluations sent again to check an untrusted worker's result (verification).
     pub repeated: u64,
-    /// Untrusted workers' results that another worker's repeat matched bit for bit.
+    /// Untrusted workers' results that another worker's matched bit for bit: a repeat's, or
+    /// that of a copy sent to take over from a straggler.
     pub confirmed: u64,
     /// Results that differed from the accepted one: a lie, or a broken worker.
     pub mismatches: u64,

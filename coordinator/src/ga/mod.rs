@@ -619,6 +619,29 @@ mod tests {
         assert!((0..8).all(|i| evo.eval_seed(i) != g0[i]));
     }
 
+    /// `splitmix64` is SplitMix64's output function (Steele, Lea & Flood 2014; Vigna's
+    /// splitmix64.c): its published first outputs for seeds 0 and 1234567. An evaluation's seed
+    /// is splitmix64(splitmix64(splitmix64(seed) ^ generation) ^ index); the expected values come
+    /// from an independent implementation (Python).
+    #[test]
+    fn eval_seeds_are_splitmix64_of_seed_generation_and_index() {
+        assert_eq!(splitmix64(0), 0xE220_A839_7B1D_CDAF);
+        assert_eq!(splitmix64(1_234_567), 6_457_827_717_110_365_317);
+        let mut evo = Evolution::new(config(PopulationSize::Fixed(8), 5), genes(2), 7);
+        assert_eq!(
+            [evo.eval_seed(0), evo.eval_seed(1), evo.eval_seed(5)],
+            [
+                11_241_344_834_629_033_336,
+                17_770_702_679_626_417_888,
+                1_293_217_547_870_288_028
+            ]
+        );
+        evaluate_all(&mut evo, sphere);
+        evo.advance().unwrap();
+        assert_eq!(evo.generation(), 1);
+        assert_eq!(evo.eval_seed(3), 15_068_375_702_381_615_036);
+    }
+
     #[test]
     fn same_seed_gives_the_same_run_whatever_the_record_order() {
         let mut cfg = config(PopulationSize::Fixed(10), 20);
