@@ -536,6 +536,13 @@ fn continuous_sources_and_root_delays() {
     net.subnetworks.push(subnetwork("r", 0.0));
     net.time_unit = 2.0;
     assert_eq!(start_times(&net).unwrap(), vec![Some(4.0)]);
+    // So does a continuous source's delay for m < 1: 0.25 · 2 s after c starts.
+    let mut net = network(
+        vec![constant("c", 1.0, 0.0, None), constant("d", 1.0, 0.0, None)],
+        vec![vector(ROOT, "c", 0.0), vector("c", "d", 0.25)],
+    );
+    net.time_unit = 2.0;
+    assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), Some(0.5)]);
 }
 
 #[test]
