@@ -283,6 +283,25 @@ mod tests {
         ));
     }
 
+    /// The smallest evaluation items: 4 bytes each on the wire, 28 counted by bincode's limit.
+    #[test]
+    fn a_frame_of_tiny_items_under_the_limit_decodes() {
+        let item = EvalItem {
+            eval_id: 1,
+            genome: Vec::new(),
+            seed: 2,
+            phase: 0,
+        };
+        let request = Message::Evaluate(EvalRequest {
+            run_id: "r".into(),
+            job_digest: "d".into(),
+            evals: vec![item; (MAX_FRAME_BYTES - 64) / 4],
+        });
+        let frame = Envelope::encode(&request).unwrap();
+        assert!(frame.len() <= MAX_FRAME_BYTES && frame.len() > MAX_FRAME_BYTES - 100);
+        assert_eq!(Envelope::decode(&frame).unwrap(), request);
+    }
+
     #[test]
     fn each_kind_of_message_is_named_for_error_messages() {
         let named: Vec<&str> = [

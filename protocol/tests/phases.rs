@@ -513,23 +513,26 @@ fn the_test_job_in_phases_loads() {
 
 /// `--describe` counts each subnetwork's actions and the vectors inside it, and sorts every
 /// vector into inside one subnetwork, between two, or touching the root, a reset or the top
-/// level. In NESTED: b1->a1, b2->a2 and b3->a3 are inside; a1 (in b1) -> b2 is between (a
-/// relay is counted in its own subnetwork); the other five touch the root or a reset.
+/// level. In NESTED and a4: b1->a1, a1->a4, b2->a2 and b3->a3 are inside; a1 (in b1) -> b2 is
+/// between (a relay is counted in its own subnetwork); the other five touch the root or a reset.
 #[test]
 fn describe_counts_vectors_inside_between_and_outside_subnetworks() {
-    let text = job(NESTED).layout.describe();
+    // A second action in b1, triggered by a1: two vectors inside b1, one into it from outside
+    // (root -> b1) and one out of it (a1 -> b2).
+    let extra = "[[network.actions]]\nname = \"a4\"\ntype = \"direct\"\nsubnetwork = \"b1\"\nchannel = \"j1\"\ntarget = { init = [-1.0, 1.0] }\nurgency = { fixed = 1.0 }\nmax_torque = { fixed = 5.0 }\n[[network.vectors]]\nfrom = \"a1\"\nto = \"a4\"\nvalue = { init = [0.0, 1.0] }\n";
+    let text = job(&format!("{NESTED}{extra}")).layout.describe();
     for line in [
-        "nodes: 10 (root + 3 relays + 4 actions + 2 resets)\n",
-        "  subnetwork b1: 1 actions (1 genes), 1 vectors inside (1 genes), 1 relay genes\n",
+        "nodes: 11 (root + 3 relays + 5 actions + 2 resets)\n",
+        "  subnetwork b1: 2 actions (2 genes), 2 vectors inside (2 genes), 1 relay genes\n",
         "  subnetwork b2 in b1: 1 actions (1 genes), 1 vectors inside (1 genes), 1 relay genes\n",
         "  subnetwork b3: 1 actions (1 genes), 1 vectors inside (1 genes), 1 relay genes\n",
         "  action a1           hold -> j1 (in b1)\n",
         "  reset r2 -> restarts b2\n",
-        "vectors: 9 (3 inside subnetworks, 1 between subnetworks, 5 with the root, a reset or the top level)\n",
+        "vectors: 10 (4 inside subnetworks, 1 between subnetworks, 5 with the root, a reset or the top level)\n",
     ] {
         assert!(text.contains(line), "no {line:?} in\n{text}");
     }
-    assert!(text.ends_with("genes: 16"), "{text}");
+    assert!(text.ends_with("genes: 18"), "{text}");
 }
 
 /// Episode lengths from seconds: rounded to the nearest control step, at least one; the
