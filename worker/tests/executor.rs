@@ -411,6 +411,27 @@ fn a_reset_restarts_a_two_behaviour_cycle() {
 }
 
 #[test]
+fn each_reset_is_its_own_node() {
+    // a's end triggers r1 (the second reset); b, triggered by the root alone, starts at once.
+    // Were r1 taken for another node (b), b would wait for a's end at 2 s.
+    let mut net = network(
+        vec![constant("a", 1.0, 0.0, Some(2.0)), constant("b", 1.0, 0.0, None)],
+        vec![
+            vector(ROOT, "a", 0.0),
+            vector(ROOT, "b", 0.0),
+            vector("a", "r1", 1.0),
+        ],
+    );
+    for name in ["r0", "r1"] {
+        net.resets.push(Reset {
+            name: name.into(),
+            restart: ROOT.into(),
+        });
+    }
+    assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), Some(0.0)]);
+}
+
+#[test]
 fn a_zero_time_reset_loop_does_not_hang() {
     let mut net = network(
         vec![constant("a", 1.0, 0.0, None)],
@@ -472,6 +493,30 @@ fn the_higher_priority_target_wins_on_one_axis_while_efforts_add() {
         assert_eq!(fake.target(k, 1), Some(0.5), "hi's hold corrects lo's");
         assert_eq!(fake.target(k, 2), Some(0.2), "priority 2 after priority 1");
         assert_eq!(fake.effort(k), 5.0, "efforts add up");
+    }
+}
+
+#[test]
+fn subnetworks_of_equal_priority_apply_in_layout_order() {
+    // s0 comes before s1 in the layout, so s1's hold is applied last and wins the axis; the
+    // actions are listed the other way round, so only the subnetworks' order decides.
+    let mut first = hold("first", "j1", -0.5, 1.0);
+    first.subnetwork = Some("s0".into());
+    let mut second = hold("second", "j1", 0.5, 1.0);
+    second.subnetwork = Some("s1".into());
+    let mut net = network(
+        vec![second, first],
+        vec![
+            vector(ROOT, "s0", 0.0),
+            vector(ROOT, "s1", 0.0),
+            vector("s0", "first", 0.0),
+            vector("s1", "second", 0.0),
+        ],
+    );
+    net.subnetworks = vec![subnetwork("s0", 0.0), subnetwork("s1", 0.0)];
+    let fake = FakeActuator::run(&net, 0.1, 5);
+    for k in 0..5 {
+        assert_eq!(fake.target(k, 1), Some(0.5), "step {k}");
     }
 }
 
