@@ -415,7 +415,10 @@ fn each_reset_is_its_own_node() {
     // a's end triggers r1 (the second reset); b, triggered by the root alone, starts at once.
     // Were r1 taken for another node (b), b would wait for a's end at 2 s.
     let mut net = network(
-        vec![constant("a", 1.0, 0.0, Some(2.0)), constant("b", 1.0, 0.0, None)],
+        vec![
+            constant("a", 1.0, 0.0, Some(2.0)),
+            constant("b", 1.0, 0.0, None),
+        ],
         vec![
             vector(ROOT, "a", 0.0),
             vector(ROOT, "b", 0.0),
@@ -429,6 +432,53 @@ fn each_reset_is_its_own_node() {
         });
     }
     assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), Some(0.0)]);
+}
+
+/// Subnetworks sa and sb start with the run; sa's hold puts j2 at 0.7, sb's (applied after it)
+/// at -0.7. Resets `resets` (name, the subnetwork it restarts, when the root triggers it) are
+/// listed in that order. Returns j2's command at each step of 0.1 s.
+fn j2_after_resets(resets: &[(&str, &str, f64)]) -> Vec<Option<f64>> {
+    let in_sub = |mut a: Action, sub: &str| {
+        a.subnetwork = Some(sub.into());
+        a
+    };
+    let mut net = network(
+        vec![
+            in_sub(hold("pa", "j2", 0.7, 0.1), "sa"),
+            in_sub(hold("pb", "j2", -0.7, 0.1), "sb"),
+        ],
+        vec![
+            vector(ROOT, "sa", 0.0),
+            vector(ROOT, "sb", 0.0),
+            vector("sa", "pa", 0.0),
+            vector("sb", "pb", 0.0),
+        ],
+    );
+    net.subnetworks = vec![subnetwork("sa", 0.0), subnetwork("sb", 0.0)];
+    for &(name, restart, at) in resets {
+        net.vectors.push(vector(ROOT, name, at));
+        net.resets.push(Reset {
+            name: name.into(),
+            restart: restart.into(),
+        });
+    }
+    let fake = FakeActuator::run(&net, 0.1, 20);
+    (0..20).map(|k| fake.target(k, 2)).collect()
+}
+
+#[test]
+fn the_earliest_reset_fires_on_the_step_it_is_due_and_ties_go_to_layout_order() {
+    // Restarting sa re-applies pa: j2 turns to 0.7 on the step at 1.0 s (t = 10 · 0.1).
+    let sa_from_one =
+        |j2: &[Option<f64>]| (0..20).all(|k| j2[k] == Some(if k < 10 { -0.7 } else { 0.7 }));
+    // r_sb (due 1.5 s) is listed first, r_sa (due 1.0 s) fires: the earliest wins.
+    let j2 = j2_after_resets(&[("r_sb", "sb", 1.5), ("r_sa", "sa", 1.0)]);
+    assert!(sa_from_one(&j2), "{j2:?}");
+    // Both due at 1.0 s: the first listed wins.
+    let j2 = j2_after_resets(&[("r_sa", "sa", 1.0), ("r_sb", "sb", 1.0)]);
+    assert!(sa_from_one(&j2), "{j2:?}");
+    let j2 = j2_after_resets(&[("r_sb", "sb", 1.0), ("r_sa", "sa", 1.0)]);
+    assert!(j2.iter().all(|&c| c == Some(-0.7)), "{j2:?}");
 }
 
 #[test]
