@@ -482,6 +482,19 @@ fn the_earliest_reset_fires_on_the_step_it_is_due_and_ties_go_to_layout_order() 
 }
 
 #[test]
+fn a_timed_action_runs_on_the_steps_before_its_end_and_not_on_the_step_at_it() {
+    // Started at 0 for 1 s, steps of 0.1 s: applied at t = 0 … 0.9, not at t = 1.0 (10 · 0.1).
+    let net = network(
+        vec![constant("a", 1.0, 0.0, Some(1.0))],
+        vec![vector(ROOT, "a", 0.0)],
+    );
+    let fake = FakeActuator::run(&net, 0.1, 15);
+    let efforts: Vec<f64> = (0..15).map(|k| fake.effort(k)).collect();
+    let expected: Vec<f64> = (0..15).map(|k| if k < 10 { 1.0 } else { 0.0 }).collect();
+    assert_eq!(efforts, expected);
+}
+
+#[test]
 fn a_zero_time_reset_loop_does_not_hang() {
     let mut net = network(
         vec![constant("a", 1.0, 0.0, None)],
