@@ -4,10 +4,8 @@
 
 mod support;
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::mpsc::channel;
 use support::*;
 
 const JOB: &str = "pendulum-short.toml";
@@ -162,13 +160,7 @@ fn start_zenohd(zenohd: &Path, dir: &Path, tls: Option<&Path>) -> (Proc, String)
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let stdout = child.stdout.take().expect("piped stdout");
-    let (tx, rx) = channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
+    let rx = lines_of(child.stdout.take().expect("piped stdout"));
     let router = Proc::new(child);
     let line = wait_line(
         &rx,

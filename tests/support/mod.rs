@@ -41,17 +41,9 @@ impl Proc {
     /// A process whose piped stdout is read line by line from now on.
     pub fn piped(mut child: Child) -> Self {
         let stdout = child.stdout.take().expect("piped stdout");
-        let (tx, rx) = channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
         Proc {
+            stdout: Some(lines_of(stdout)),
             child,
-            stdout: Some(rx),
             early: Vec::new(),
         }
     }
@@ -358,6 +350,19 @@ pub fn counter(dir: &Path, name: &str) -> u64 {
         .unwrap()
 }
 
+/// The lines of `reader` (a child's stdout or stderr) as they come, read on a thread of their own.
+pub fn lines_of(reader: impl std::io::Read + Send + 'static) -> Receiver<String> {
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(reader).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
 /// A process (stdout piped, for [`finish`]) whose stderr lines arrive on the receiver.
 pub fn spawn_logged<S: AsRef<std::ffi::OsStr>>(args: &[S], log: &str) -> (Proc, Receiver<String>) {
     let mut child = Command::new(COORDINATOR)
@@ -369,15 +374,7 @@ pub fn spawn_logged<S: AsRef<std::ffi::OsStr>>(args: &[S], log: &str) -> (Proc, 
         .stderr(Stdio::piped())
         .spawn()
         .expect("process starts");
-    let stderr = child.stderr.take().expect("piped stderr");
-    let (tx, rx) = channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
+    let rx = lines_of(child.stderr.take().expect("piped stderr"));
     (Proc::piped(child), rx)
 }
 
