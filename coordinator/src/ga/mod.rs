@@ -182,20 +182,12 @@ impl Evolution {
         &self.config
     }
 
-    pub fn genes(&self) -> &[GeneDef] {
-        &self.genes
-    }
-
     /// The current generation, 0-based.
     pub fn generation(&self) -> u32 {
         self.generation
     }
 
-    pub fn phases(&self) -> &[GenePhase] {
-        &self.phases
-    }
-
-    /// The phase of the current generation (index into [`Evolution::phases`]).
+    /// The phase of the current generation (index into the job's phases).
     pub fn phase(&self) -> usize {
         self.phase_of(self.generation).0
     }
@@ -1089,7 +1081,6 @@ mod tests {
         let bytes = bincode::serde::encode_to_vec(&a, opts).unwrap();
         let (mut b, _): (Evolution, usize) =
             bincode::serde::decode_from_slice(&bytes, opts).unwrap();
-        assert_eq!(b.phases(), a.phases());
         assert_eq!((b.generation(), b.phase()), (2, 0));
         while !a.finished() {
             evaluate_all(&mut a, sphere);
