@@ -434,27 +434,35 @@ fn each_reset_is_its_own_node() {
     assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), Some(0.0)]);
 }
 
+/// Subnetworks `sa` then `sb` (priority 0) started with the run, each starting at once the
+/// actions of `actions` that name it.
+fn in_two_subnetworks(actions: Vec<Action>) -> Network {
+    let starts: Vec<Vector> = actions
+        .iter()
+        .map(|a| vector(a.subnetwork.as_deref().unwrap(), &a.name, 0.0))
+        .collect();
+    let mut net = network(
+        actions,
+        vec![vector(ROOT, "sa", 0.0), vector(ROOT, "sb", 0.0)],
+    );
+    net.vectors.extend(starts);
+    net.subnetworks = vec![subnetwork("sa", 0.0), subnetwork("sb", 0.0)];
+    net
+}
+
+fn in_subnetwork(mut action: Action, subnetwork: &str) -> Action {
+    action.subnetwork = Some(subnetwork.into());
+    action
+}
+
 /// Subnetworks sa and sb start with the run; sa's hold puts j2 at 0.7, sb's (applied after it)
 /// at -0.7. Resets `resets` (name, the subnetwork it restarts, when the root triggers it) are
 /// listed in that order. Returns j2's command at each step of 0.1 s.
 fn j2_after_resets(resets: &[(&str, &str, f64)]) -> Vec<Option<f64>> {
-    let in_sub = |mut a: Action, sub: &str| {
-        a.subnetwork = Some(sub.into());
-        a
-    };
-    let mut net = network(
-        vec![
-            in_sub(hold("pa", "j2", 0.7, 0.1), "sa"),
-            in_sub(hold("pb", "j2", -0.7, 0.1), "sb"),
-        ],
-        vec![
-            vector(ROOT, "sa", 0.0),
-            vector(ROOT, "sb", 0.0),
-            vector("sa", "pa", 0.0),
-            vector("sb", "pb", 0.0),
-        ],
-    );
-    net.subnetworks = vec![subnetwork("sa", 0.0), subnetwork("sb", 0.0)];
+    let mut net = in_two_subnetworks(vec![
+        in_subnetwork(hold("pa", "j2", 0.7, 0.1), "sa"),
+        in_subnetwork(hold("pb", "j2", -0.7, 0.1), "sb"),
+    ]);
     for &(name, restart, at) in resets {
         net.vectors.push(vector(ROOT, name, at));
         net.resets.push(Reset {
@@ -561,22 +569,12 @@ fn the_higher_priority_target_wins_on_one_axis_while_efforts_add() {
 
 #[test]
 fn subnetworks_of_equal_priority_apply_in_layout_order() {
-    // s0 comes before s1 in the layout, so s1's hold is applied last and wins the axis; the
+    // sa comes before sb in the layout, so sb's hold is applied last and wins the axis; the
     // actions are listed the other way round, so only the subnetworks' order decides.
-    let mut first = hold("first", "j1", -0.5, 1.0);
-    first.subnetwork = Some("s0".into());
-    let mut second = hold("second", "j1", 0.5, 1.0);
-    second.subnetwork = Some("s1".into());
-    let mut net = network(
-        vec![second, first],
-        vec![
-            vector(ROOT, "s0", 0.0),
-            vector(ROOT, "s1", 0.0),
-            vector("s0", "first", 0.0),
-            vector("s1", "second", 0.0),
-        ],
-    );
-    net.subnetworks = vec![subnetwork("s0", 0.0), subnetwork("s1", 0.0)];
+    let net = in_two_subnetworks(vec![
+        in_subnetwork(hold("second", "j1", 0.5, 1.0), "sb"),
+        in_subnetwork(hold("first", "j1", -0.5, 1.0), "sa"),
+    ]);
     let fake = FakeActuator::run(&net, 0.1, 5);
     for k in 0..5 {
         assert_eq!(fake.target(k, 1), Some(0.5), "step {k}");
