@@ -583,6 +583,21 @@ mod tests {
     }
 
     #[test]
+    fn recorded_is_complete_and_evaluations_count_the_records() {
+        let mut evo = Evolution::new(config(PopulationSize::Fixed(3), 5), genes(2), 1);
+        for i in 0..3 {
+            assert_eq!((evo.recorded(), evo.is_complete()), (i, false));
+            evo.record(i, 1.0).unwrap();
+        }
+        assert_eq!((evo.recorded(), evo.is_complete()), (3, true));
+        assert_eq!(evo.evaluations(), 3);
+        evo.advance().unwrap();
+        assert_eq!((evo.recorded(), evo.is_complete()), (0, false));
+        evo.record(2, 1.0).unwrap();
+        assert_eq!((evo.recorded(), evo.evaluations()), (1, 4));
+    }
+
+    #[test]
     fn invalid_configurations_are_refused() {
         let mut bad = genes(1);
         bad[0].feasible = Interval { lo: 0.0, hi: 0.5 };
