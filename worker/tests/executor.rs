@@ -503,6 +503,23 @@ fn a_timed_action_runs_on_the_steps_before_its_end_and_not_on_the_step_at_it() {
 }
 
 #[test]
+fn an_action_runs_on_a_step_up_to_1e_9_s_before_its_start_bound_included() {
+    // The executor's trigger-time tolerance (1e-9 s) absorbs the rounding of k · dt; a step
+    // exactly that far before the start counts as on time, one twice as far does not.
+    let net = network(
+        vec![constant("a", 1.0, 0.0, None)],
+        vec![vector(ROOT, "a", 1.0)],
+    );
+    let effort_at = |t: f64| {
+        let mut ex = Executor::new(&net, SENSORS, CHANNELS).unwrap();
+        ex.step(t, 0.1, &X1)[0].effort()
+    };
+    assert_eq!((1.0 - 1e-9) + 1e-9, 1.0, "the boundary is representable");
+    assert_eq!(effort_at(1.0 - 1e-9), 1.0);
+    assert_eq!(effort_at(1.0 - 2e-9), 0.0);
+}
+
+#[test]
 fn a_zero_time_reset_loop_does_not_hang() {
     let mut net = network(
         vec![constant("a", 1.0, 0.0, None)],
