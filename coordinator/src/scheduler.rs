@@ -1106,6 +1106,25 @@ mod tests {
     }
 
     #[test]
+    fn a_batch_is_split_over_the_free_slots_of_one_worker() {
+        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let t = Duration::ZERO;
+        let mut four = hello("a");
+        if let Event::Hello { hello: Ok(h), .. } = &mut four {
+            h.slots = 4;
+        }
+        s.handle(t, four);
+        for _ in 0..8 {
+            s.clock.observe(Duration::from_micros(50));
+        }
+        let sizes: Vec<usize> = sends(&s.start_round(t, 0, tasks(40)))
+            .iter()
+            .map(|(_, _, ids)| ids.len())
+            .collect();
+        assert_eq!(sizes, vec![10; 4]);
+    }
+
+    #[test]
     fn a_workers_failure_is_a_failed_evaluation_sent_again_not_a_malformed_reply() {
         let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
         let t = Duration::ZERO;
@@ -1215,6 +1234,7 @@ mod tests {
         s.handle(Duration::ZERO, hello("liar"));
         s.handle(Duration::ZERO, hello("local"));
         s.handle(Duration::ZERO, hello("colluder"));
+        assert_eq!(s.worker_count(), 3);
         let out = s.start_round(Duration::ZERO, 0, tasks(6));
         let lie = |w: &str, id: u64| if w == "local" { id as f64 } else { 1e12 };
         let (given, went) = answer_all(&mut s, out, lie);
@@ -1223,6 +1243,8 @@ mod tests {
         assert_eq!(records(&given), want, "every result is the trusted one");
         assert!(went.values().all(|w| w.len() <= 2));
         assert_eq!(s.counters.quarantined_workers, 2, "{:?}", s.counters);
+        assert!(s.is_quarantined("liar") && s.is_quarantined("colluder"));
+        assert!(!s.is_quarantined("local"));
         assert_eq!(s.counters.rollbacks, 0, "nothing was taken on trust");
         assert!(!given.iter().any(|c| matches!(c, Command::RollBack { .. })));
         s.handle(Duration::ZERO, hello("liar"));
