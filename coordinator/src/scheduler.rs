@@ -1205,6 +1205,25 @@ mod tests {
     }
 
     #[test]
+    fn with_a_worker_idle_the_scheduler_wakes_when_a_request_becomes_a_straggler() {
+        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        s.handle(Duration::ZERO, hello("a"));
+        for _ in 0..8 {
+            s.clock.observe(Duration::from_micros(50));
+        }
+        // 50 µs expected: a straggler after the 50-ms floor; its lease is the 2-s floor.
+        let out = s.start_round(Duration::ZERO, 0, tasks(1));
+        assert_eq!(sends(&out).len(), 1);
+        assert_eq!(s.next_wakeup(), Some(Duration::from_secs(2)), "no one idle");
+        assert!(s.handle(Duration::ZERO, hello("b")).is_empty());
+        assert_eq!(s.next_wakeup(), Some(STRAGGLER_FLOOR));
+        let out = s.handle(STRAGGLER_FLOOR, Event::Tick);
+        let copies = sends(&out);
+        assert_eq!((copies.len(), copies[0].1.as_str()), (1, "b"), "{out:?}");
+        assert_eq!(s.counters.straggler_duplicates, 1);
+    }
+
+    #[test]
     fn a_result_on_probation_is_recorded_once_a_trusted_worker_repeats_it() {
         let mut s = verifying(&["local"], 0.05, 10);
         s.handle(Duration::ZERO, hello("remote"));
