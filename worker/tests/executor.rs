@@ -111,6 +111,14 @@ impl FakeActuator {
         self.log[step][0].effort()
     }
 
+    /// The time left to arrive, commanded on target channel `c` at `step`.
+    fn remaining(&self, step: usize, c: usize) -> f64 {
+        match self.log[step][c] {
+            Output::Target(Command::Hold { remaining, .. }) => remaining,
+            ref other => panic!("channel {c} holds no angle: {other:?}"),
+        }
+    }
+
     /// The angle commanded on channel `c` at `step` (`None`: free).
     fn target(&self, step: usize, c: usize) -> Option<f64> {
         match self.log[step][c] {
@@ -517,6 +525,38 @@ fn an_action_runs_on_a_step_up_to_1e_9_s_before_its_start_bound_included() {
     assert_eq!((1.0 - 1e-9) + 1e-9, 1.0, "the boundary is representable");
     assert_eq!(effort_at(1.0 - 1e-9), 1.0);
     assert_eq!(effort_at(1.0 - 2e-9), 0.0);
+}
+
+/// The root holds j2 (urgency 0.5 s) and triggers a reset restarting it after `m` s; the
+/// hold's time left to arrive at each step of 0.1 s.
+fn hold_remaining_with_root_reset(m: f64, steps: u32) -> Vec<f64> {
+    let mut net = network(
+        vec![hold("h", "j2", 0.7, 0.5)],
+        vec![vector(ROOT, "h", 0.0), vector(ROOT, "r", m)],
+    );
+    net.resets.push(Reset {
+        name: "r".into(),
+        restart: ROOT.into(),
+    });
+    let fake = FakeActuator::run(&net, 0.1, steps);
+    (0..steps as usize).map(|k| fake.remaining(k, 2)).collect()
+}
+
+#[test]
+fn a_reset_due_between_steps_fires_on_the_next_one_and_its_epoch_begins_at_its_time() {
+    // Due at 0.95 s: it fires on the step at 1.0 s, the hold restarting at 0.95 s.
+    let left = hold_remaining_with_root_reset(0.95, 12);
+    assert!((left[9] - 0.0).abs() < 1e-12, "{left:?}");
+    assert!((left[10] - 0.45).abs() < 1e-12, "{left:?}");
+    assert!((left[11] - 0.35).abs() < 1e-12, "{left:?}");
+}
+
+#[test]
+fn a_zero_time_reset_loop_restarts_its_epoch_at_each_steps_time() {
+    // The reset comes due again at its own epoch's time, within the step it fired on: it
+    // fires on the next step, and that epoch begins at that step's time, not at the old one.
+    let left = hold_remaining_with_root_reset(0.0, 6);
+    assert!(left.iter().all(|&r| (r - 0.5).abs() < 1e-12), "{left:?}");
 }
 
 #[test]
