@@ -834,6 +834,34 @@ mod tests {
     }
 
     #[test]
+    fn the_configured_selection_picks_the_parents() {
+        // Copies only, no mutation: the next generation is the selected parents. Individual 0
+        // has fitness 400, the 39 others 1: the wheel picks it with P = 400/439 ≈ 0.91, a
+        // tournament of 2 only when it is drawn, P = 1 − C(39,2)/C(40,2) = 0.05.
+        let copies_of_the_best = |selection| {
+            let mut cfg = config(PopulationSize::Fixed(40), 3);
+            (cfg.selection, cfg.crossover.p, cfg.mutation.p) = (selection, 0.0, Probability(0.0));
+            let mut evo = Evolution::new(cfg, genes(2), 5);
+            let best = evo.population()[0].clone();
+            evaluate(
+                &mut evo,
+                0..40,
+                |x| if *x == best[..] { 400.0 } else { 1.0 },
+            );
+            evo.advance().unwrap();
+            evo.population().iter().filter(|x| **x == best).count()
+        };
+        let (roulette, tournament) = (
+            copies_of_the_best(Selection::Roulette),
+            copies_of_the_best(Selection::Tournament),
+        );
+        assert!(
+            roulette >= 30 && tournament <= 8,
+            "{roulette}, {tournament}"
+        );
+    }
+
+    #[test]
     fn evolution_improves_a_sphere() {
         for selection in [Selection::Roulette, Selection::Tournament] {
             let cfg = GaConfig {
