@@ -110,6 +110,22 @@ mod tests {
     }
 
     #[test]
+    fn normalised_distance_is_the_rms_over_genes_with_a_width() {
+        let mut genes = genes();
+        // Widths 1 and 20: differences of 0.5 and 5 are 0.5 and 0.25 of them.
+        let d = normalised_distance(&genes, &[0.0, 0.0], &[0.5, 5.0]);
+        assert!(
+            (d - ((0.25 + 0.0625) / 2.0_f64).sqrt()).abs() < 1e-15,
+            "{d}"
+        );
+        // A gene of zero width is left out, not a division by zero.
+        genes[1].init = Interval { lo: 3.0, hi: 3.0 };
+        assert_eq!(normalised_distance(&genes, &[0.0, 3.0], &[0.5, 3.0]), 0.5);
+        genes[0].init = Interval { lo: 1.0, hi: 1.0 };
+        assert_eq!(normalised_distance(&genes, &[0.0, 3.0], &[0.5, 3.0]), 0.0);
+    }
+
+    #[test]
     fn uniform_init_stays_in_the_init_intervals() {
         let genes = genes();
         let mut rng = ChaCha8Rng::seed_from_u64(31);

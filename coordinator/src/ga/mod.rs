@@ -830,6 +830,8 @@ mod tests {
             let (x, f) = evo.best().unwrap();
             assert_eq!(f, expected);
             assert_eq!(sphere(x), f);
+            let champion = evo.champion().expect("a champion once a generation closed");
+            assert_eq!((&champion.genome[..], champion.fitness), (x, f));
         }
     }
 

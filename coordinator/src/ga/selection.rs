@@ -150,6 +150,14 @@ mod tests {
     }
 
     #[test]
+    fn phi_keeps_positive_fitness_and_shifts_a_generation_with_a_zero() {
+        // All positive: φ(f) = f, in units of the largest (so no size overflows).
+        assert_eq!(probabilities(&[1e300, 3e300], false), vec![0.25, 0.75]);
+        // A zero is not positive: shifted, so the worst keeps ε of the spread.
+        assert_eq!(phi(&[0.0, 1.0]), vec![PHI_EPSILON, 1.0 + PHI_EPSILON]);
+    }
+
+    #[test]
     fn roulette_is_uniform_when_all_fitness_is_equal() {
         assert_frequencies(&spin_counts(&[7.0; 4], false, 4), &[0.25; 4]);
         assert_eq!(probabilities(&[-3.0; 5], true), vec![0.2; 5]);
