@@ -1142,6 +1142,78 @@ mod tests {
     }
 
     #[test]
+    fn a_worker_refusing_every_request_stops_the_run_after_five_refusals() {
+        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let t = Duration::ZERO;
+        s.handle(t, hello("a"));
+        let mut out = s.start_round(t, 4, tasks(1));
+        let refusal = Envelope::encode(&Message::Refused("unknown job".into())).unwrap();
+        for tries in 1..=MAX_ERRORS_PER_EVALUATION {
+            let (query, _, _) = sends(&out).remove(0);
+            let reply = Ok(refusal.clone());
+            assert!(s.handle(t, Event::Reply { query, reply }).is_empty());
+            out = s.handle(t, Event::Ended { query });
+            assert_eq!(s.counters.refused_by_worker, u64::from(tries));
+        }
+        let failing = Failing {
+            generation: 4,
+            index: 0,
+            tries: MAX_ERRORS_PER_EVALUATION,
+            reason: "refused: unknown job".into(),
+        };
+        assert_eq!(out, vec![Command::GiveUp(failing)]);
+        assert_eq!(s.counters.lost_replies, 0, "a refusal is no lost reply");
+    }
+
+    #[test]
+    fn replies_after_the_answer_are_counted_by_what_they_are() {
+        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let t = Duration::ZERO;
+        s.handle(t, hello("a"));
+        let (query, worker, ids) = sends(&s.start_round(t, 0, tasks(1))).remove(0);
+        let valid = answer(&worker, &ids, score);
+        s.handle(
+            t,
+            Event::Reply {
+                query,
+                reply: Ok(valid.clone()),
+            },
+        );
+        let refusal = Envelope::encode(&Message::Refused("late".into())).unwrap();
+        for reply in [
+            Ok(valid.clone()),
+            Ok(refusal),
+            Ok(vec![0xff]),
+            Err("e".into()),
+        ] {
+            s.handle(t, Event::Reply { query, reply });
+        }
+        let c = &s.counters;
+        assert_eq!(
+            (c.stale_replies, c.refused_by_worker, c.malformed_replies),
+            (1, 1, 2)
+        );
+        // Once the stream ended, or on a request never sent: stale.
+        s.handle(t, Event::Ended { query });
+        s.handle(
+            t,
+            Event::Reply {
+                query,
+                reply: Ok(valid.clone()),
+            },
+        );
+        let reply = Ok(valid);
+        s.handle(
+            t,
+            Event::Reply {
+                query: QueryId(99),
+                reply,
+            },
+        );
+        assert_eq!(s.counters.stale_replies, 3);
+    }
+
+    #[test]
     fn an_expired_lease_is_a_time_out_on_the_schedulers_own_clock() {
         let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
         s.handle(Duration::ZERO, hello("a"));
@@ -1272,6 +1344,30 @@ mod tests {
     }
 
     #[test]
+    fn a_quarantine_throws_away_the_workers_opinions_waiting_for_a_second() {
+        let mut s = verifying(&["local"], 0.05, 10);
+        for w in ["liar", "other"] {
+            s.handle(Duration::ZERO, hello(w));
+        }
+        s.start_round(Duration::ZERO, 0, tasks(3));
+        let opinion = |w: &str| (w.to_string(), score(0).unwrap());
+        let round = s.round.as_mut().unwrap();
+        round.opinions[1] = vec![opinion("liar"), opinion("other")];
+        round.opinions[2] = vec![opinion("other")];
+        assert_eq!(
+            s.quarantine("liar", &mut Vec::new()),
+            None,
+            "nothing on trust"
+        );
+        let round = s.round.as_ref().unwrap();
+        let left: Vec<usize> = round.opinions.iter().map(Vec::len).collect();
+        assert_eq!(left, vec![0, 1, 1]);
+        assert_eq!(round.opinions[1][0].0, "other");
+        assert_eq!(s.counters.discarded_results, 1);
+        assert_eq!((s.counters.quarantined_workers, s.worker_count()), (1, 1));
+    }
+
+    #[test]
     fn a_verified_worker_caught_lying_by_a_sample_rolls_back_to_its_first_result_taken_on_trust() {
         let mut s = verifying(&["local"], 0.5, 2);
         s.handle(Duration::ZERO, hello("local"));
@@ -1315,6 +1411,8 @@ mod tests {
             (s.counters.quarantined_workers, s.counters.rollbacks),
             (1, 1)
         );
+        // Its results taken on trust are thrown away with it.
+        assert!(s.counters.discarded_results >= taken, "{:?}", s.counters);
         assert!(s.round_done(), "the round is dropped for the roll-back");
         assert_eq!(s.oldest_unconfirmed(), None);
     }

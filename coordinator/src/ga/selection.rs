@@ -158,6 +158,12 @@ mod tests {
     }
 
     #[test]
+    fn reversal_swaps_the_probabilities_of_two_and_keeps_one() {
+        assert_eq!(probabilities(&[1.0, 3.0], true), vec![0.75, 0.25]);
+        assert_eq!(probabilities(&[-2.0], true), vec![1.0]);
+    }
+
+    #[test]
     fn roulette_is_uniform_when_all_fitness_is_equal() {
         assert_frequencies(&spin_counts(&[7.0; 4], false, 4), &[0.25; 4]);
         assert_eq!(probabilities(&[-3.0; 5], true), vec![0.2; 5]);
