@@ -1106,6 +1106,19 @@ mod tests {
     }
 
     #[test]
+    fn a_request_carries_about_ten_milliseconds_of_work() {
+        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        s.handle(Duration::ZERO, hello("a"));
+        for _ in 0..8 {
+            s.clock.observe(Duration::from_millis(1));
+        }
+        // 1-ms evaluations: 10 per request, and (not below 1 ms) no second request queued.
+        let sent = sends(&s.start_round(Duration::ZERO, 0, tasks(30)));
+        let sizes: Vec<usize> = sent.iter().map(|(_, _, ids)| ids.len()).collect();
+        assert_eq!(sizes, vec![10]);
+    }
+
+    #[test]
     fn a_batch_is_split_over_the_free_slots_of_one_worker() {
         let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
         let t = Duration::ZERO;
