@@ -1106,6 +1106,26 @@ mod tests {
     }
 
     #[test]
+    fn each_request_goes_to_the_worker_with_the_smallest_share_of_its_capacity_in_use() {
+        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        for (worker, slots) in [("a", 1), ("b", 3)] {
+            let mut h = hello(worker);
+            if let Event::Hello { hello: Ok(h), .. } = &mut h {
+                h.slots = slots;
+            }
+            s.handle(Duration::ZERO, h);
+        }
+        // Times unknown: one evaluation per request, capacities 2 and 4 (one more than the
+        // slots). Shares in use before each send: a 0/2 = b 0/4 (ties to a), then 1/2 > 0/4,
+        // 1/2 > 1/4, 1/2 = 2/4 (a), 2/2 full, ...
+        let to: Vec<String> = sends(&s.start_round(Duration::ZERO, 0, tasks(6)))
+            .into_iter()
+            .map(|(_, w, _)| w)
+            .collect();
+        assert_eq!(to, ["a", "b", "b", "a", "b", "b"]);
+    }
+
+    #[test]
     fn a_request_carries_about_ten_milliseconds_of_work() {
         let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
         s.handle(Duration::ZERO, hello("a"));
