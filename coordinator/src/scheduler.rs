@@ -1008,13 +1008,24 @@ mod tests {
     }
 
     fn hello(worker: &str) -> Event {
+        hello_with_slots(worker, 1)
+    }
+
+    fn hello_with_slots(worker: &str, slots: u32) -> Event {
         Event::Hello {
             worker: worker.into(),
             hello: Ok(WorkerHello {
                 worker_id: worker.into(),
-                slots: 1,
+                slots,
                 simulator: "sim".into(),
             }),
+        }
+    }
+
+    /// Tells the lease clock that evaluations take `took`, often enough for it to know.
+    fn evaluations_take(s: &mut Scheduler, took: Duration) {
+        for _ in 0..8 {
+            s.clock.observe(took);
         }
     }
 
@@ -1083,9 +1094,7 @@ mod tests {
         let t = Duration::ZERO;
         s.handle(t, hello("a"));
         s.handle(t, hello("b"));
-        for _ in 0..8 {
-            s.clock.observe(Duration::from_micros(50));
-        }
+        evaluations_take(&mut s, Duration::from_micros(50));
         let out = s.start_round(t, 0, tasks(50));
         let sent = sends(&out);
         let sizes: Vec<usize> = sent.iter().map(|(_, _, ids)| ids.len()).collect();
@@ -1108,13 +1117,8 @@ mod tests {
     #[test]
     fn each_request_goes_to_the_worker_with_the_smallest_share_of_its_capacity_in_use() {
         let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
-        for (worker, slots) in [("a", 1), ("b", 3)] {
-            let mut h = hello(worker);
-            if let Event::Hello { hello: Ok(h), .. } = &mut h {
-                h.slots = slots;
-            }
-            s.handle(Duration::ZERO, h);
-        }
+        s.handle(Duration::ZERO, hello_with_slots("a", 1));
+        s.handle(Duration::ZERO, hello_with_slots("b", 3));
         // Times unknown: one evaluation per request, capacities 2 and 4 (one more than the
         // slots). Shares in use before each send: a 0/2 = b 0/4 (ties to a), then 1/2 > 0/4,
         // 1/2 > 1/4, 1/2 = 2/4 (a), 2/2 full, ...
@@ -1129,9 +1133,7 @@ mod tests {
     fn a_request_carries_about_ten_milliseconds_of_work() {
         let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
         s.handle(Duration::ZERO, hello("a"));
-        for _ in 0..8 {
-            s.clock.observe(Duration::from_millis(1));
-        }
+        evaluations_take(&mut s, Duration::from_millis(1));
         // 1-ms evaluations: 10 per request, and (not below 1 ms) no second request queued.
         let sent = sends(&s.start_round(Duration::ZERO, 0, tasks(30)));
         let sizes: Vec<usize> = sent.iter().map(|(_, _, ids)| ids.len()).collect();
@@ -1142,14 +1144,8 @@ mod tests {
     fn a_batch_is_split_over_the_free_slots_of_one_worker() {
         let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
         let t = Duration::ZERO;
-        let mut four = hello("a");
-        if let Event::Hello { hello: Ok(h), .. } = &mut four {
-            h.slots = 4;
-        }
-        s.handle(t, four);
-        for _ in 0..8 {
-            s.clock.observe(Duration::from_micros(50));
-        }
+        s.handle(t, hello_with_slots("a", 4));
+        evaluations_take(&mut s, Duration::from_micros(50));
         let sizes: Vec<usize> = sends(&s.start_round(t, 0, tasks(40)))
             .iter()
             .map(|(_, _, ids)| ids.len())
@@ -1313,9 +1309,7 @@ mod tests {
     fn with_a_worker_idle_the_scheduler_wakes_when_a_request_becomes_a_straggler() {
         let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
         s.handle(Duration::ZERO, hello("a"));
-        for _ in 0..8 {
-            s.clock.observe(Duration::from_micros(50));
-        }
+        evaluations_take(&mut s, Duration::from_micros(50));
         // 50 µs expected: a straggler after the 50-ms floor; its lease is the 2-s floor.
         let out = s.start_round(Duration::ZERO, 0, tasks(1));
         assert_eq!(sends(&out).len(), 1);
