@@ -376,20 +376,26 @@ impl Evolution {
             }
         }
         if boundary {
-            let GenePhase { freeze, draw, .. } = &self.phases[phase];
-            let best = self.champion_genome();
-            for x in &mut next {
-                for ((v, &b), _) in x.iter_mut().zip(&best).zip(freeze).filter(|(_, &f)| f) {
-                    *v = b;
-                }
-                for ((v, g), _) in x.iter_mut().zip(&self.genes).zip(draw).filter(|(_, &d)| d) {
-                    *v = self.rng.random_range(g.init.lo..=g.init.hi);
-                }
-            }
+            self.enter_phase(phase, &mut next);
         }
         self.population = next;
         self.fitness = next_fitness;
         self.generation += 1;
+    }
+
+    /// At the start of phase `phase`: its frozen genes set to the ending phase's best in every
+    /// individual of `next`, its drawn genes drawn afresh in their initialisation intervals.
+    fn enter_phase(&mut self, phase: usize, next: &mut [Vec<f64>]) {
+        let GenePhase { freeze, draw, .. } = &self.phases[phase];
+        let best = self.champion_genome();
+        for x in next {
+            for ((v, &b), _) in x.iter_mut().zip(&best).zip(freeze).filter(|(_, &f)| f) {
+                *v = b;
+            }
+            for ((v, g), _) in x.iter_mut().zip(&self.genes).zip(draw).filter(|(_, &d)| d) {
+                *v = self.rng.random_range(g.init.lo..=g.init.hi);
+            }
+        }
     }
 
     /// Takes the closing generation's best into the champion if it is strictly better (ties
