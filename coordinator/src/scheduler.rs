@@ -1268,14 +1268,21 @@ mod tests {
     }
 
     /// Answers every request in `out` (and those the answers bring) with `score_of(worker,
-    /// id)`; the commands the answers gave, and the workers each evaluation went to.
+    /// id)`; the commands the answers gave, and the workers each evaluation went to. Fails
+    /// past [`MAX_ANSWERED`] requests: a scheduler that never stops sending.
     fn answer_all(
         s: &mut Scheduler,
         out: Vec<Command>,
         score_of: impl Fn(&str, u64) -> f64,
     ) -> (Vec<Command>, BTreeMap<u64, Vec<String>>) {
         let (mut pending, mut given, mut went) = (sends(&out), Vec::new(), BTreeMap::new());
+        let mut answered = 0;
         while let Some((query, worker, ids)) = pending.pop() {
+            answered += 1;
+            assert!(
+                answered <= MAX_ANSWERED,
+                "{answered} requests and still sending"
+            );
             for id in &ids {
                 went.entry(*id)
                     .or_insert_with(Vec::new)
@@ -1294,6 +1301,9 @@ mod tests {
         }
         (given, went)
     }
+
+    /// Far more requests than any test's round needs (the largest has 50 tasks).
+    const MAX_ANSWERED: usize = 1000;
 
     fn records(commands: &[Command]) -> BTreeMap<usize, f64> {
         commands
@@ -1320,6 +1330,57 @@ mod tests {
         let copies = sends(&out);
         assert_eq!((copies.len(), copies[0].1.as_str()), (1, "b"), "{out:?}");
         assert_eq!(s.counters.straggler_duplicates, 1);
+    }
+
+    /// Evaluations of about 947 µs (ten per request, a worker may hold one request more than
+    /// its slots) of which the slowest took 60 ms: a lease of 300 ms per evaluation.
+    fn short_evaluations_one_slow(s: &mut Scheduler) {
+        for _ in 0..63 {
+            s.clock.observe(Duration::from_micros(10));
+        }
+        s.clock.observe(Duration::from_millis(60));
+        assert_eq!(s.clock.typical(), Some(Duration::from_nanos(947_343)));
+    }
+
+    fn leases(commands: &[Command]) -> Vec<Duration> {
+        commands
+            .iter()
+            .filter_map(|c| match c {
+                Command::Send { lease, .. } => Some(*lease),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_lease_covers_the_evaluations_ahead_on_the_workers_slots() {
+        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        s.handle(Duration::ZERO, hello_with_slots("a", 2));
+        short_evaluations_one_slow(&mut s);
+        let out = s.start_round(Duration::ZERO, 0, tasks(20));
+        // 10 evaluations each; the second waits behind 10 on two slots, 5 per slot.
+        let ms = Duration::from_millis;
+        assert_eq!(leases(&out), vec![ms(3000), ms(4500)], "{out:?}");
+    }
+
+    #[test]
+    fn a_request_is_a_straggler_after_three_times_its_work_and_the_work_ahead_of_it() {
+        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        s.handle(Duration::ZERO, hello("a"));
+        short_evaluations_one_slow(&mut s);
+        let out = s.start_round(Duration::ZERO, 0, tasks(20));
+        assert_eq!(sends(&out).len(), 2, "ten each, the second queued on a");
+        for w in ["b", "c"] {
+            assert!(s.handle(Duration::ZERO, hello(w)).is_empty());
+        }
+        // The first expects 9.5 ms (so the 50-ms floor), the second 20 × 947 µs after 10
+        // ahead of it: a straggler at 3 × 18.9 ms.
+        let copies = sends(&s.handle(STRAGGLER_FLOOR, Event::Tick));
+        assert_eq!(copies.len(), 1, "{copies:?}");
+        let second = Duration::from_nanos(3 * 20 * 947_343);
+        assert_eq!(s.next_wakeup(), Some(second));
+        let copies = sends(&s.handle(second, Event::Tick));
+        assert_eq!((copies.len(), copies[0].1.as_str()), (1, "c"), "{copies:?}");
     }
 
     #[test]
@@ -1361,6 +1422,7 @@ mod tests {
         assert_eq!(records(&given), want, "every result is the trusted one");
         assert!(went.values().all(|w| w.len() <= 2));
         assert_eq!(s.counters.quarantined_workers, 2, "{:?}", s.counters);
+        assert_eq!(s.counters.mismatches, 2, "each caught by its first lie");
         assert!(s.is_quarantined("liar") && s.is_quarantined("colluder"));
         assert!(!s.is_quarantined("local"));
         assert_eq!(s.counters.rollbacks, 0, "nothing was taken on trust");
