@@ -1007,6 +1007,12 @@ mod tests {
         assert_eq!(c.typical(), Some(Duration::from_millis(10)));
     }
 
+    /// A scheduler of run "r", job digest "d" and simulator "sim"; leases of 5 s until
+    /// evaluation times are known.
+    fn scheduler() -> Scheduler {
+        Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5))
+    }
+
     fn hello(worker: &str) -> Event {
         hello_with_slots(worker, 1)
     }
@@ -1090,7 +1096,7 @@ mod tests {
 
     #[test]
     fn short_evaluations_travel_in_batches_split_evenly() {
-        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let mut s = scheduler();
         let t = Duration::ZERO;
         s.handle(t, hello("a"));
         s.handle(t, hello("b"));
@@ -1116,7 +1122,7 @@ mod tests {
 
     #[test]
     fn each_request_goes_to_the_worker_with_the_smallest_share_of_its_capacity_in_use() {
-        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let mut s = scheduler();
         s.handle(Duration::ZERO, hello_with_slots("a", 1));
         s.handle(Duration::ZERO, hello_with_slots("b", 3));
         // Times unknown: one evaluation per request, capacities 2 and 4 (one more than the
@@ -1131,7 +1137,7 @@ mod tests {
 
     #[test]
     fn a_request_carries_about_ten_milliseconds_of_work() {
-        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let mut s = scheduler();
         s.handle(Duration::ZERO, hello("a"));
         evaluations_take(&mut s, Duration::from_millis(1));
         // 1-ms evaluations: 10 per request, and (not below 1 ms) no second request queued.
@@ -1142,7 +1148,7 @@ mod tests {
 
     #[test]
     fn a_batch_is_split_over_the_free_slots_of_one_worker() {
-        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let mut s = scheduler();
         let t = Duration::ZERO;
         s.handle(t, hello_with_slots("a", 4));
         evaluations_take(&mut s, Duration::from_micros(50));
@@ -1155,7 +1161,7 @@ mod tests {
 
     #[test]
     fn a_workers_failure_is_a_failed_evaluation_sent_again_not_a_malformed_reply() {
-        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let mut s = scheduler();
         let t = Duration::ZERO;
         s.handle(t, hello("a"));
         let out = s.start_round(t, 3, tasks(1));
@@ -1172,7 +1178,7 @@ mod tests {
 
     #[test]
     fn a_worker_refusing_every_request_stops_the_run_after_five_refusals() {
-        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let mut s = scheduler();
         let t = Duration::ZERO;
         s.handle(t, hello("a"));
         let mut out = s.start_round(t, 4, tasks(1));
@@ -1196,7 +1202,7 @@ mod tests {
 
     #[test]
     fn replies_after_the_answer_are_counted_by_what_they_are() {
-        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let mut s = scheduler();
         let t = Duration::ZERO;
         s.handle(t, hello("a"));
         let (query, worker, ids) = sends(&s.start_round(t, 0, tasks(1))).remove(0);
@@ -1244,7 +1250,7 @@ mod tests {
 
     #[test]
     fn an_expired_lease_is_a_time_out_on_the_schedulers_own_clock() {
-        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let mut s = scheduler();
         s.handle(Duration::ZERO, hello("a"));
         let out = s.start_round(Duration::ZERO, 0, tasks(1));
         let (query, _, _) = sends(&out).remove(0);
@@ -1263,8 +1269,7 @@ mod tests {
             probation,
         };
         let trusted = trusted.iter().map(|t| t.to_string());
-        Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5))
-            .with_verifier(Verifier::new(config, trusted))
+        scheduler().with_verifier(Verifier::new(config, trusted))
     }
 
     /// Answers every request in `out` (and those the answers bring) with `score_of(worker,
@@ -1317,7 +1322,7 @@ mod tests {
 
     #[test]
     fn with_a_worker_idle_the_scheduler_wakes_when_a_request_becomes_a_straggler() {
-        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let mut s = scheduler();
         s.handle(Duration::ZERO, hello("a"));
         evaluations_take(&mut s, Duration::from_micros(50));
         // 50 µs expected: a straggler after the 50-ms floor; its lease is the 2-s floor.
@@ -1354,7 +1359,7 @@ mod tests {
 
     #[test]
     fn a_lease_covers_the_evaluations_ahead_on_the_workers_slots() {
-        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let mut s = scheduler();
         s.handle(Duration::ZERO, hello_with_slots("a", 2));
         short_evaluations_one_slow(&mut s);
         let out = s.start_round(Duration::ZERO, 0, tasks(20));
@@ -1365,7 +1370,7 @@ mod tests {
 
     #[test]
     fn a_request_is_a_straggler_after_three_times_its_work_and_the_work_ahead_of_it() {
-        let mut s = Scheduler::new("r".into(), "d".into(), "sim".into(), Duration::from_secs(5));
+        let mut s = scheduler();
         s.handle(Duration::ZERO, hello("a"));
         short_evaluations_one_slow(&mut s);
         let out = s.start_round(Duration::ZERO, 0, tasks(20));

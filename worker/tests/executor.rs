@@ -546,7 +546,7 @@ fn hold_remaining_with_root_reset(m: f64, steps: u32) -> Vec<f64> {
 fn a_reset_due_between_steps_fires_on_the_next_one_and_its_epoch_begins_at_its_time() {
     // Due at 0.95 s: it fires on the step at 1.0 s, the hold restarting at 0.95 s.
     let left = hold_remaining_with_root_reset(0.95, 12);
-    assert!((left[9] - 0.0).abs() < 1e-12, "{left:?}");
+    assert!(left[9].abs() < 1e-12, "{left:?}");
     assert!((left[10] - 0.45).abs() < 1e-12, "{left:?}");
     assert!((left[11] - 0.35).abs() < 1e-12, "{left:?}");
 }
