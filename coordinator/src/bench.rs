@@ -62,11 +62,11 @@ fn process_cpu() -> Duration {
 }
 
 fn load(path: &Path, generations: Option<u32>) -> Result<Job, BenchError> {
-    let mut job = Job::load(path)?;
-    if let Some(g) = generations {
-        job.file.ga.generations = g;
-    }
-    Ok(job)
+    let job = Job::load(path)?;
+    Ok(match generations {
+        Some(g) => job.with_generations(g)?,
+        None => job,
+    })
 }
 
 /// Runs `job` once on `evaluators` (local workers when `workers > 0`) and measures it.
@@ -105,10 +105,10 @@ async fn measure(
             }
         }
     };
-    let name = job.file.name.clone();
+    let name = job.name().to_string();
     let config = RunConfig {
         job: job.clone(),
-        seed: job.file.seed,
+        seed: job.seed(),
         run_id: format!("bench-{}-{workers}-{}", name, std::process::id()),
         run_dir: out.join(format!("{name}-{}", label.replace([' ', '×'], ""))),
         evaluators,

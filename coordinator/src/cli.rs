@@ -210,11 +210,11 @@ impl RunArgs {
         };
         let run_dir = match (self.resume.take(), self.out.take()) {
             (Some(dir), _) | (None, Some(dir)) => dir,
-            (None, None) => PathBuf::from("runs").join(format!("{}-{run_id}", job.file.name)),
+            (None, None) => PathBuf::from("runs").join(format!("{}-{run_id}", job.name())),
         };
         let seed = resume
             .as_ref()
-            .map_or(self.seed.unwrap_or(job.file.seed), |c| c.seed);
+            .map_or(self.seed.unwrap_or(job.seed()), |c| c.seed);
         let evaluators = if self.eval.in_process {
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
             Evaluators::InProcess {

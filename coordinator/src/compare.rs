@@ -5,7 +5,7 @@ use crate::checkpoint::Checkpoint;
 use crate::cli::{CliError, CompareArgs, EvalArgs, RunArgs};
 use crate::local::{free_loopback_port, LocalWorkers};
 use crate::run::{Evaluators, RunError};
-use protocol::job::PopulationSize;
+use protocol::ga::PopulationSize;
 use protocol::{Job, JobError};
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -137,7 +137,7 @@ pub struct Comparison {
 }
 
 fn line_at(text: &str, at: usize) -> usize {
-    text[..at.min(text.len())].matches('\n').count() + 1
+    protocol::Source::new("", text).line_at(at)
 }
 
 fn population_text(p: &PopulationSize) -> String {
@@ -150,8 +150,8 @@ fn population_text(p: &PopulationSize) -> String {
 fn budget_text(job: &Job) -> String {
     format!(
         "population {}, {} generations",
-        population_text(&job.file.ga.population),
-        job.file.ga.generations
+        population_text(&job.ga().population),
+        job.ga().generations
     )
 }
 
@@ -185,36 +185,36 @@ impl Comparison {
         file.validate().map_err(|(span, m)| invalid(span, m))?;
         let mut jobs: Vec<Job> = Vec::with_capacity(file.jobs.len());
         for entry in &file.jobs {
-            let mut job =
-                Job::load(&base.join(entry.job.get_ref())).map_err(|error| CompareError::Job {
-                    origin: origin.to_string(),
-                    line: line_at(text, entry.job.span().start),
-                    error,
-                })?;
+            let job_error = |error| CompareError::Job {
+                origin: origin.to_string(),
+                line: line_at(text, entry.job.span().start),
+                error,
+            };
+            let mut job = Job::load(&base.join(entry.job.get_ref())).map_err(job_error)?;
             if let Some(g) = generations {
-                job.file.ga.generations = g;
+                job = job.with_generations(g).map_err(job_error)?;
             }
-            if let Some(other) = jobs.iter().find(|j| j.file.name == job.file.name) {
+            if let Some(other) = jobs.iter().find(|j| j.name() == job.name()) {
                 return Err(invalid(
                     entry.job.span(),
                     format!(
                         "two jobs are named `{}`; their runs would share a directory",
-                        other.file.name
+                        other.name()
                     ),
                 ));
             }
             let first = jobs.first().unwrap_or(&job);
-            let same = first.file.ga.population == job.file.ga.population
-                && first.file.ga.generations == job.file.ga.generations;
+            let same = first.ga().population == job.ga().population
+                && first.ga().generations == job.ga().generations;
             if !same && !file.allow_different_budgets {
                 return Err(invalid(
                     entry.job.span(),
                     format!(
                         "job `{}` has {}, job `{}` has {}: a comparison runs every job with the \
                          same budget (or set allow_different_budgets = true)",
-                        job.file.name,
+                        job.name(),
                         budget_text(&job),
-                        first.file.name,
+                        first.name(),
                         budget_text(first)
                     ),
                 ));
@@ -223,9 +223,9 @@ impl Comparison {
         }
         let baseline = jobs
             .iter()
-            .position(|j| &j.file.name == file.baseline.get_ref())
+            .position(|j| &j.name() == file.baseline.get_ref())
             .ok_or_else(|| {
-                let names: Vec<&str> = jobs.iter().map(|j| j.file.name.as_str()).collect();
+                let names: Vec<&str> = jobs.iter().map(|j| j.name()).collect();
                 invalid(
                     file.baseline.span(),
                     format!(
@@ -312,8 +312,8 @@ fn previous(dir: &Path, job: &Job, seed: u64) -> Previous {
         return Previous::Nothing;
     };
     let same = checkpoint.seed == seed
-        && checkpoint.job_source == job.source
-        && checkpoint.evolution.config() == &job.file.ga;
+        && checkpoint.job_source == job.source()
+        && checkpoint.evolution.config() == job.ga();
     match (same, checkpoint.evolution.finished()) {
         (true, true) if dir.join("summary.toml").is_file() => Previous::Done,
         (true, false) => Previous::Unfinished(Box::new(checkpoint)),
@@ -351,7 +351,7 @@ pub fn table(c: &Comparison, results: &[RunResult]) -> String {
         results.iter().filter(|r| r.job == job).map(f).collect()
     };
     let baseline = &c.jobs[c.baseline];
-    let baseline_mean = mean_std(&column(&baseline.file.name, |r| r.final_mean)).0;
+    let baseline_mean = mean_std(&column(&baseline.name(), |r| r.final_mean)).0;
     let baseline_thesis = c.file.jobs[c.baseline].thesis_mean;
     let seeds: Vec<String> = c.file.seeds.get_ref().iter().map(u64::to_string).collect();
     let budgets: Vec<String> = c.jobs.iter().map(budget_text).collect();
@@ -362,7 +362,7 @@ pub fn table(c: &Comparison, results: &[RunResult]) -> String {
             .jobs
             .iter()
             .zip(&budgets)
-            .map(|(j, b)| format!("`{}` {b}", j.file.name))
+            .map(|(j, b)| format!("`{}` {b}", j.name()))
             .collect();
         format!("budgets differ: {}", each.join("; "))
     };
@@ -375,14 +375,14 @@ pub fn table(c: &Comparison, results: &[RunResult]) -> String {
          dissertation's final average fitness, where it gives one.\n\n",
         c.file.name,
         seeds.join(", "),
-        baseline.file.name
+        baseline.name()
     );
     md.push_str(
         "| job | seeds | final mean | final best | best ever | ratio | thesis | thesis ratio | wall (s) |\n\
          |---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for (job, entry) in c.jobs.iter().zip(&c.file.jobs) {
-        let name = &job.file.name;
+        let name = job.name();
         let means = column(name, |r| r.final_mean);
         let (thesis, thesis_ratio) = match (entry.thesis_mean, baseline_thesis) {
             (Some(t), Some(b)) => (t.to_string(), ratio(t, b)),
@@ -453,8 +453,8 @@ pub async fn compare(
     let mut results = Vec::with_capacity(total);
     for job in &c.jobs {
         for &seed in seeds {
-            let name = &job.file.name;
-            let dir = out.join(name).join(format!("seed-{seed}"));
+            let name = job.name().to_string();
+            let dir = out.join(&name).join(format!("seed-{seed}"));
             let n = results.len() + 1;
             let resume = match previous(&dir, job, seed) {
                 Previous::Done => {
@@ -462,7 +462,7 @@ pub async fn compare(
                         "run {n}/{total}: {name} seed {seed} finished already ({})",
                         dir.display()
                     );
-                    results.push(read_run(&dir, name, seed)?);
+                    results.push(read_run(&dir, &name, seed)?);
                     continue;
                 }
                 Previous::Unfinished(checkpoint) => Some(checkpoint),
@@ -493,7 +493,7 @@ pub async fn compare(
                 seed,
                 error,
             })?;
-            let result = read_run(&dir, name, seed)?;
+            let result = read_run(&dir, &name, seed)?;
             info!(job = %name, seed, final_mean = result.final_mean, best_ever = result.best_ever, wall_s = result.wall_s, "run finished");
             results.push(result);
         }
@@ -595,7 +595,7 @@ mod tests {
         let c = Comparison::parse(GOOD, "c.toml", &jobs_dir(), Some(3)).unwrap();
         assert_eq!(c.jobs.len(), 2);
         assert_eq!(c.baseline, 0);
-        assert!(c.jobs.iter().all(|j| j.file.ga.generations == 3));
+        assert!(c.jobs.iter().all(|j| j.ga().generations == 3));
     }
 
     #[test]

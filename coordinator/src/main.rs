@@ -63,8 +63,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         None => {
             let (job, resume) = cli.run.load_job()?;
             if cli.run.describe {
-                println!("job {} ({})", job.file.name, job.digest);
-                println!("{}", job.layout.describe());
+                println!("job {} ({})", job.name(), job.digest());
+                println!("{}", job.layout().describe());
                 print!("{}", job.describe_phases());
                 return Ok(());
             }

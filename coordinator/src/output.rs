@@ -69,7 +69,7 @@ impl Best {
         } = *champion;
         let genome = genome.clone();
         let genes = job
-            .layout
+            .layout()
             .genes()
             .iter()
             .zip(&genome)
@@ -79,8 +79,8 @@ impl Best {
             .network(&genome, phase as usize)
             .expect("a genome the GA made fits its layout and phases");
         Best {
-            job: job.file.name.clone(),
-            digest: job.digest.clone(),
+            job: job.name().to_string(),
+            digest: job.digest().to_string(),
             phase,
             generation,
             index,

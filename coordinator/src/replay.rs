@@ -79,20 +79,20 @@ pub fn episode_of(
     origin: &str,
     steps: Option<u32>,
 ) -> Result<worker::Episode, ReplayError> {
-    if best.digest != job.digest {
-        tracing::warn!(theirs = %best.digest, ours = %job.digest, "best.toml was evolved on another version of this job file");
+    if best.digest != job.digest() {
+        tracing::warn!(theirs = %best.digest, ours = %job.digest(), "best.toml was evolved on another version of this job file");
     }
     let phase = best.phase as usize;
     let network = job
         .network(&best.genome, phase)
         .map_err(|e| ReplayError::Mismatch {
             path: origin.to_string(),
-            job: job.file.name.clone(),
+            job: job.name().to_string(),
             reason: e.to_string(),
         })?;
     let evaluated = job.steps_of(phase);
     let steps = steps.unwrap_or(evaluated);
-    let episode = worker::replay_phase_for(job, &network, best.seed, phase, steps)
+    let episode = worker::record(job, &network, best.seed, phase, steps)
         .map_err(|e| ReplayError::Evaluation(e.to_string()))?;
     let replayed = episode.evaluation.fitness;
     if steps != evaluated {
@@ -115,8 +115,8 @@ pub fn episode_of(
 /// For a scene with a gait: `walked D m in T s, S steps, fell: yes|no`, the gait body's forward
 /// distance, the time simulated, the alternating footsteps and whether the robot fell.
 pub fn walk_line(job: &Job, e: &Evaluation) -> Option<String> {
-    match &job.file.scene {
-        protocol::scene::Scene::Robot(r) if r.gait.is_some() => {}
+    match &job.scene() {
+        protocol::scene::Scene::Robot(r) if r.spec.gait.is_some() => {}
         _ => return None,
     }
     let get = |name: &str| {

@@ -211,7 +211,7 @@ pub fn write_run_report(job: &Job, dir: &Path) -> Result<PathBuf, ReportError> {
     let steps = job.replay_steps(best.phase as usize);
     let episode = crate::replay::episode_of(job, &best, "the champion", Some(steps))?;
     let stage = Stage::of(job, &episode).map_err(render::RenderError::from)?;
-    let mut html = page_start(&format!("{}: run report", job.file.name));
+    let mut html = page_start(&format!("{}: run report", job.name()));
     let summary = read("summary.toml").unwrap_or_default();
     let _ = writeln!(
         html,
@@ -240,8 +240,8 @@ pub fn write_run_report(job: &Job, dir: &Path) -> Result<PathBuf, ReportError> {
     let _ = writeln!(
         html,
         "<section id=\"job\"><h2>Job</h2><details><summary>{}</summary><pre>{}</pre></details></section>",
-        escape(&job.file.name),
-        escape(&job.source)
+        escape(&job.name()),
+        escape(&job.source())
     );
     html.push_str(&page_end());
     let path = dir.join("report.html");

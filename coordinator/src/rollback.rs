@@ -99,15 +99,15 @@ mod tests {
     fn a_roll_back_restores_the_generation_its_rows_and_keeps_older_states_for_another() {
         let job = job();
         let tmp = tempfile::tempdir().unwrap();
-        let genes = job.layout.genes().to_vec();
+        let genes = job.layout().genes().to_vec();
         let evolution =
-            Evolution::try_with_phases(job.file.ga.clone(), genes, job.gene_phases(), 5).unwrap();
+            Evolution::try_with_phases(job.ga().clone(), genes, job.gene_phases(), 5).unwrap();
         let mut state = Checkpoint::new(
             "r".into(),
             5,
-            job.file.name.clone(),
-            job.source.clone(),
-            job.includes.clone(),
+            job.name().to_string(),
+            job.source().to_string(),
+            job.includes().clone(),
             evolution,
         );
         let mut dir = RunDir::create(tmp.path()).unwrap();

@@ -10,7 +10,7 @@ use crate::rollback::{RollBackError, Snapshots};
 use crate::scheduler::{Counters, Task};
 use crate::verify::{Verifier, VerifyConfig};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use protocol::message::{EvalFailure, JobBundle, Score};
+use protocol::message::{EvalFailure, EvalItem, JobBundle, Score};
 use protocol::{keys, Envelope, Job, Message, MessageError};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -171,7 +171,7 @@ struct Bus {
 }
 
 /// Runs the job to its end (or until `shutdown`).
-#[instrument(skip_all, fields(job = %config.job.file.name, run = %config.run_id, seed = config.seed))]
+#[instrument(skip_all, fields(job = %config.job.name(), run = %config.run_id, seed = config.seed))]
 pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summary, RunError> {
     let (mut state, mut dir) = open_run(&config)?;
     let mut bus = match &config.evaluators {
@@ -205,7 +205,7 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
     let mut summary = summarise(&config, &state, &dir, &last, started, evaluated)?;
     summary.dispatch = counters.unwrap_or_default();
     dir.write_summary(&summary)?;
-    dir.write_plot(&format!("{} (seed {})", config.job.file.name, config.seed))?;
+    dir.write_plot(&format!("{} (seed {})", config.job.name(), config.seed))?;
     if state.evolution.champion().is_some() {
         if let Err(e) = crate::report::write_run_report(&config.job, &dir.path) {
             tracing::warn!("report.html not written: {e}");
@@ -237,17 +237,17 @@ fn open_run(config: &RunConfig) -> Result<(Checkpoint, RunDir), RunError> {
         return Ok(((**checkpoint).clone(), dir));
     }
     let evolution = Evolution::try_with_phases(
-        job.file.ga.clone(),
-        job.layout.genes().to_vec(),
+        job.ga().clone(),
+        job.layout().genes().to_vec(),
         job.gene_phases(),
         config.seed,
     )?;
     let state = Checkpoint::new(
         config.run_id.clone(),
         config.seed,
-        job.file.name.clone(),
-        job.source.clone(),
-        job.includes.clone(),
+        job.name().to_string(),
+        job.source().to_string(),
+        job.includes().clone(),
         evolution,
     );
     Ok((state, RunDir::create(&config.run_dir)?))
@@ -295,7 +295,7 @@ async fn start_bus(config: &RunConfig, shutdown: &CancellationToken) -> Result<B
     let mut dispatcher = Dispatcher::new(
         session.clone(),
         config.run_id.clone(),
-        job.digest.clone(),
+        job.digest().to_string(),
         worker::SIMULATOR.to_string(),
         *initial_lease,
         Verifier::new(verify.clone(), workers.ids.iter().chain(trusted).cloned()),
@@ -367,7 +367,7 @@ async fn run_generation(
     let job = &config.job;
     let generation = state.evolution.generation();
     let phase = state.evolution.phase();
-    if let Some(p) = job.phases.get(phase).filter(|p| p.start == generation) {
+    if let Some(p) = job.phases().get(phase).filter(|p| p.start == generation) {
         let formula = job.formula_of(phase).text();
         info!(phase = %p.name, generation, subnetworks = ?p.subnetworks, formula, "phase starts");
     }
@@ -469,7 +469,7 @@ fn close_generation(
         workers,
     } = done;
     let phase_name = job
-        .phases
+        .phases()
         .get(state.evolution.phase())
         .map(|p| p.name.clone());
     let before = state.evolution.champion().map(|c| (c.phase, c.generation));
@@ -511,14 +511,14 @@ fn summarise(
         None => None,
     };
     Ok(Summary {
-        job: job.file.name.clone(),
+        job: job.name().to_string(),
         run_id: config.run_id.clone(),
         seed: config.seed,
         generations: last.generation + 1,
         evaluations: last.evaluations,
         best_fitness: state.evolution.champion().map_or(f64::NAN, |c| c.fitness),
         phase: job
-            .phases
+            .phases()
             .get(job.phase_at(last.generation))
             .map(|p| p.name.clone()),
         exploded: state.exploded,
@@ -551,14 +551,14 @@ async fn serve_job(
     job: &Job,
     shutdown: CancellationToken,
 ) -> Result<(), RunError> {
-    let key = keys::job(run_id, &job.digest);
+    let key = keys::job(run_id, &job.digest());
     let frame = Envelope::encode(&Message::Job(JobBundle {
-        digest: job.digest.clone(),
-        source: job.source.clone(),
-        includes: job.includes.clone(),
+        digest: job.digest().to_string(),
+        source: job.source().to_string(),
+        includes: job.includes().clone(),
     }))
     .map_err(|error| RunError::Bundle {
-        job: job.file.name.clone(),
+        job: job.name().to_string(),
         error,
     })?;
     let queryable = session.declare_queryable(&key).await?;
@@ -609,13 +609,21 @@ fn evaluate_in_process(
             let Some(t) = tasks.get(i) else {
                 return Ok(done);
             };
-            let score = worker::evaluate_guarded(job, &t.genome, t.seed, t.phase as usize)
-                .map_err(|failure| RunError::Evaluation {
-                    index: t.index,
-                    failure,
-                })?;
+            let item = EvalItem {
+                eval_id: t.index as u64,
+                genome: t.genome.clone(),
+                seed: t.seed,
+                phase: t.phase,
+            };
+            let score =
+                worker::answer(job, &item)
+                    .outcome
+                    .map_err(|failure| RunError::Evaluation {
+                        index: t.index,
+                        failure,
+                    })?;
             bar.inc(1);
-            done.push((i, Score::from(&score)));
+            done.push((i, score));
         }
     };
     let mut scores = vec![None; tasks.len()];

@@ -1,4 +1,5 @@
-//! One evolvable quantity: its initialisation interval, feasible interval, or fixed value (SPEC §2).
+//! One evolvable quantity: its initialisation interval, feasible interval, or fixed value (§4.2,
+//! §4.7; docs/trigger-networks.md, "Gene counts beside the thesis's").
 
 use serde::{Deserialize, Serialize};
 

@@ -1,236 +1,18 @@
-//! Job files (`scenarios/*.toml`): their schema, loading with file/line errors, validation, digest.
+//! Job files (`scenarios/*.toml`): the file as written ([`JobFile`]), and the [`Job`] it compiles
+//! to — scene, layout, formula and phases checked against each other — with the texts workers
+//! receive and the digest that names them.
 
 use crate::fitness::{FitnessSpec, Formula};
-use crate::layout::{Layout, NetworkSpec};
-use crate::phase::{Phase, PhaseSpec};
-use crate::robot::Robot;
-use crate::scene::{RobotScene, Scene};
+use crate::ga::GaConfig;
+use crate::layout::{Layout, LayoutError};
+use crate::network::Network;
+use crate::network_spec::NetworkSpec;
+use crate::phase::{self, GenePhase, Phase, PhaseSpec};
+use crate::scene::{Scene, SceneSpec};
+use crate::source::{Includes, JobError, Source};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::fmt::Write as _;
 use std::path::Path;
-
-/// Files a job names (robot descriptions): the path as the job writes it, and the file's text.
-pub type Includes = BTreeMap<String, String>;
-
-#[derive(Debug, thiserror::Error)]
-pub enum JobError {
-    #[error("{origin}: cannot read the file: {source}")]
-    Read {
-        origin: String,
-        source: std::io::Error,
-    },
-    #[error("{origin}: {message}")]
-    Syntax { origin: String, message: String },
-    #[error("{origin}:{line}: {message}")]
-    Invalid {
-        origin: String,
-        line: usize,
-        message: String,
-    },
-}
-
-/// A probability in [0, 1].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "f64", into = "f64")]
-pub struct Probability(pub f64);
-
-impl TryFrom<f64> for Probability {
-    type Error = String;
-    fn try_from(p: f64) -> Result<Self, String> {
-        if (0.0..=1.0).contains(&p) {
-            Ok(Probability(p))
-        } else {
-            Err(format!("expected a probability in [0, 1], found {p}"))
-        }
-    }
-}
-
-impl From<Probability> for f64 {
-    fn from(p: Probability) -> f64 {
-        p.0
-    }
-}
-
-/// Population size: a number, or `{ max = 200, min = 50 }` shrinking linearly over the generations.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum PopulationSize {
-    Fixed(usize),
-    Shrinking { max: usize, min: usize },
-}
-
-impl PopulationSize {
-    /// The population size in generation `g` (0-based) of `generations`.
-    pub fn at(&self, g: u32, generations: u32) -> usize {
-        match *self {
-            PopulationSize::Fixed(n) => n,
-            PopulationSize::Shrinking { max, min } => {
-                if generations <= 1 {
-                    return max;
-                }
-                let frac = f64::from(g.min(generations - 1)) / f64::from(generations - 1);
-                (max as f64 - frac * (max - min) as f64).round() as usize
-            }
-        }
-    }
-
-    pub fn max(&self) -> usize {
-        match *self {
-            PopulationSize::Fixed(n) => n,
-            PopulationSize::Shrinking { max, .. } => max,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Selection {
-    /// Fitness-proportionate roulette wheel, eq. 4.1 (the thesis's choice).
-    #[default]
-    Roulette,
-    /// k-way tournament (`tournament_size`).
-    Tournament,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Initialisation {
-    /// Uniform in each gene's initialisation interval.
-    #[default]
-    Uniform,
-    /// Uniform, but each new individual at least `min_distance` (normalised) from those placed (§2.3.1).
-    NonClustering,
-}
-
-fn default_b() -> f64 {
-    5.0
-}
-fn default_tournament() -> usize {
-    2
-}
-fn default_min_distance() -> f64 {
-    0.1
-}
-
-/// BLX-α crossover, applied to a pair with probability `p`; α decreases linearly from `alpha_max`
-/// to `alpha_min` (§4.2.3). `alpha = a` sets both.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "RawCrossover")]
-pub struct Crossover {
-    pub p: f64,
-    pub alpha_max: f64,
-    pub alpha_min: f64,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawCrossover {
-    p: Probability,
-    alpha: Option<f64>,
-    alpha_max: Option<f64>,
-    alpha_min: Option<f64>,
-}
-
-impl TryFrom<RawCrossover> for Crossover {
-    type Error = String;
-    fn try_from(r: RawCrossover) -> Result<Self, String> {
-        let (alpha_max, alpha_min) = match (r.alpha, r.alpha_max, r.alpha_min) {
-            (Some(a), None, None) => (a, a),
-            (None, Some(max), Some(min)) => (max, min),
-            _ => return Err("give either `alpha`, or both `alpha_max` and `alpha_min`".into()),
-        };
-        if !(alpha_min >= 0.0 && alpha_max >= alpha_min && alpha_max.is_finite()) {
-            return Err(format!("expected 0 <= alpha_min <= alpha_max, found alpha_min {alpha_min}, alpha_max {alpha_max}"));
-        }
-        Ok(Crossover {
-            p: r.p.0,
-            alpha_max,
-            alpha_min,
-        })
-    }
-}
-
-/// Non-uniform mutation (§4.2.4) per gene with probability `p`; `b` shapes how fast the step shrinks.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Mutation {
-    pub p: Probability,
-    #[serde(default = "default_b")]
-    pub b: f64,
-}
-
-/// The `[ga]` table of a job.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GaConfig {
-    pub population: PopulationSize,
-    /// The generation budget g_max.
-    pub generations: u32,
-    #[serde(default)]
-    pub selection: Selection,
-    #[serde(default = "default_tournament")]
-    pub tournament_size: usize,
-    /// Probability reversal, eq. 4.2, for fitness that is a distance to minimise.
-    #[serde(default)]
-    pub reverse: bool,
-    /// The best `elitism` individuals pass unchanged to the next generation (thesis: 0).
-    #[serde(default)]
-    pub elitism: usize,
-    #[serde(default)]
-    pub init: Initialisation,
-    #[serde(default = "default_min_distance")]
-    pub min_distance: f64,
-    pub crossover: Crossover,
-    pub mutation: Mutation,
-    /// Stop once a generation's mean fitness reaches this.
-    #[serde(default)]
-    pub target_mean: Option<f64>,
-    /// Stop once a generation's best fitness reaches this.
-    #[serde(default)]
-    pub target_best: Option<f64>,
-}
-
-impl GaConfig {
-    pub fn validate(&self) -> Result<(), String> {
-        let (max, min) = match self.population {
-            PopulationSize::Fixed(n) => (n, n),
-            PopulationSize::Shrinking { max, min } => (max, min),
-        };
-        if min < 2 || min > max {
-            return Err(format!(
-                "ga.population needs 2 <= min <= max, found min {min}, max {max}"
-            ));
-        }
-        if self.generations == 0 {
-            return Err("ga.generations must be at least 1".into());
-        }
-        if self.elitism >= min {
-            return Err(format!(
-                "ga.elitism ({}) must be below the population size ({min})",
-                self.elitism
-            ));
-        }
-        if self.selection == Selection::Tournament && !(1..=min).contains(&self.tournament_size) {
-            return Err(format!(
-                "ga.tournament_size must be in 1..={min}, found {}",
-                self.tournament_size
-            ));
-        }
-        if !(self.mutation.b.is_finite() && self.mutation.b >= 0.0) {
-            return Err(format!(
-                "ga.mutation.b must be a number >= 0, found {}",
-                self.mutation.b
-            ));
-        }
-        if !(0.0..=1.0).contains(&self.min_distance) {
-            return Err(format!(
-                "ga.min_distance must be in [0, 1], found {}",
-                self.min_distance
-            ));
-        }
-        Ok(())
-    }
-}
 
 fn default_steps() -> u32 {
     3000
@@ -261,7 +43,7 @@ pub struct JobFile {
     pub description: String,
     /// The one seed that drives everything random in a run.
     pub seed: u64,
-    pub scene: Scene,
+    pub scene: SceneSpec,
     #[serde(default = "default_simulation")]
     pub simulation: SimulationSpec,
     pub network: NetworkSpec,
@@ -281,26 +63,28 @@ fn default_simulation() -> SimulationSpec {
     }
 }
 
-/// A loaded, validated job: the file, its compiled layout and formula, and its content digest.
+/// A loaded, checked job: what its file says, compiled; its texts; its digest. A job is never
+/// changed after it is made: [`Job::with_generations`] makes another, with its own digest.
 #[derive(Debug, Clone)]
 pub struct Job {
-    pub file: JobFile,
-    pub layout: Layout,
-    pub formula: Formula,
+    name: String,
+    description: String,
+    seed: u64,
+    scene: Scene,
+    simulation: SimulationSpec,
+    ga: GaConfig,
+    /// `[fitness] worst`.
+    worst: f64,
+    layout: Layout,
+    formula: Formula,
     /// The `[[phases]]`, checked; empty: one phase of the whole network.
-    pub phases: Vec<Phase>,
+    phases: Vec<Phase>,
     /// The job file's text, as sent to workers.
-    pub source: String,
+    source: String,
     /// The files the job names, sent to workers with it.
-    pub includes: Includes,
+    includes: Includes,
     /// BLAKE3 of `source` and `includes`, hex: how workers name and cache the job.
-    pub digest: String,
-}
-
-/// The 1-based line of the first occurrence of `needle` in `text` (1 if absent).
-pub(crate) fn line_of(text: &str, needle: &str) -> usize {
-    text.find(needle)
-        .map_or(1, |at| text[..at].matches('\n').count() + 1)
+    digest: String,
 }
 
 impl Job {
@@ -311,81 +95,90 @@ impl Job {
             source,
         })?;
         let mut includes = Includes::new();
-        if let Ok(JobFile {
-            scene: Scene::Robot(r),
-            ..
-        }) = toml::from_str::<JobFile>(&text)
-        {
-            let at = path.parent().unwrap_or(Path::new("")).join(&r.robot);
-            let robot = std::fs::read_to_string(&at).map_err(|source| JobError::Read {
+        let named = toml::from_str::<JobFile>(&text).ok();
+        if let Some(robot) = named.as_ref().and_then(|f| f.scene.robot_file()) {
+            let at = path.parent().unwrap_or(Path::new("")).join(robot);
+            let body = std::fs::read_to_string(&at).map_err(|source| JobError::Read {
                 origin: at.display().to_string(),
                 source,
             })?;
-            includes.insert(r.robot, robot);
+            includes.insert(robot.to_string(), body);
         }
         Self::parse_with(&text, &origin, includes)
     }
 
-    /// Parses and validates a job's text that names no other file; `origin` names it in errors
+    /// Parses and checks a job's text that names no other file; `origin` names it in errors
     /// (a path, or `job <digest>`).
     pub fn parse(text: &str, origin: &str) -> Result<Self, JobError> {
         Self::parse_with(text, origin, Includes::new())
     }
 
-    /// Parses and validates a job's text with the files it names (its robot description).
+    /// Parses and checks a job's text with the files it names (its robot description).
     pub fn parse_with(text: &str, origin: &str, includes: Includes) -> Result<Self, JobError> {
-        let mut file: JobFile = toml::from_str(text).map_err(|e| JobError::Syntax {
-            origin: origin.to_string(),
-            message: e.to_string(),
-        })?;
-        let invalid = |needle: &str, message: String| JobError::Invalid {
-            origin: origin.to_string(),
-            line: line_of(text, needle),
-            message,
-        };
-        file.scene.validate().map_err(|m| invalid("[scene]", m))?;
-        if let Scene::Robot(scene) = &mut file.scene {
-            attach_robot(scene, origin, &includes).map_err(|e| match e {
-                Attach::Missing(m) => invalid("robot =", m),
-                Attach::Robot(e) => e,
-                Attach::Scene(m) => invalid("[scene", m),
-            })?;
-        }
-        file.ga.validate().map_err(|m| invalid("[ga]", m))?;
-        let dt = file.simulation.dt.unwrap_or(file.scene.default_dt());
+        let source = Source::new(origin, text);
+        let file: JobFile = source.toml()?;
+        let scene = file.scene.compile(source, &includes)?;
+        let ga = file.ga;
+        ga.validate().map_err(|m| source.invalid("[ga]", m))?;
+        let dt = file.simulation.dt.unwrap_or(scene.default_dt());
         file.simulation
             .validate(dt)
-            .map_err(|m| invalid("[simulation]", m))?;
-        let layout = Layout::new(
-            file.network.clone(),
-            &file.scene.sensors(),
-            &file.scene.channels(),
-        )
-        .map_err(|e| invalid(&layout_error_needle(&e), e.to_string()))?;
+            .map_err(|m| source.invalid("[simulation]", m))?;
+        let layout = Layout::new(file.network, &scene.sensors(), &scene.channels())
+            .map_err(|e| source.invalid(&layout_error_needle(&e), e.to_string()))?;
+        let measurements = scene.measurements();
         let spanned = &file.fitness.formula;
-        let formula =
-            Formula::parse(spanned.get_ref(), &file.scene.measurements()).map_err(|e| {
-                JobError::Invalid {
-                    origin: origin.to_string(),
-                    line: text[..spanned.span().start].matches('\n').count() + 1,
-                    message: e.to_string(),
-                }
-            })?;
-        let phases =
-            crate::phase::compile(&file, &layout).map_err(|(at, e)| JobError::Invalid {
-                origin: origin.to_string(),
-                line: text[..at].matches('\n').count() + 1,
-                message: e.to_string(),
-            })?;
+        let formula = Formula::parse(spanned.get_ref(), &measurements)
+            .map_err(|e| source.invalid_at(spanned.span().start, e.to_string()))?;
+        let phases = phase::compile(&file.phases, &layout, &measurements, ga.generations)
+            .map_err(|(at, e)| source.invalid_at(at, e.to_string()))?;
         Ok(Job {
+            name: file.name,
+            description: file.description,
+            seed: file.seed,
+            simulation: file.simulation,
+            worst: file.fitness.worst,
             digest: Self::digest_of(text, &includes),
             source: text.to_string(),
             includes,
-            file,
+            scene,
+            ga,
             layout,
             formula,
             phases,
         })
+    }
+
+    /// This job with a budget of `generations`: its text with `[ga] generations` rewritten (and,
+    /// in a job in phases, every phase's `generations`, in proportion to the written ones, each
+    /// at least 1), parsed again. The new job has its own digest.
+    pub fn with_generations(&self, generations: u32) -> Result<Job, JobError> {
+        let source = Source::new(&self.name, &self.source);
+        let mut doc: toml_edit::DocumentMut = self
+            .source
+            .parse()
+            .map_err(|e: toml_edit::TomlError| source.syntax(e.to_string()))?;
+        doc["ga"]["generations"] = toml_edit::value(i64::from(generations));
+        let written: Vec<u32> = self.phases.iter().map(|p| p.generations).collect();
+        if !written.is_empty() {
+            let shares = split_budget(&written, generations).ok_or_else(|| {
+                source.invalid(
+                    "[[phases]]",
+                    format!(
+                        "a budget of {generations} generations cannot give each of the job's {} phases one",
+                        written.len()
+                    ),
+                )
+            })?;
+            let tables = doc["phases"]
+                .as_array_of_tables_mut()
+                .expect("a job with phases has [[phases]] tables");
+            for (table, g) in tables.iter_mut().zip(shares) {
+                table["generations"] = toml_edit::value(i64::from(g));
+            }
+        }
+        let origin = format!("{} (generations {generations})", self.name);
+        Self::parse_with(&doc.to_string(), &origin, self.includes.clone())
     }
 
     /// BLAKE3, hex, of a job's text and the files it names (of the text alone when it names none).
@@ -399,53 +192,184 @@ impl Job {
         hasher.finalize().to_hex().to_string()
     }
 
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn description(&self) -> &str {
+        &self.description
+    }
+
+    /// The job's own seed (a run may be given another).
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    pub fn simulation(&self) -> &SimulationSpec {
+        &self.simulation
+    }
+
+    pub fn ga(&self) -> &GaConfig {
+        &self.ga
+    }
+
+    /// `[fitness] worst`: the fitness of an episode that blew up or whose formula is not finite.
+    pub fn worst(&self) -> f64 {
+        self.worst
+    }
+
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// The `[fitness]` formula (phases may have their own: [`Self::formula_of`]).
+    pub fn formula(&self) -> &Formula {
+        &self.formula
+    }
+
+    /// The `[[phases]]`, checked; empty for a job without phases.
+    pub fn phases(&self) -> &[Phase] {
+        &self.phases
+    }
+
+    /// The job file's text, as workers receive it.
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+
+    /// The files the job names, as workers receive them.
+    pub fn includes(&self) -> &Includes {
+        &self.includes
+    }
+
+    /// How workers name and cache the job: BLAKE3 of its text and the files it names.
+    pub fn digest(&self) -> &str {
+        &self.digest
+    }
+
     pub fn dt(&self) -> f64 {
-        self.file
-            .simulation
-            .dt
-            .unwrap_or(self.file.scene.default_dt())
+        self.simulation.dt.unwrap_or(self.scene.default_dt())
     }
 
     /// Whether lower fitness is better (probability reversal, eq. 4.2).
     pub fn minimises(&self) -> bool {
-        self.file.ga.reverse
+        self.ga.reverse
+    }
+
+    /// The phase that generation `generation` (0-based) belongs to: 0 for a job without phases,
+    /// the last phase past the end of the run.
+    pub fn phase_at(&self, generation: u32) -> usize {
+        self.phases
+            .iter()
+            .rposition(|p| p.start <= generation)
+            .unwrap_or(0)
+    }
+
+    /// The network `genome` stands for in phase `phase`: decoded, then pruned to the phase's
+    /// active nodes. A job without phases has one phase, 0, of the whole network.
+    pub fn network(&self, genome: &[f64], phase: usize) -> Result<Network, LayoutError> {
+        let count = self.phases.len().max(1);
+        if phase >= count {
+            return Err(LayoutError::UnknownPhase { phase, count });
+        }
+        let network = self.layout.decode(genome)?;
+        Ok(match self.phases.get(phase) {
+            Some(p) => self.layout.prune(network, &p.subnetworks),
+            None => network,
+        })
+    }
+
+    /// The fitness formula of phase `phase`: its own, or the job's `[fitness]` formula.
+    pub fn formula_of(&self, phase: usize) -> &Formula {
+        self.phases
+            .get(phase)
+            .and_then(|p| p.formula.as_ref())
+            .unwrap_or(&self.formula)
+    }
+
+    /// Control steps in `seconds` of simulated time (rounded to the nearest step).
+    pub fn steps_in(&self, seconds: f64) -> u32 {
+        (seconds / self.dt()).round().max(1.0) as u32
+    }
+
+    /// Control steps of the champion's replay at the end of a run in `phase`:
+    /// `[simulation] replay_seconds`, or the phase's episode length.
+    pub fn replay_steps(&self, phase: usize) -> u32 {
+        self.simulation
+            .replay_seconds
+            .map_or(self.steps_of(phase), |s| self.steps_in(s))
+    }
+
+    /// The control steps of an episode in phase `phase`: its own `steps`, or `[simulation] steps`.
+    pub fn steps_of(&self, phase: usize) -> u32 {
+        self.phases
+            .get(phase)
+            .and_then(|p| p.steps)
+            .unwrap_or(self.simulation.steps)
+    }
+
+    /// The phases as the GA sees them ([`crate::phase`]); one [`GenePhase::whole_run`] for a
+    /// job without phases.
+    pub fn gene_phases(&self) -> Vec<GenePhase> {
+        phase::gene_phases(&self.phases, &self.layout, self.ga.generations)
+    }
+
+    /// A listing of the phases for `--describe`; empty for a job without phases.
+    pub fn describe_phases(&self) -> String {
+        let mut out = String::new();
+        for (i, (p, g)) in self.phases.iter().zip(self.gene_phases()).enumerate() {
+            let count = |mask: &[bool]| mask.iter().filter(|&&b| b).count();
+            let active = count(&self.layout.active_genes(&p.subnetworks));
+            let _ = writeln!(
+                out,
+                "phase {}: generations {}-{} ({}), subnetworks [{}], formula `{}`, earlier {:?}, new genes {:?}, steps {}; genes: {active} active, {} evolving, {} frozen and {} drawn afresh at its start",
+                p.name,
+                p.start,
+                p.start + p.generations - 1,
+                p.generations,
+                p.subnetworks.join(", "),
+                self.formula_of(i).text(),
+                p.earlier,
+                p.new_genes,
+                self.steps_of(i),
+                count(&g.evolving),
+                count(&g.freeze),
+                count(&g.draw),
+            );
+        }
+        out
     }
 }
 
-/// Why a scene's robot description could not be attached.
-enum Attach {
-    Missing(String),
-    Robot(JobError),
-    Scene(String),
-}
-
-/// Parses the robot description a robot scene names (TOML or URDF, from `includes`) and
-/// attaches it to the scene.
-fn attach_robot(scene: &mut RobotScene, origin: &str, includes: &Includes) -> Result<(), Attach> {
-    let robot_origin = Path::new(origin)
-        .parent()
-        .unwrap_or(Path::new(""))
-        .join(&scene.robot)
-        .display()
-        .to_string();
-    let text = includes.get(&scene.robot).ok_or_else(|| {
-        Attach::Missing(format!(
-            "the robot description `{}` was not provided",
-            scene.robot
-        ))
-    })?;
-    let robot = if scene.robot.ends_with(".urdf") {
-        crate::urdf::parse(text, &robot_origin)
-    } else {
-        Robot::parse(text, &robot_origin)
+/// Shares of a budget of `total` generations over phases written with `written` generations:
+/// each at least 1, the rest in proportion to the written ones (the remainder to the earliest
+/// phases). `None` when `total` is below the number of phases.
+fn split_budget(written: &[u32], total: u32) -> Option<Vec<u32>> {
+    let n = written.len() as u64;
+    let spare = u64::from(total).checked_sub(n)?;
+    let sum: u64 = written.iter().map(|&g| u64::from(g)).sum();
+    let mut shares: Vec<u64> = written
+        .iter()
+        .map(|&g| 1 + spare * u64::from(g) / sum)
+        .collect();
+    let mut left = u64::from(total) - shares.iter().sum::<u64>();
+    for s in shares.iter_mut() {
+        if left == 0 {
+            break;
+        }
+        *s += 1;
+        left -= 1;
     }
-    .map_err(Attach::Robot)?;
-    scene.attach(robot).map_err(Attach::Scene)
+    Some(shares.into_iter().map(|s| s as u32).collect())
 }
 
 /// The text a layout error's line is found by: the quoted name it is about, else its section.
-fn layout_error_needle(e: &crate::LayoutError) -> String {
-    use crate::LayoutError as E;
+fn layout_error_needle(e: &LayoutError) -> String {
+    use LayoutError as E;
     match e {
         E::UnknownSensor { sensor, .. } => format!("\"{sensor}\""),
         E::UnknownChannel { channel, .. } => format!("\"{channel}\""),

@@ -1,13 +1,16 @@
-//! The job's `[network]` table (the trigger-network layout with its guidance, mirrored actions
-//! included), the genome schema it implies, and decoding a genome into a [`Network`].
+//! A `[network]` table compiled against its scene's sensors and channels: the checks, the genome
+//! schema it implies (every evolvable gene with its intervals), which nodes and genes a set of
+//! active subnetworks runs, and decoding a genome into a [`Network`].
 
 use crate::gene::{GeneDef, GeneKind, GeneSpec};
 use crate::network::{
-    Action, ActionKind, BoxPartition, Network, Reset, StrategyFn, Subnetwork, Vector, ROOT,
+    Action, ActionKind, BoxPartition, ChannelKind, Network, Reset, StrategyFn, Subnetwork, Vector,
+    ROOT,
 };
-use crate::scene::ChannelKind;
-use crate::unguided::{self, UnguidedSpec};
-use serde::{Deserialize, Serialize};
+use crate::network_spec::{
+    default_priority, ActionSpec, ActionType, DirectCommand, MirrorSpec, NetworkSpec, VectorSpec,
+};
+use crate::unguided;
 use std::fmt::Write as _;
 
 /// One individual: a value for every evolvable gene of the layout, in [`Layout::genes`] order.
@@ -113,130 +116,6 @@ impl LayoutError {
     }
 }
 
-pub(crate) fn default_priority() -> GeneSpec {
-    GeneSpec::Fixed(0.0)
-}
-pub(crate) fn default_active() -> GeneSpec {
-    GeneSpec::Fixed(1.0)
-}
-fn default_time_unit() -> f64 {
-    1.0
-}
-fn default_restart() -> String {
-    ROOT.to_string()
-}
-fn default_sign() -> f64 {
-    1.0
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ActionType {
-    /// Control strategy (§4.4.2, Table 4.1): `s · F · g(input / input_norm)`.
-    Strategy,
-    /// PID control (§4.4.3, eq. 4.7) on `input − setpoint`; negative gains are allowed.
-    Pid,
-    /// A fixed-magnitude left/right force chosen per box of a state-space partition (§2.5.2).
-    Boxes,
-    /// Direct joint control (§4.4.1): `hold` a target angle, or `free` the axis.
-    Direct,
-}
-
-impl ActionType {
-    /// The type as a job file writes it.
-    pub fn name(self) -> &'static str {
-        match self {
-            ActionType::Strategy => "strategy",
-            ActionType::Pid => "pid",
-            ActionType::Boxes => "boxes",
-            ActionType::Direct => "direct",
-        }
-    }
-
-    /// The kind of channel actions of this type drive.
-    fn channel_kind(self) -> ChannelKind {
-        match self {
-            ActionType::Direct => ChannelKind::Target,
-            _ => ChannelKind::Effort,
-        }
-    }
-}
-
-/// The command of a direct joint-control action (§4.4.1).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Command {
-    /// Drive the axis to `target` within `urgency` s with at most `max_torque`, then hold it.
-    #[default]
-    Hold,
-    /// Release the axis: only its stops remain.
-    Free,
-}
-
-/// One action node as a job file writes it. The keys a type needs are checked when the layout
-/// is built (a flat table keeps toml's line numbers in every error).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ActionSpec {
-    pub name: String,
-    #[serde(rename = "type")]
-    pub kind: ActionType,
-    /// The actuator channel: an effort channel for strategy, pid and boxes; a target channel
-    /// (a joint axis) for direct actions.
-    pub channel: String,
-    /// The subnetwork (relay) the action belongs to; absent: the top level.
-    pub subnetwork: Option<String>,
-    /// strategy, pid: the sensor read.
-    pub input: Option<String>,
-    /// strategy: the input is divided by this before `g` (e.g. θ_max, so `g` sees ±1 at the limit).
-    pub input_norm: Option<f64>,
-    /// strategy: the functions `g` evolution may choose from; one entry fixes it. Default: Table 4.1.
-    #[serde(default)]
-    pub functions: Vec<StrategyFn>,
-    /// strategy: the evolved scale `s`.
-    pub scale: Option<GeneSpec>,
-    /// pid: the set point of `e = input − setpoint` (default 0).
-    pub setpoint: Option<f64>,
-    pub kp: Option<GeneSpec>,
-    pub ki: Option<GeneSpec>,
-    pub kd: Option<GeneSpec>,
-    /// boxes: the partition (default `barto-162`).
-    pub partition: Option<BoxPartition>,
-    /// boxes: the fixed force magnitude.
-    pub force: Option<f64>,
-    /// boxes: guidance for every box gene (`< 0.5` left, otherwise right; default [0, 1]).
-    pub genes: Option<GeneSpec>,
-    /// direct: `hold` (default) or `free`.
-    pub command: Option<Command>,
-    /// direct hold: the target angle in radians (guidance: inside the joint's stops).
-    pub target: Option<GeneSpec>,
-    /// direct hold: the maximum torque ("muscle strength", N·m).
-    pub max_torque: Option<GeneSpec>,
-    /// direct: seconds allotted to reach the target, the action's duration `t_a` (free: default 0).
-    pub urgency: Option<GeneSpec>,
-    /// Orders the action within its subnetwork (ascending); absent: fixed 0 (a mirror: its twin's).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub priority: Option<GeneSpec>,
-    /// strategy, pid, boxes: seconds the action runs once triggered; absent: until the episode
-    /// ends or a reset (continuous).
-    pub duration: Option<GeneSpec>,
-    /// This action is the mirror image of another (§6.5): no genes of its own, its twin's
-    /// decoded parameters with a sign.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub mirror: Option<MirrorSpec>,
-}
-
-/// `mirror = { of = "<action>", sign = -1 }`: one set of genes drives both sides (§6.5).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MirrorSpec {
-    /// The twin: the action whose decoded parameters this one takes.
-    pub of: String,
-    /// 1 or -1 (default 1): multiplies the twin's hold target, strategy scale or PID gains.
-    #[serde(default = "default_sign")]
-    pub sign: f64,
-}
-
 /// An action's parameters by type, checked: what [`walk`] reads.
 #[derive(Debug, Clone, PartialEq)]
 enum Params {
@@ -279,131 +158,105 @@ struct Mirror {
     input: Option<String>,
 }
 
-impl ActionSpec {
-    /// Which of the type-specific keys (and `priority`) the job file gives.
-    fn present(&self) -> [(&'static str, bool); 17] {
-        [
-            ("input", self.input.is_some()),
-            ("input_norm", self.input_norm.is_some()),
-            ("functions", !self.functions.is_empty()),
-            ("scale", self.scale.is_some()),
-            ("setpoint", self.setpoint.is_some()),
-            ("kp", self.kp.is_some()),
-            ("ki", self.ki.is_some()),
-            ("kd", self.kd.is_some()),
-            ("partition", self.partition.is_some()),
-            ("force", self.force.is_some()),
-            ("genes", self.genes.is_some()),
-            ("command", self.command.is_some()),
-            ("target", self.target.is_some()),
-            ("max_torque", self.max_torque.is_some()),
-            ("urgency", self.urgency.is_some()),
-            ("duration", self.duration.is_some()),
-            ("priority", self.priority.is_some()),
-        ]
+/// The typed parameters, or which key is missing or does not belong to this type.
+fn params_of(a: &ActionSpec) -> Result<Params, String> {
+    let present = a.present();
+    let command = a.command.unwrap_or_default();
+    let (allowed, kind): (&[&str], &str) = match (a.kind, command) {
+        (ActionType::Strategy, _) => (
+            &["input", "input_norm", "functions", "scale", "duration"],
+            "strategy",
+        ),
+        (ActionType::Pid, _) => (&["input", "setpoint", "kp", "ki", "kd", "duration"], "pid"),
+        (ActionType::Boxes, _) => (&["partition", "force", "genes", "duration"], "boxes"),
+        (ActionType::Direct, DirectCommand::Hold) => (
+            &["command", "target", "max_torque", "urgency"],
+            "direct hold",
+        ),
+        (ActionType::Direct, DirectCommand::Free) => (&["command", "urgency"], "direct free"),
+    };
+    let misplaced = |(k, set): &&(&str, bool)| *set && *k != "priority" && !allowed.contains(k);
+    if let Some((key, _)) = present.iter().find(misplaced) {
+        return Err(format!(
+            "`{key}` does not apply to a {kind} action (its keys: {})",
+            allowed.join(", ")
+        ));
     }
-
-    /// The typed parameters, or which key is missing or does not belong to this type.
-    fn params(&self) -> Result<Params, String> {
-        let present = self.present();
-        let command = self.command.unwrap_or_default();
-        let (allowed, kind): (&[&str], &str) = match (self.kind, command) {
-            (ActionType::Strategy, _) => (
-                &["input", "input_norm", "functions", "scale", "duration"],
-                "strategy",
-            ),
-            (ActionType::Pid, _) => (&["input", "setpoint", "kp", "ki", "kd", "duration"], "pid"),
-            (ActionType::Boxes, _) => (&["partition", "force", "genes", "duration"], "boxes"),
-            (ActionType::Direct, Command::Hold) => (
-                &["command", "target", "max_torque", "urgency"],
-                "direct hold",
-            ),
-            (ActionType::Direct, Command::Free) => (&["command", "urgency"], "direct free"),
-        };
-        let misplaced = |(k, set): &&(&str, bool)| *set && *k != "priority" && !allowed.contains(k);
-        if let Some((key, _)) = present.iter().find(misplaced) {
-            return Err(format!(
-                "`{key}` does not apply to a {kind} action (its keys: {})",
-                allowed.join(", ")
-            ));
-        }
-        let need =
-            |v: Option<GeneSpec>, key: &str| v.ok_or(format!("a {kind} action needs `{key}`"));
-        let input = || {
-            self.input
-                .clone()
-                .ok_or(format!("a {kind} action needs `input`"))
-        };
-        Ok(match self.kind {
-            ActionType::Strategy => {
-                let input_norm = self.input_norm.unwrap_or(1.0);
-                if !(input_norm.is_finite() && input_norm > 0.0) {
-                    return Err(format!(
-                        "input_norm must be a positive number, found {input_norm}"
-                    ));
-                }
-                let functions = if self.functions.is_empty() {
-                    StrategyFn::ALL.to_vec()
-                } else {
-                    self.functions.clone()
-                };
-                Params::Strategy {
-                    input: input()?,
-                    input_norm,
-                    functions,
-                    scale: need(self.scale, "scale")?,
-                }
+    let need = |v: Option<GeneSpec>, key: &str| v.ok_or(format!("a {kind} action needs `{key}`"));
+    let input = || {
+        a.input
+            .clone()
+            .ok_or(format!("a {kind} action needs `input`"))
+    };
+    Ok(match a.kind {
+        ActionType::Strategy => {
+            let input_norm = a.input_norm.unwrap_or(1.0);
+            if !(input_norm.is_finite() && input_norm > 0.0) {
+                return Err(format!(
+                    "input_norm must be a positive number, found {input_norm}"
+                ));
             }
-            ActionType::Pid => Params::Pid {
+            let functions = if a.functions.is_empty() {
+                StrategyFn::ALL.to_vec()
+            } else {
+                a.functions.clone()
+            };
+            Params::Strategy {
                 input: input()?,
-                setpoint: self.setpoint.unwrap_or(0.0),
-                kp: need(self.kp, "kp")?,
-                ki: need(self.ki, "ki")?,
-                kd: need(self.kd, "kd")?,
-            },
-            ActionType::Boxes => {
-                let force = self.force.ok_or("a boxes action needs `force`")?;
-                if !(force.is_finite() && force > 0.0) {
-                    return Err(format!("force must be a positive number, found {force}"));
-                }
-                Params::Boxes {
-                    partition: self.partition.unwrap_or_default(),
-                    force,
-                    genes: self.genes.unwrap_or(GeneSpec::range(0.0, 1.0)),
-                }
+                input_norm,
+                functions,
+                scale: need(a.scale, "scale")?,
             }
-            ActionType::Direct => match command {
-                Command::Hold => Params::Hold {
-                    target: need(self.target, "target")?,
-                    max_torque: need(self.max_torque, "max_torque")?,
-                    urgency: need(self.urgency, "urgency")?,
-                },
-                Command::Free => Params::Free {
-                    urgency: self.urgency.unwrap_or(GeneSpec::Fixed(0.0)),
-                },
-            },
-        })
-    }
-
-    /// A mirror's keys: anything beyond name, type, channel, subnetwork, mirror and (strategy,
-    /// pid) input is refused, since a mirror takes its twin's parameters.
-    fn check_mirror_keys(&self) -> Result<(), String> {
-        let own: &[&str] = match self.kind {
-            ActionType::Strategy | ActionType::Pid => &["input"],
-            ActionType::Boxes | ActionType::Direct => &[],
-        };
-        let present = self.present();
-        if let Some((key, _)) = present.iter().find(|(k, set)| *set && !own.contains(k)) {
-            let mut keys = vec!["name", "type", "channel", "subnetwork"];
-            keys.extend(own);
-            keys.push("mirror");
-            return Err(format!(
-                "`{key}` does not apply to a mirror: a mirror takes its twin's parameters (its keys: {})",
-                keys.join(", ")
-            ));
         }
-        Ok(())
+        ActionType::Pid => Params::Pid {
+            input: input()?,
+            setpoint: a.setpoint.unwrap_or(0.0),
+            kp: need(a.kp, "kp")?,
+            ki: need(a.ki, "ki")?,
+            kd: need(a.kd, "kd")?,
+        },
+        ActionType::Boxes => {
+            let force = a.force.ok_or("a boxes action needs `force`")?;
+            if !(force.is_finite() && force > 0.0) {
+                return Err(format!("force must be a positive number, found {force}"));
+            }
+            Params::Boxes {
+                partition: a.partition.unwrap_or_default(),
+                force,
+                genes: a.genes.unwrap_or(GeneSpec::range(0.0, 1.0)),
+            }
+        }
+        ActionType::Direct => match command {
+            DirectCommand::Hold => Params::Hold {
+                target: need(a.target, "target")?,
+                max_torque: need(a.max_torque, "max_torque")?,
+                urgency: need(a.urgency, "urgency")?,
+            },
+            DirectCommand::Free => Params::Free {
+                urgency: a.urgency.unwrap_or(GeneSpec::Fixed(0.0)),
+            },
+        },
+    })
+}
+
+/// A mirror's keys: anything beyond name, type, channel, subnetwork, mirror and (strategy,
+/// pid) input is refused, since a mirror takes its twin's parameters.
+fn check_mirror_keys(a: &ActionSpec) -> Result<(), String> {
+    let own: &[&str] = match a.kind {
+        ActionType::Strategy | ActionType::Pid => &["input"],
+        ActionType::Boxes | ActionType::Direct => &[],
+    };
+    let present = a.present();
+    if let Some((key, _)) = present.iter().find(|(k, set)| *set && !own.contains(k)) {
+        let mut keys = vec!["name", "type", "channel", "subnetwork"];
+        keys.extend(own);
+        keys.push("mirror");
+        return Err(format!(
+            "`{key}` does not apply to a mirror: a mirror takes its twin's parameters (its keys: {})",
+            keys.join(", ")
+        ));
     }
+    Ok(())
 }
 
 /// Checks mirror `actions[index]` against its twin and the rules of a mirror (§6.5).
@@ -414,11 +267,10 @@ fn resolve_mirror(
 ) -> Result<Mirror, LayoutError> {
     let a = &actions[index];
     let action = a.name.clone();
-    a.check_mirror_keys()
-        .map_err(|reason| LayoutError::BadAction {
-            action: action.clone(),
-            reason,
-        })?;
+    check_mirror_keys(a).map_err(|reason| LayoutError::BadAction {
+        action: action.clone(),
+        reason,
+    })?;
     if m.sign != 1.0 && m.sign != -1.0 {
         return Err(LayoutError::MirrorSign {
             action,
@@ -514,64 +366,6 @@ impl Mirror {
             kind,
         }
     }
-}
-
-/// A subnetwork and its relay node (the subnetwork header, §4.3.3), as a job file writes it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SubnetworkSpec {
-    /// The subnetwork's name, also the name of its relay node.
-    pub name: String,
-    /// Orders the subnetwork among its siblings each control step (ascending, §4.3.6).
-    #[serde(default = "default_priority")]
-    pub priority: GeneSpec,
-    /// The subnetwork this one is nested in (its relay heads this relay); absent: the top level.
-    pub parent: Option<String>,
-}
-
-/// A reset node (§4.3.4) as a job file writes it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ResetSpec {
-    pub name: String,
-    /// The node triggered after the reset: `root` (default) or a subnetwork's relay.
-    #[serde(default = "default_restart")]
-    pub restart: String,
-}
-
-/// A trigger vector between two nodes (§4.3.2): signed value (sign = direction, magnitude =
-/// trigger point) and activation gene (`< 0.5` absent).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct VectorSpec {
-    pub from: String,
-    pub to: String,
-    pub value: GeneSpec,
-    #[serde(default = "default_active")]
-    pub active: GeneSpec,
-}
-
-/// The `[network]` table of a job.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct NetworkSpec {
-    /// `F`, the global force constant of control-strategy actions (§5.3.3).
-    #[serde(default)]
-    pub force_scale: f64,
-    /// Seconds one trigger-magnitude unit stands for when the source has no duration (§4.3.6).
-    #[serde(default = "default_time_unit")]
-    pub time_unit: f64,
-    /// Generate the unguided layout (§4.6.1): `actions` are copied into every subnetwork.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub unguided: Option<UnguidedSpec>,
-    #[serde(default)]
-    pub subnetworks: Vec<SubnetworkSpec>,
-    #[serde(default)]
-    pub actions: Vec<ActionSpec>,
-    #[serde(default)]
-    pub resets: Vec<ResetSpec>,
-    #[serde(default)]
-    pub vectors: Vec<VectorSpec>,
 }
 
 /// A layout compiled against its scene: the genome schema, and the way back from a genome to a network.
@@ -865,7 +659,7 @@ fn check_action(
     let name = a.name.as_str();
     let p = match &a.mirror {
         Some(m) => Params::Mirror(resolve_mirror(actions, index, m)?),
-        None => a.params().map_err(|reason| LayoutError::BadAction {
+        None => params_of(a).map_err(|reason| LayoutError::BadAction {
             action: name.to_string(),
             reason,
         })?,
@@ -910,7 +704,7 @@ impl Layout {
         channels: &[(&str, ChannelKind)],
     ) -> Result<Self, LayoutError> {
         let spec = match &spec.unguided {
-            Some(u) => unguided::expand(&spec, u)?,
+            Some(u) => unguided::expand(&spec, u).map_err(LayoutError::BadUnguided)?,
             None => spec,
         };
         check_structure(&spec)?;
@@ -1123,6 +917,70 @@ impl Layout {
         }
         let _ = write!(out, "genes: {}", self.genes.len());
         out
+    }
+}
+
+impl Layout {
+    /// Whether relay `relay` runs when the subnetworks `listed` are active: it and every relay
+    /// enclosing it are listed.
+    fn relay_active(&self, relay: &str, listed: &[String]) -> bool {
+        let mut at = Some(relay);
+        while let Some(name) = at {
+            if !listed.iter().any(|l| l == name) {
+                return false;
+            }
+            at = self
+                .spec()
+                .subnetworks
+                .iter()
+                .find(|s| s.name == name)
+                .and_then(|s| s.parent.as_deref());
+        }
+        true
+    }
+
+    /// Whether `node` runs when the subnetworks `listed` are active (see the module doc).
+    pub fn node_active(&self, node: &str, listed: &[String]) -> bool {
+        let spec = self.spec();
+        if node == ROOT {
+            true
+        } else if spec.subnetworks.iter().any(|s| s.name == node) {
+            self.relay_active(node, listed)
+        } else if let Some(a) = spec.actions.iter().find(|a| a.name == node) {
+            a.subnetwork
+                .as_deref()
+                .is_none_or(|s| self.relay_active(s, listed))
+        } else if let Some(r) = spec.resets.iter().find(|r| r.name == node) {
+            r.restart == ROOT || self.relay_active(&r.restart, listed)
+        } else {
+            false
+        }
+    }
+
+    /// For each gene (genome order), whether its node or vector is active when the subnetworks
+    /// `listed` are.
+    pub fn active_genes(&self, listed: &[String]) -> Vec<bool> {
+        (0..self.genes().len())
+            .map(|i| match self.gene_owner(i) {
+                GeneOwner::Node(n) => self.node_active(n, listed),
+                GeneOwner::Vector { from, to } => {
+                    self.node_active(from, listed) && self.node_active(to, listed)
+                }
+            })
+            .collect()
+    }
+
+    /// `network` without the nodes that are inactive when the subnetworks `listed` are, and
+    /// without the vectors that touch them.
+    pub fn prune(&self, mut network: Network, listed: &[String]) -> Network {
+        let keep = |n: &str| self.node_active(n, listed);
+        network.subnetworks.retain(|s| keep(&s.name));
+        network.actions.retain(|a| keep(&a.name));
+        network.resets.retain(|r| keep(&r.name));
+        network
+            .vectors
+            .retain(|v| keep(&v.source) && keep(&v.target));
+        network
     }
 }
 

@@ -125,7 +125,7 @@ pub struct JobBundle {
     pub digest: String,
     pub source: String,
     /// The files the job names (its robot description), by the path the job writes.
-    pub includes: crate::Includes,
+    pub includes: crate::source::Includes,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -6,6 +6,17 @@ use serde::{Deserialize, Serialize};
 /// The name of the network's entry node, triggered at t = 0.
 pub const ROOT: &str = "root";
 
+/// An actuator channel: what an action's output drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChannelKind {
+    /// Contributions of all running actions add up (forces, torques, angle adjustments);
+    /// strategy, PID and boxes actions drive these.
+    Effort,
+    /// A joint axis's commanded angle: the last (highest-priority) writer wins and the command
+    /// stands until another action commands the axis; direct joint control drives these.
+    Target,
+}
+
 /// The output functions `g` of a control-strategy action (Table 4.1). Even powers and roots
 /// keep the sign of their input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

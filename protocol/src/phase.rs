@@ -1,5 +1,5 @@
-//! Evolution in phases (SPEC §3; §5.4.5, §6.5): the `[[phases]]` schema, which nodes and genes
-//! each phase runs and evolves, and the network a genome stands for in a phase.
+//! Evolution in phases (§5.4.5, §6.5): the `[[phases]]` schema, its checks, and which genes each
+//! phase evolves, freezes and draws afresh (docs/trigger-networks.md, "Phases").
 //!
 //! ```toml
 //! [[phases]]
@@ -38,11 +38,8 @@
 //! - `ga.generations` must equal the sum of the phases' generations.
 
 use crate::fitness::{Formula, FormulaError};
-use crate::job::{Job, JobFile};
-use crate::layout::{GeneOwner, Layout, LayoutError};
-use crate::network::{Network, ROOT};
+use crate::layout::Layout;
 use serde::{Deserialize, Serialize};
-use std::fmt::Write as _;
 use toml::Spanned;
 
 /// What happens, when a phase starts, to the genes earlier phases evolved.
@@ -138,31 +135,35 @@ pub enum PhaseError {
     Formula { phase: String, source: FormulaError },
 }
 
-/// Checks the job's `[[phases]]` against its layout, scene and `ga.generations`. An error comes
-/// with the byte offset in the job text it is about.
-pub(crate) fn compile(file: &JobFile, layout: &Layout) -> Result<Vec<Phase>, (usize, PhaseError)> {
+/// Checks a job's `[[phases]]` against its layout, its scene's `measurements` and its
+/// `ga.generations`. An error comes with the byte offset in the job text it is about.
+pub fn compile(
+    specs: &[PhaseSpec],
+    layout: &Layout,
+    measurements: &[&str],
+    generations: u32,
+) -> Result<Vec<Phase>, (usize, PhaseError)> {
     let known: Vec<&str> = layout
         .spec()
         .subnetworks
         .iter()
         .map(|s| s.name.as_str())
         .collect();
-    let measurements = file.scene.measurements();
-    let mut phases: Vec<Phase> = Vec::with_capacity(file.phases.len());
+    let mut phases: Vec<Phase> = Vec::with_capacity(specs.len());
     let mut start = 0u32;
-    for (i, spec) in file.phases.iter().enumerate() {
+    for (i, spec) in specs.iter().enumerate() {
         let name = spec.name.get_ref();
         if phases.iter().any(|p| &p.name == name) {
             let at = spec.name.span().start;
             return Err((at, PhaseError::DuplicateName(name.clone())));
         }
-        let phase = compile_one(spec, i == 0, start, &known, &measurements)?;
+        let phase = compile_one(spec, i == 0, start, &known, measurements)?;
         start = start.saturating_add(phase.generations);
         phases.push(phase);
     }
     let sum: u64 = phases.iter().map(|p| u64::from(p.generations)).sum();
-    if let Some(first) = file.phases.first() {
-        if sum != u64::from(file.ga.generations) {
+    if let Some(first) = specs.first() {
+        if sum != u64::from(generations) {
             let parts: Vec<String> = phases
                 .iter()
                 .map(|p| format!("{} {}", p.name, p.generations))
@@ -172,7 +173,7 @@ pub(crate) fn compile(file: &JobFile, layout: &Layout) -> Result<Vec<Phase>, (us
                 PhaseError::GenerationSum {
                     sum,
                     parts: parts.join(" + "),
-                    generations: file.ga.generations,
+                    generations,
                 },
             ));
         }
@@ -283,182 +284,37 @@ impl GenePhase {
     }
 }
 
-impl Layout {
-    /// Whether relay `relay` runs when the subnetworks `listed` are active: it and every relay
-    /// enclosing it are listed.
-    fn relay_active(&self, relay: &str, listed: &[String]) -> bool {
-        let mut at = Some(relay);
-        while let Some(name) = at {
-            if !listed.iter().any(|l| l == name) {
-                return false;
-            }
-            at = self
-                .spec()
-                .subnetworks
-                .iter()
-                .find(|s| s.name == name)
-                .and_then(|s| s.parent.as_deref());
+/// The phases as the GA sees them (see the module doc); one [`GenePhase::whole_run`] of
+/// `generations` for a job without phases.
+pub fn gene_phases(phases: &[Phase], layout: &Layout, generations: u32) -> Vec<GenePhase> {
+    let n = layout.genes().len();
+    if phases.is_empty() {
+        return vec![GenePhase::whole_run(n, generations)];
+    }
+    let (mut evolved, mut frozen) = (vec![false; n], vec![false; n]);
+    let mut out = Vec::with_capacity(phases.len());
+    for p in phases {
+        let active = layout.active_genes(&p.subnetworks);
+        let freeze: Vec<bool> = (0..n)
+            .map(|i| p.earlier == Earlier::Freeze && evolved[i] && !frozen[i])
+            .collect();
+        for i in 0..n {
+            frozen[i] |= freeze[i];
         }
-        true
-    }
-
-    /// Whether `node` runs when the subnetworks `listed` are active (see the module doc).
-    pub fn node_active(&self, node: &str, listed: &[String]) -> bool {
-        let spec = self.spec();
-        if node == ROOT {
-            true
-        } else if spec.subnetworks.iter().any(|s| s.name == node) {
-            self.relay_active(node, listed)
-        } else if let Some(a) = spec.actions.iter().find(|a| a.name == node) {
-            a.subnetwork
-                .as_deref()
-                .is_none_or(|s| self.relay_active(s, listed))
-        } else if let Some(r) = spec.resets.iter().find(|r| r.name == node) {
-            r.restart == ROOT || self.relay_active(&r.restart, listed)
-        } else {
-            false
+        let evolving: Vec<bool> = (0..n).map(|i| active[i] && !frozen[i]).collect();
+        let draw: Vec<bool> = (0..n)
+            .map(|i| p.new_genes == NewGenes::Draw && evolving[i] && !evolved[i])
+            .collect();
+        for i in 0..n {
+            evolved[i] |= evolving[i];
         }
+        out.push(GenePhase {
+            name: p.name.clone(),
+            generations: p.generations,
+            evolving,
+            freeze,
+            draw,
+        });
     }
-
-    /// For each gene (genome order), whether its node or vector is active when the subnetworks
-    /// `listed` are.
-    pub fn active_genes(&self, listed: &[String]) -> Vec<bool> {
-        (0..self.genes().len())
-            .map(|i| match self.gene_owner(i) {
-                GeneOwner::Node(n) => self.node_active(n, listed),
-                GeneOwner::Vector { from, to } => {
-                    self.node_active(from, listed) && self.node_active(to, listed)
-                }
-            })
-            .collect()
-    }
-
-    /// `network` without the nodes that are inactive when the subnetworks `listed` are, and
-    /// without the vectors that touch them.
-    pub fn prune(&self, mut network: Network, listed: &[String]) -> Network {
-        let keep = |n: &str| self.node_active(n, listed);
-        network.subnetworks.retain(|s| keep(&s.name));
-        network.actions.retain(|a| keep(&a.name));
-        network.resets.retain(|r| keep(&r.name));
-        network
-            .vectors
-            .retain(|v| keep(&v.source) && keep(&v.target));
-        network
-    }
-}
-
-impl Job {
-    /// The phase that generation `generation` (0-based) belongs to: 0 for a job without phases,
-    /// the last phase past the end of the run.
-    pub fn phase_at(&self, generation: u32) -> usize {
-        self.phases
-            .iter()
-            .rposition(|p| p.start <= generation)
-            .unwrap_or(0)
-    }
-
-    /// The network `genome` stands for in phase `phase`: decoded, then pruned to the phase's
-    /// active nodes. A job without phases has one phase, 0, of the whole network.
-    pub fn network(&self, genome: &[f64], phase: usize) -> Result<Network, LayoutError> {
-        let count = self.phases.len().max(1);
-        if phase >= count {
-            return Err(LayoutError::UnknownPhase { phase, count });
-        }
-        let network = self.layout.decode(genome)?;
-        Ok(match self.phases.get(phase) {
-            Some(p) => self.layout.prune(network, &p.subnetworks),
-            None => network,
-        })
-    }
-
-    /// The fitness formula of phase `phase`: its own, or the job's `[fitness]` formula.
-    pub fn formula_of(&self, phase: usize) -> &Formula {
-        self.phases
-            .get(phase)
-            .and_then(|p| p.formula.as_ref())
-            .unwrap_or(&self.formula)
-    }
-
-    /// Control steps in `seconds` of simulated time (rounded to the nearest step).
-    pub fn steps_in(&self, seconds: f64) -> u32 {
-        (seconds / self.dt()).round().max(1.0) as u32
-    }
-
-    /// Control steps of the champion's replay at the end of a run in `phase`:
-    /// `[simulation] replay_seconds`, or the phase's episode length.
-    pub fn replay_steps(&self, phase: usize) -> u32 {
-        self.file
-            .simulation
-            .replay_seconds
-            .map_or(self.steps_of(phase), |s| self.steps_in(s))
-    }
-
-    /// The control steps of an episode in phase `phase`: its own `steps`, or `[simulation] steps`.
-    pub fn steps_of(&self, phase: usize) -> u32 {
-        self.phases
-            .get(phase)
-            .and_then(|p| p.steps)
-            .unwrap_or(self.file.simulation.steps)
-    }
-
-    /// The phases as the GA sees them (see the module doc); one [`GenePhase::whole_run`] for a
-    /// job without phases.
-    pub fn gene_phases(&self) -> Vec<GenePhase> {
-        let n = self.layout.genes().len();
-        if self.phases.is_empty() {
-            return vec![GenePhase::whole_run(n, self.file.ga.generations)];
-        }
-        let (mut evolved, mut frozen) = (vec![false; n], vec![false; n]);
-        let mut out = Vec::with_capacity(self.phases.len());
-        for p in &self.phases {
-            let active = self.layout.active_genes(&p.subnetworks);
-            let freeze: Vec<bool> = (0..n)
-                .map(|i| p.earlier == Earlier::Freeze && evolved[i] && !frozen[i])
-                .collect();
-            for i in 0..n {
-                frozen[i] |= freeze[i];
-            }
-            let evolving: Vec<bool> = (0..n).map(|i| active[i] && !frozen[i]).collect();
-            let draw: Vec<bool> = (0..n)
-                .map(|i| p.new_genes == NewGenes::Draw && evolving[i] && !evolved[i])
-                .collect();
-            for i in 0..n {
-                evolved[i] |= evolving[i];
-            }
-            out.push(GenePhase {
-                name: p.name.clone(),
-                generations: p.generations,
-                evolving,
-                freeze,
-                draw,
-            });
-        }
-        out
-    }
-
-    /// A listing of the phases for `--describe`; empty for a job without phases.
-    pub fn describe_phases(&self) -> String {
-        let mut out = String::new();
-        for (i, (p, g)) in self.phases.iter().zip(self.gene_phases()).enumerate() {
-            let count = |mask: &[bool]| mask.iter().filter(|&&b| b).count();
-            let active = count(&self.layout.active_genes(&p.subnetworks));
-            let _ = writeln!(
-                out,
-                "phase {}: generations {}-{} ({}), subnetworks [{}], formula `{}`, earlier {:?}, new genes {:?}, steps {}; genes: {active} active, {} evolving, {} frozen and {} drawn afresh at its start",
-                p.name,
-                p.start,
-                p.start + p.generations - 1,
-                p.generations,
-                p.subnetworks.join(", "),
-                self.formula_of(i).text(),
-                p.earlier,
-                p.new_genes,
-                self.steps_of(i),
-                count(&g.evolving),
-                count(&g.freeze),
-                count(&g.draw),
-            );
-        }
-        out
-    }
+    out
 }

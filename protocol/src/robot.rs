@@ -4,7 +4,8 @@
 //! The world is z-up, in metres, kilograms, seconds and radians. Every body, joint anchor and
 //! axis is given in world coordinates at the start pose, where every joint angle is 0.
 
-use crate::scene::ChannelKind;
+use crate::network::ChannelKind;
+use crate::source::{JobError, Source};
 use serde::{Deserialize, Serialize};
 
 fn default_true() -> bool {
@@ -374,18 +375,17 @@ impl Body {
 }
 
 impl Robot {
-    /// Parses and checks a description's text; `origin` names it in errors.
-    pub fn parse(text: &str, origin: &str) -> Result<Robot, crate::JobError> {
-        let robot: Robot = toml::from_str(text).map_err(|e| crate::JobError::Syntax {
-            origin: origin.to_string(),
-            message: e.to_string(),
-        })?;
-        robot.validate().map_err(|p| crate::JobError::Invalid {
-            origin: origin.to_string(),
-            line: crate::job::line_of(text, &p.needle),
-            message: p.message,
-        })?;
+    /// Parses and checks a description's text.
+    pub fn parse(source: Source) -> Result<Robot, JobError> {
+        let robot: Robot = source.toml()?;
+        robot.check_in(source)?;
         Ok(robot)
+    }
+
+    /// [`Self::validate`], the error on the line of `source` (the description's text) it is about.
+    pub fn check_in(&self, source: Source) -> Result<(), JobError> {
+        self.validate()
+            .map_err(|p| source.invalid(&p.needle, p.message))
     }
 
     /// Every check of the description: unique names, known bodies, axes and stops that fit

@@ -1,10 +1,16 @@
-//! What a job simulates: the scene kinds, and the sensors, actuator channels and measurements each offers.
+//! What a job simulates: the `[scene]` table as written ([`SceneSpec`]), the scene it compiles to
+//! with its robot description loaded ([`Scene`]), and the sensors, actuator channels and
+//! measurements each kind offers.
 
+use crate::network::ChannelKind;
 use crate::robot::Robot;
+use crate::source::{Includes, JobError, Source};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::path::Path;
 
-/// Which cart-pole equations a `cart-pole` scene integrates (SPEC §4).
+/// Which cart-pole equations a `cart-pole` scene integrates (§2.5.3: the rigid-body model, and
+/// the classic equations of the standard cart-pole benchmark).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum CartPoleDynamics {
@@ -284,10 +290,11 @@ pub enum HoldProfile {
     Smooth,
 }
 
-/// An articulated robot from a description file (`robot.rs`), simulated in rapier3d.
+/// `kind = "robot"` as a job file writes it: an articulated robot from a description file
+/// (`robot.rs`, `urdf.rs`), simulated in rapier3d.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct RobotScene {
+pub struct RobotSceneSpec {
     /// The description file, relative to the job file.
     pub robot: String,
     #[serde(default = "default_gravity")]
@@ -317,19 +324,18 @@ pub struct RobotScene {
     /// `fall_time`, `touched` and, with a gait, `distance`, `drift` and `footsteps`.
     #[serde(default)]
     pub measurements: BTreeMap<String, MeasurementSpec>,
-    /// The loaded description (filled by `Job::load`, shipped to workers with the job).
-    #[serde(skip)]
-    pub model: Option<Robot>,
-    /// The description's sensor and channel names, computed once.
-    #[serde(skip)]
-    pub names: RobotNames,
 }
 
-/// A robot's sensor and channel names.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct RobotNames {
-    pub sensors: Vec<String>,
-    pub channels: Vec<(String, ChannelKind)>,
+/// A robot scene with its description loaded and checked against it: what workers simulate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotScene {
+    /// The scene as written; `spec.robot` is the description's path.
+    pub spec: RobotSceneSpec,
+    /// The loaded description.
+    pub robot: Robot,
+    /// The description's sensors and channels, computed once.
+    sensors: Vec<String>,
+    channels: Vec<(String, ChannelKind)>,
 }
 
 /// Measurements every robot scene reports.
@@ -398,51 +404,7 @@ impl Gait {
     }
 }
 
-impl RobotScene {
-    /// Installs the loaded description and checks the scene against it.
-    pub fn attach(&mut self, model: Robot) -> Result<(), String> {
-        self.names = RobotNames {
-            sensors: model.sensors(),
-            channels: model.channels(),
-        };
-        if let Some(f) = &self.fall {
-            f.check(&model)?;
-        }
-        if let Some(g) = &self.gait {
-            g.check(&model)?;
-        }
-        let around = model.surroundings();
-        if let Some(s) = self
-            .stop_on_touch
-            .iter()
-            .find(|s| !around.contains(&s.as_str()))
-        {
-            return Err(format!(
-                "scene.stop_on_touch names `{s}`, which is not the ground, an obstacle or a free body (known: {})",
-                around.join(", ")
-            ));
-        }
-        let built_in = self.built_in();
-        for (name, m) in &self.measurements {
-            if built_in.contains(&name.as_str()) {
-                return Err(format!(
-                    "measurement `{name}` is built in ({}); choose another name",
-                    built_in.join(", ")
-                ));
-            }
-            if !self.names.sensors.contains(&m.sensor) {
-                return Err(format!(
-                    "measurement `{name}` reads sensor `{}`, which robot `{}` does not have (sensors: {})",
-                    m.sensor,
-                    model.name,
-                    self.names.sensors.join(", ")
-                ));
-            }
-        }
-        self.model = Some(model);
-        Ok(())
-    }
-
+impl RobotSceneSpec {
     /// The built-in measurements, in the order an evaluation reports them: the
     /// [`ROBOT_MEASUREMENTS`], then with a gait the [`GAIT_MEASUREMENTS`].
     pub fn built_in(&self) -> Vec<&'static str> {
@@ -472,28 +434,121 @@ impl RobotScene {
         }
         Ok(())
     }
+
+    /// Loads the description this scene names from `includes` (TOML, or URDF by its `.urdf`
+    /// name) and checks the scene against it; `job` is the job's text, for the lines of errors.
+    fn load(self, job: Source, includes: &Includes) -> Result<RobotScene, JobError> {
+        let text = includes.get(&self.robot).ok_or_else(|| {
+            job.invalid(
+                "robot =",
+                format!("the robot description `{}` was not provided", self.robot),
+            )
+        })?;
+        let origin = Path::new(job.origin)
+            .parent()
+            .unwrap_or(Path::new(""))
+            .join(&self.robot)
+            .display()
+            .to_string();
+        let description = Source::new(&origin, text);
+        let robot = if self.robot.ends_with(".urdf") {
+            crate::urdf::parse(description)
+        } else {
+            Robot::parse(description)
+        }?;
+        self.check_against(&robot)
+            .map_err(|m| job.invalid("[scene", m))?;
+        Ok(RobotScene {
+            sensors: robot.sensors(),
+            channels: robot.channels(),
+            spec: self,
+            robot,
+        })
+    }
+
+    /// The bodies, surroundings and sensors the scene names are the description's.
+    fn check_against(&self, robot: &Robot) -> Result<(), String> {
+        if let Some(f) = &self.fall {
+            f.check(robot)?;
+        }
+        if let Some(g) = &self.gait {
+            g.check(robot)?;
+        }
+        let around = robot.surroundings();
+        if let Some(s) = self
+            .stop_on_touch
+            .iter()
+            .find(|s| !around.contains(&s.as_str()))
+        {
+            return Err(format!(
+                "scene.stop_on_touch names `{s}`, which is not the ground, an obstacle or a free body (known: {})",
+                around.join(", ")
+            ));
+        }
+        let built_in = self.built_in();
+        let sensors = robot.sensors();
+        for (name, m) in &self.measurements {
+            if built_in.contains(&name.as_str()) {
+                return Err(format!(
+                    "measurement `{name}` is built in ({}); choose another name",
+                    built_in.join(", ")
+                ));
+            }
+            if !sensors.contains(&m.sensor) {
+                return Err(format!(
+                    "measurement `{name}` reads sensor `{}`, which robot `{}` does not have (sensors: {})",
+                    m.sensor,
+                    robot.name,
+                    sensors.join(", ")
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
-/// The `[scene]` table of a job.
+/// The `[scene]` table as a job file writes it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum Scene {
+pub enum SceneSpec {
     CartPole(CartPole),
     /// `kind = "robot"`: an articulated robot from a description file.
-    Robot(Box<RobotScene>),
+    Robot(Box<RobotSceneSpec>),
     /// `kind = "channels"`: names only, no dynamics (see [`ChannelsOnly`]).
     Channels(ChannelsOnly),
 }
 
-/// An actuator channel: what an action's output drives.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ChannelKind {
-    /// Contributions of all running actions add up (forces, torques, angle adjustments);
-    /// strategy, PID and boxes actions drive these.
-    Effort,
-    /// A joint axis's commanded angle: the last (highest-priority) writer wins and the command
-    /// stands until another action commands the axis; direct joint control drives these.
-    Target,
+impl SceneSpec {
+    /// The description file a robot scene names.
+    pub fn robot_file(&self) -> Option<&str> {
+        match self {
+            SceneSpec::Robot(r) => Some(&r.robot),
+            SceneSpec::CartPole(_) | SceneSpec::Channels(_) => None,
+        }
+    }
+
+    /// Checks the scene and loads what it names from `includes`; `job` is the job's text.
+    pub fn compile(self, job: Source, includes: &Includes) -> Result<Scene, JobError> {
+        let checked = match &self {
+            SceneSpec::CartPole(c) => c.validate(),
+            SceneSpec::Robot(r) => r.validate(),
+            SceneSpec::Channels(c) => c.validate(),
+        };
+        checked.map_err(|m| job.invalid("[scene]", m))?;
+        Ok(match self {
+            SceneSpec::CartPole(c) => Scene::CartPole(c),
+            SceneSpec::Robot(r) => Scene::Robot(Box::new(r.load(job, includes)?)),
+            SceneSpec::Channels(c) => Scene::Channels(c),
+        })
+    }
+}
+
+/// A job's scene, checked, with what it names loaded.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Scene {
+    CartPole(CartPole),
+    Robot(Box<RobotScene>),
+    Channels(ChannelsOnly),
 }
 
 impl Scene {
@@ -501,7 +556,7 @@ impl Scene {
     pub fn sensors(&self) -> Vec<&str> {
         match self {
             Scene::CartPole(_) => vec!["x", "x_dot", "theta", "theta_dot"],
-            Scene::Robot(r) => r.names.sensors.iter().map(String::as_str).collect(),
+            Scene::Robot(r) => r.sensors.iter().map(String::as_str).collect(),
             Scene::Channels(c) => c.sensors.iter().map(String::as_str).collect(),
         }
     }
@@ -510,12 +565,7 @@ impl Scene {
     pub fn channels(&self) -> Vec<(&str, ChannelKind)> {
         match self {
             Scene::CartPole(_) => vec![("cart.force", ChannelKind::Effort)],
-            Scene::Robot(r) => r
-                .names
-                .channels
-                .iter()
-                .map(|(n, k)| (n.as_str(), *k))
-                .collect(),
+            Scene::Robot(r) => r.channels.iter().map(|(n, k)| (n.as_str(), *k)).collect(),
             Scene::Channels(c) => c
                 .targets
                 .iter()
@@ -538,9 +588,10 @@ impl Scene {
                 "mean_abs_theta",
             ],
             Scene::Robot(r) => r
+                .spec
                 .built_in()
                 .into_iter()
-                .chain(r.measurements.keys().map(String::as_str))
+                .chain(r.spec.measurements.keys().map(String::as_str))
                 .collect(),
             Scene::Channels(c) => c.measurements.iter().map(String::as_str).collect(),
         }
@@ -560,14 +611,6 @@ impl Scene {
             Scene::CartPole(_) => "cart-pole",
             Scene::Robot(_) => "robot",
             Scene::Channels(_) => "channels",
-        }
-    }
-
-    pub fn validate(&self) -> Result<(), String> {
-        match self {
-            Scene::CartPole(c) => c.validate(),
-            Scene::Robot(r) => r.validate(),
-            Scene::Channels(c) => c.validate(),
         }
     }
 }

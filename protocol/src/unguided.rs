@@ -18,37 +18,13 @@
 //! The job's own `vectors` and `resets` are kept and may name the generated nodes.
 
 use crate::gene::GeneSpec;
-use crate::layout::{default_active, default_priority, LayoutError, NetworkSpec, VectorSpec};
 use crate::network::ROOT;
-use serde::{Deserialize, Serialize};
-
-fn default_value() -> GeneSpec {
-    GeneSpec::range(-2.0, 2.0)
-}
-fn default_activation() -> GeneSpec {
-    GeneSpec::range(0.0, 1.0)
-}
-
-/// `[network] unguided = { subnetworks = N, ... }`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct UnguidedSpec {
-    /// How many subnetworks (behaviours) to generate, `b1` … `bN`.
-    pub subnetworks: usize,
-    /// Every generated vector's signed value (sign = direction). Default: evolved in [−2, 2].
-    #[serde(default = "default_value")]
-    pub value: GeneSpec,
-    /// Every generated vector's activation (`< 0.5` absent). Default: evolved in [0, 1].
-    #[serde(default = "default_activation")]
-    pub active: GeneSpec,
-    /// Every generated subnetwork's priority. Default: fixed 0.
-    #[serde(default = "default_priority")]
-    pub priority: GeneSpec,
-}
+use crate::network_spec::{default_active, NetworkSpec, SubnetworkSpec, UnguidedSpec, VectorSpec};
 
 /// The explicit layout an unguided `spec` stands for (see the module doc).
-pub fn expand(spec: &NetworkSpec, u: &UnguidedSpec) -> Result<NetworkSpec, LayoutError> {
-    let bad = |m: String| Err(LayoutError::BadUnguided(m));
+/// An error is the reason; the layout reports it as `LayoutError::BadUnguided`.
+pub fn expand(spec: &NetworkSpec, u: &UnguidedSpec) -> Result<NetworkSpec, String> {
+    let bad = |m: String| Err(m);
     if u.subnetworks == 0 {
         return bad("needs at least 1 subnetwork, found 0".into());
     }
@@ -80,7 +56,7 @@ pub fn expand(spec: &NetworkSpec, u: &UnguidedSpec) -> Result<NetworkSpec, Layou
             .push(vector(ROOT, b, GeneSpec::Fixed(0.0), default_active()));
     }
     for b in &relays {
-        out.subnetworks.push(crate::layout::SubnetworkSpec {
+        out.subnetworks.push(SubnetworkSpec {
             name: b.clone(),
             priority: u.priority,
             parent: None,

@@ -1,7 +1,7 @@
 //! URDF robot descriptions (`*.urdf`) read into the same [`Robot`] as the TOML format (docs/robots.md).
 
-use crate::job::{line_of, JobError};
 use crate::robot::{Body, Joint, Obstacle, Probe, Robot, Target, WORLD};
+use crate::source::{JobError, Source};
 use quick_xml::events::Event;
 use std::collections::BTreeMap;
 use toml::{Table, Value};
@@ -51,52 +51,41 @@ pub enum UrdfError {
 }
 
 impl UrdfError {
-    /// The 1-based line of `text` the error is about (1 when unknown).
-    fn line(&self, text: &str) -> usize {
+    /// The 1-based line of `source` the error is about (1 when unknown).
+    fn line(&self, source: Source) -> usize {
         match self {
             UrdfError::Xml { line, .. } | UrdfError::Extension { line, .. } => *line,
             UrdfError::Urdf(_) => 1,
             UrdfError::UnknownLink { joint, .. }
             | UrdfError::UnsupportedJoint { joint, .. }
             | UrdfError::Mimic { joint, .. }
-            | UrdfError::Limits { joint, .. } => name_line(text, joint),
+            | UrdfError::Limits { joint, .. } => name_line(source, joint),
             UrdfError::TwoParents { second: name, .. }
             | UrdfError::Loop { link: name }
             | UrdfError::Mesh { link: name, .. }
-            | UrdfError::NoGeometry { link: name } => name_line(text, name),
-            UrdfError::WorldLink => name_line(text, WORLD),
+            | UrdfError::NoGeometry { link: name } => name_line(source, name),
+            UrdfError::WorldLink => name_line(source, WORLD),
         }
     }
 }
 
 /// The line of the element named `name` (`name="…"` or `name='…'`).
-fn name_line(text: &str, name: &str) -> usize {
+fn name_line(source: Source, name: &str) -> usize {
     let double = format!("name=\"{name}\"");
-    if text.contains(&double) {
-        line_of(text, &double)
+    if source.text.contains(&double) {
+        source.line_of(&double)
     } else {
-        line_of(text, &format!("name='{name}'"))
+        source.line_of(&format!("name='{name}'"))
     }
 }
 
-/// Parses and checks a URDF description's text; `origin` names it in errors.
-pub fn parse(text: &str, origin: &str) -> Result<Robot, JobError> {
-    let robot = convert(text).map_err(|e| match e {
-        UrdfError::Urdf(_) => JobError::Syntax {
-            origin: origin.to_string(),
-            message: e.to_string(),
-        },
-        e => JobError::Invalid {
-            origin: origin.to_string(),
-            line: e.line(text),
-            message: e.to_string(),
-        },
+/// Parses and checks a URDF description's text.
+pub fn parse(source: Source) -> Result<Robot, JobError> {
+    let robot = convert(source.text).map_err(|e| match e {
+        UrdfError::Urdf(_) => source.syntax(e.to_string()),
+        e => source.invalid_on(e.line(source), e.to_string()),
     })?;
-    robot.validate().map_err(|p| JobError::Invalid {
-        origin: origin.to_string(),
-        line: line_of(text, &p.needle),
-        message: p.message,
-    })?;
+    robot.check_in(source)?;
     Ok(robot)
 }
 
@@ -214,10 +203,8 @@ fn typed(key: &str, text: &str) -> Value {
 
 /// Checks that `text` is well-formed XML and reads the `<gge>` elements under its root.
 fn extensions(text: &str) -> Result<Vec<Extension>, UrdfError> {
-    let line_at = |at: u64| {
-        let bytes = &text.as_bytes()[..(at as usize).min(text.len())];
-        1 + bytes.iter().filter(|b| **b == b'\n').count()
-    };
+    let source = Source::new("", text);
+    let line_at = |at: u64| source.line_at(at as usize);
     let mut reader = quick_xml::Reader::from_str(text);
     let mut out = Vec::new();
     let (mut depth, mut inside) = (0usize, false);

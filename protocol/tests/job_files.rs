@@ -1,18 +1,17 @@
 //! Loading job files: the repo's scenarios load, and bad files are refused with file, line and reason.
 
+mod common;
+
 use protocol::Job;
-use std::path::Path;
 
 fn scenario(name: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../scenarios")
-        .join(name)
+    common::repo(&format!("scenarios/{name}"))
 }
 
 #[test]
 fn every_scenario_and_test_job_loads() {
-    for (folder, at_least) in [("../scenarios", 5), ("../tests/jobs", 3)] {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join(folder);
+    for (folder, at_least) in [("scenarios", 5), ("tests/jobs", 3)] {
+        let dir = common::repo(folder);
         let mut n = 0;
         for entry in std::fs::read_dir(dir).unwrap() {
             let path = entry.unwrap().path();
@@ -40,7 +39,12 @@ fn base() -> String {
 #[test]
 fn strategy_layout_has_four_genes() {
     let job = Job::load(&scenario("pendulum-strategy.toml")).unwrap();
-    let names: Vec<_> = job.layout.genes().iter().map(|g| g.name.as_str()).collect();
+    let names: Vec<_> = job
+        .layout()
+        .genes()
+        .iter()
+        .map(|g| g.name.as_str())
+        .collect();
     assert_eq!(
         names,
         [
@@ -50,7 +54,7 @@ fn strategy_layout_has_four_genes() {
             "a_x.scale"
         ]
     );
-    assert!(job.layout.describe().ends_with("genes: 4"));
+    assert!(job.layout().describe().ends_with("genes: 4"));
 }
 
 #[test]
@@ -113,7 +117,7 @@ fn unknown_sensor_and_node_are_refused() {
 fn the_guided_tunnel_arm_ties_a5_and_a7() {
     use protocol::network::ActionKind;
     let job = Job::load(&scenario("tunnel-arm-guided.toml")).unwrap_or_else(|e| panic!("{e}"));
-    let genes = job.layout.genes();
+    let genes = job.layout().genes();
     for (draw, phase) in [(0.13, 0.0), (0.71, 0.31), (0.42, 0.77)] {
         // Every gene at its own fraction of its initialisation interval.
         let genome: Vec<f64> = genes
@@ -124,7 +128,7 @@ fn the_guided_tunnel_arm_ties_a5_and_a7() {
                 g.init.lo + f * (g.init.hi - g.init.lo)
             })
             .collect();
-        let net = job.layout.decode(&genome).unwrap();
+        let net = job.layout().decode(&genome).unwrap();
         let hold = |name: &str| match &net.actions.iter().find(|a| a.name == name).unwrap().kind {
             ActionKind::Hold {
                 target, urgency, ..
@@ -216,4 +220,52 @@ fn ga_rules_are_refused_at_their_edges_with_the_values() {
     assert!(e.contains("found min 20, max 10"), "{e}");
     let e = refused(&base().replace("population = 10", "population = 1"));
     assert!(e.contains("found min 1, max 1"), "{e}");
+}
+
+#[test]
+fn a_job_with_another_budget_is_a_new_job_with_its_own_digest() {
+    let job = Job::load(&scenario("pendulum-strategy.toml")).unwrap();
+    let short = job.with_generations(7).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(short.ga().generations, 7);
+    assert_eq!(job.ga().generations, 80, "the job itself is unchanged");
+    assert_ne!(short.digest(), job.digest());
+    // The digest describes the new text, which is the old one with one value rewritten.
+    assert_eq!(
+        short.digest(),
+        Job::digest_of(short.source(), short.includes())
+    );
+    let changed: Vec<(&str, &str)> = job
+        .source()
+        .lines()
+        .zip(short.source().lines())
+        .filter(|(a, b)| a != b)
+        .collect();
+    assert_eq!(changed.len(), 1, "{changed:?}");
+    assert_eq!(job.source().lines().count(), short.source().lines().count());
+    assert!(changed[0].1.starts_with("generations = 7"), "{changed:?}");
+}
+
+#[test]
+fn a_job_in_phases_shares_another_budget_over_its_phases() {
+    let job = common::load("scenarios/biped.toml");
+    let lengths = |j: &Job| j.phases().iter().map(|p| p.generations).collect::<Vec<_>>();
+    assert_eq!(lengths(&job), [50, 50, 50]);
+    let short = job.with_generations(7).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        lengths(&short),
+        [3, 2, 2],
+        "each at least 1, the rest in proportion"
+    );
+    assert_eq!(short.ga().generations, 7);
+    assert_eq!(
+        short.includes(),
+        job.includes(),
+        "the robot description goes along"
+    );
+    assert_eq!(lengths(&job.with_generations(3).unwrap()), [1, 1, 1]);
+    let e = job.with_generations(2).unwrap_err().to_string();
+    assert!(
+        e.contains("a budget of 2 generations cannot give each of the job's 3 phases one"),
+        "{e}"
+    );
 }

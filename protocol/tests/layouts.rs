@@ -1,22 +1,20 @@
 //! Trigger-network layouts: the unguided generator (Table 4.4), the guided quadruped (Table 4.5),
 //! relays, resets and direct joint control in job files, and their gene counts.
 
+mod common;
+
 use protocol::network::{ActionKind, NodeKind, ROOT};
 use protocol::{Job, Network};
 use std::collections::BTreeMap;
-use std::path::Path;
 
 fn test_job(name: &str) -> Job {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../tests/jobs")
-        .join(name);
-    Job::load(&path).unwrap_or_else(|e| panic!("{e}"))
+    common::load(&format!("tests/jobs/{name}"))
 }
 
 #[test]
 fn unguided_generator_gives_the_structure_of_table_4_4() {
     let job = test_job("quadruped-unguided.toml");
-    let spec = job.layout.spec();
+    let spec = job.layout().spec();
     assert_eq!(spec.subnetworks.len(), 4);
     let relays: Vec<&str> = spec.subnetworks.iter().map(|s| s.name.as_str()).collect();
     assert_eq!(relays, ["b1", "b2", "b3", "b4"]);
@@ -77,14 +75,19 @@ fn unguided_generator_gives_the_structure_of_table_4_4() {
     pairs.dedup();
     assert_eq!(pairs.len(), n);
     // 4 × (8 actions × 2 + 36 vectors × 2) + 6 connections × 2 = 364 (thesis: 358).
-    assert_eq!(job.layout.genes().len(), 364);
-    assert!(job.layout.describe().ends_with("genes: 364"));
+    assert_eq!(job.layout().genes().len(), 364);
+    assert!(job.layout().describe().ends_with("genes: 364"));
 }
 
 #[test]
 fn guided_quadruped_has_the_layout_of_table_4_5() {
     let job = test_job("quadruped-guided.toml");
-    let genes: Vec<&str> = job.layout.genes().iter().map(|g| g.name.as_str()).collect();
+    let genes: Vec<&str> = job
+        .layout()
+        .genes()
+        .iter()
+        .map(|g| g.name.as_str())
+        .collect();
     assert_eq!(
         genes.len(),
         32,
@@ -94,9 +97,9 @@ fn guided_quadruped_has_the_layout_of_table_4_5() {
         &genes[..4],
         ["a11.target", "a11.urgency", "a12.target", "a12.urgency"]
     );
-    assert!(job.layout.describe().ends_with("genes: 32"));
-    let genome: Vec<f64> = job.layout.genes().iter().map(|g| g.init.hi).collect();
-    let net = job.layout.decode(&genome).unwrap();
+    assert!(job.layout().describe().ends_with("genes: 32"));
+    let genome: Vec<f64> = job.layout().genes().iter().map(|g| g.init.hi).collect();
+    let net = job.layout().decode(&genome).unwrap();
     assert_eq!(net.kind_of("b2"), Some(NodeKind::Relay));
     assert_eq!(net.kind_of("reset"), Some(NodeKind::Reset));
     assert_eq!(net.resets[0].restart, "b1");
@@ -127,7 +130,12 @@ value = {{ fixed = 1.0 }}
 "#
     ));
     let job = Job::parse(&text, "t.toml").unwrap_or_else(|e| panic!("{e}"));
-    let genes: Vec<&str> = job.layout.genes().iter().map(|g| g.name.as_str()).collect();
+    let genes: Vec<&str> = job
+        .layout()
+        .genes()
+        .iter()
+        .map(|g| g.name.as_str())
+        .collect();
     assert_eq!(
         genes,
         [
@@ -148,7 +156,7 @@ value = {{ fixed = 1.0 }}
         ]
     );
     let vectors: Vec<(&str, &str)> = job
-        .layout
+        .layout()
         .spec()
         .vectors
         .iter()
@@ -238,7 +246,12 @@ value = {{ fixed = 0.0 }}
 "#
     ));
     let job = Job::parse(&text, "t.toml").unwrap_or_else(|e| panic!("{e}"));
-    let genes: Vec<&str> = job.layout.genes().iter().map(|g| g.name.as_str()).collect();
+    let genes: Vec<&str> = job
+        .layout()
+        .genes()
+        .iter()
+        .map(|g| g.name.as_str())
+        .collect();
     assert_eq!(
         genes,
         [
@@ -251,9 +264,9 @@ value = {{ fixed = 0.0 }}
             "root->outer.active",
         ]
     );
-    assert_eq!(job.layout.genes()[1].feasible.hi, 1.5);
+    assert_eq!(job.layout().genes()[1].feasible.hi, 1.5);
     let net = job
-        .layout
+        .layout()
         .decode(&[1.5, 0.25, 3.0, 0.5, 0.75, 0.5, 0.2])
         .unwrap();
     assert_eq!(net.subnetworks[0].priority, 1.5);
@@ -330,10 +343,7 @@ fn bad_layouts_are_refused_with_reasons() {
 
 #[test]
 fn a_scene_without_the_channel_refuses_a_direct_action() {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/pendulum-strategy.toml"),
-    )
-    .unwrap();
+    let text = scenario_text("pendulum-strategy.toml");
     let text = text.replacen(
         "[[network.actions]]",
         "[[network.actions]]\nname = \"h\"\ntype = \"direct\"\nchannel = \"hip.axis1\"\ntarget = { fixed = 0.0 }\nmax_torque = { fixed = 1.0 }\nurgency = { fixed = 1.0 }\n\n[[network.actions]]",
@@ -347,12 +357,7 @@ fn a_scene_without_the_channel_refuses_a_direct_action() {
 }
 
 fn scenario_text(name: &str) -> String {
-    std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../scenarios")
-            .join(name),
-    )
-    .unwrap()
+    common::read(&format!("scenarios/{name}"))
 }
 
 /// A strategy's `input_norm` and a boxes action's `force` must be positive and finite: zero
@@ -391,9 +396,9 @@ fn input_norm_and_force_must_be_positive_and_finite() {
 #[test]
 fn a_box_gene_of_one_half_or_more_pushes_right() {
     let job = Job::parse(&scenario_text("pendulum-boxes.toml"), "boxes.toml").unwrap();
-    let mut genome = vec![0.0; job.layout.genes().len()];
+    let mut genome = vec![0.0; job.layout().genes().len()];
     genome[..4].copy_from_slice(&[0.5, 0.4999, 0.75, 1.0]);
-    let net = job.layout.decode(&genome).unwrap();
+    let net = job.layout().decode(&genome).unwrap();
     let ActionKind::Boxes { right, force, .. } = &net.actions[0].kind else {
         panic!("{:?}", net.actions[0].kind)
     };
@@ -407,24 +412,24 @@ fn a_box_gene_of_one_half_or_more_pushes_right() {
 #[test]
 fn a_genome_must_fit_the_layout() {
     let job = test_job("pendulum-short.toml");
-    let n = job.layout.genes().len();
+    let n = job.layout().genes().len();
     let ok = vec![0.5; n];
-    job.layout.check(&ok).unwrap();
-    let e = job.layout.check(&ok[..n - 1]).unwrap_err().to_string();
+    job.layout().check(&ok).unwrap();
+    let e = job.layout().check(&ok[..n - 1]).unwrap_err().to_string();
     assert!(
         e.contains(&n.to_string()) && e.contains(&(n - 1).to_string()),
         "{e}"
     );
     let e = job
-        .layout
+        .layout()
         .decode(&vec![0.5; n + 1])
         .unwrap_err()
         .to_string();
     assert!(e.contains(&(n + 1).to_string()), "{e}");
     let mut bad = ok.clone();
     bad[1] = f64::NAN;
-    let e = job.layout.check(&bad).unwrap_err().to_string();
-    let name = &job.layout.genes()[1].name;
+    let e = job.layout().check(&bad).unwrap_err().to_string();
+    let name = &job.layout().genes()[1].name;
     assert!(e.contains("NaN") && e.contains(name.as_str()), "{e}");
 }
 
@@ -434,8 +439,8 @@ fn a_genome_must_fit_the_layout() {
 fn time_unit_is_one_second_unless_the_network_says() {
     let net = |text: &str| {
         let job = Job::parse(text, "t.toml").unwrap_or_else(|e| panic!("{e}"));
-        let n = job.layout.genes().len();
-        job.layout.decode(&vec![0.5; n]).unwrap()
+        let n = job.layout().genes().len();
+        job.layout().decode(&vec![0.5; n]).unwrap()
     };
     let text = channels_job(HOLD);
     assert_eq!(net(&text).time_unit, 1.0);

@@ -1,6 +1,8 @@
 //! Mirrored actions (§6.5, "one set of genes drives both sides"): decoding, gene lists,
 //! `--describe`, and the refusals.
 
+mod common;
+
 use protocol::network::{Action, ActionKind, Network, StrategyFn};
 use protocol::{GeneOwner, Job};
 
@@ -39,7 +41,11 @@ fn refused(network: &str) -> String {
 }
 
 fn gene_names(job: &Job) -> Vec<&str> {
-    job.layout.genes().iter().map(|g| g.name.as_str()).collect()
+    job.layout()
+        .genes()
+        .iter()
+        .map(|g| g.name.as_str())
+        .collect()
 }
 
 fn action<'a>(net: &'a Network, name: &str) -> &'a Action {
@@ -110,7 +116,7 @@ fn a_hold_mirror_with_sign_minus_one_holds_minus_its_twins_target() {
             "l_hip.priority"
         ]
     );
-    let net = job.layout.decode(&[0.25, 3.0, 1.5, 0.75]).unwrap();
+    let net = job.layout().decode(&[0.25, 3.0, 1.5, 0.75]).unwrap();
     let names: Vec<&str> = net.actions.iter().map(|a| a.name.as_str()).collect();
     assert_eq!(names, ["r_hip", "l_hip"], "layout order is kept");
     let (l, r) = (action(&net, "l_hip"), action(&net, "r_hip"));
@@ -151,7 +157,7 @@ channel = "r_hip.axis1"
 mirror = {{ of = "l_hip" }}
 "#
     ));
-    let net = job.layout.decode(&[-0.5, 2.0, 1.0, 0.0]).unwrap();
+    let net = job.layout().decode(&[-0.5, 2.0, 1.0, 0.0]).unwrap();
     assert_eq!(action(&net, "r_hip").kind, action(&net, "l_hip").kind);
     let job = self::job(
         r#"[[network.actions]]
@@ -168,7 +174,7 @@ mirror = { of = "l_off", sign = -1 }
 "#,
     );
     assert_eq!(gene_names(&job), ["l_off.urgency"]);
-    let net = job.layout.decode(&[0.4]).unwrap();
+    let net = job.layout().decode(&[0.4]).unwrap();
     assert_eq!(
         action(&net, "r_off").kind,
         ActionKind::Free { urgency: 0.4 }
@@ -183,7 +189,7 @@ fn a_pid_mirror_negates_the_gains_and_reads_its_own_input() {
         ["l_knee.kp", "l_knee.ki", "l_knee.kd", "l_knee.duration"]
     );
     // Gains whose sum with the sign differs from their product (ki = 0.5 would not tell).
-    let net = job.layout.decode(&[4.0, 0.75, -1.25, 0.8]).unwrap();
+    let net = job.layout().decode(&[4.0, 0.75, -1.25, 0.8]).unwrap();
     let r = action(&net, "r_knee");
     assert_eq!(
         r.kind,
@@ -202,7 +208,7 @@ fn a_pid_mirror_negates_the_gains_and_reads_its_own_input() {
         "{SUBNETWORKS}{L_KNEE}{}",
         R_KNEE.replace("input = \"r_knee.angle\"\n", "")
     ));
-    let net = job.layout.decode(&[4.0, 0.5, -1.25, 0.8]).unwrap();
+    let net = job.layout().decode(&[4.0, 0.5, -1.25, 0.8]).unwrap();
     assert!(
         matches!(&action(&net, "r_knee").kind, ActionKind::Pid { input, kp, .. }
             if input == "l_knee.angle" && *kp == -4.0)
@@ -227,7 +233,7 @@ input = "r_knee.angle"
 mirror = { of = "l_push", sign = -1 }
 "#);
     assert_eq!(gene_names(&job), ["l_push.function", "l_push.scale"]);
-    let net = job.layout.decode(&[2.5, 0.6]).unwrap();
+    let net = job.layout().decode(&[2.5, 0.6]).unwrap();
     assert_eq!(
         action(&net, "r_push").kind,
         ActionKind::Strategy {
@@ -242,7 +248,7 @@ mirror = { of = "l_push", sign = -1 }
         ActionKind::Strategy { function: StrategyFn::X3, scale, .. } if scale == 0.6
     ));
     // `--describe` names the input the mirror reads: its own.
-    let text = job.layout.describe();
+    let text = job.layout().describe();
     assert!(
         text.contains("  action r_push       strategy on r_knee.angle -> r_knee.torque, mirror of l_push, sign -1\n"),
         "{text}"
@@ -283,15 +289,15 @@ active = { fixed = 1.0 }
         "b3->l_hip.value",
     ];
     assert_eq!(gene_names(&without), expected);
-    assert_eq!(with.layout.genes(), without.layout.genes());
+    assert_eq!(with.layout().genes(), without.layout().genes());
     // A mirror's parameters are its twin's genes, owned by the twin.
-    let owner = |i| with.layout.gene_owner(i).clone();
+    let owner = |i| with.layout().gene_owner(i).clone();
     assert!((0..4).all(|i| owner(i) == GeneOwner::Node("l_hip".into())));
     assert!((4..8).all(|i| owner(i) == GeneOwner::Node("l_knee".into())));
     let genome = [0.25, 3.0, 1.5, 0.75, 4.0, 0.5, -1.25, 0.8, 1.5, 0.5];
     let (a, b) = (
-        without.layout.decode(&genome).unwrap(),
-        with.layout.decode(&genome).unwrap(),
+        without.layout().decode(&genome).unwrap(),
+        with.layout().decode(&genome).unwrap(),
     );
     assert_eq!(b.vectors[..3], a.vectors[..]);
     assert_eq!(b.vectors.len(), 4);
@@ -302,7 +308,7 @@ active = { fixed = 1.0 }
 #[test]
 fn describe_lists_a_mirror_with_its_twin_and_sign_and_no_genes() {
     let job = job(&format!("{SUBNETWORKS}{L_HIP}{R_HIP}{L_KNEE}{R_KNEE}"));
-    let text = job.layout.describe();
+    let text = job.layout().describe();
     assert!(
         text.contains(
             "  action r_hip        hold -> r_hip.axis1 (in b5), mirror of l_hip, sign -1\n"
@@ -330,9 +336,9 @@ fn unguided_copies_of_a_mirror_mirror_the_copy_of_their_twin() {
         L_HIP.replace("subnetwork = \"b3\"\n", ""),
         R_HIP.replace("subnetwork = \"b5\"\n", "")
     ));
-    assert_eq!(job.layout.genes().len(), 8, "2 × l_hip's 4 genes");
+    assert_eq!(job.layout().genes().len(), 8, "2 × l_hip's 4 genes");
     let genome: Vec<f64> = [0.25, 3.0, 1.5, 0.75, -0.5, 2.0, 1.0, 0.25].to_vec();
-    let net = job.layout.decode(&genome).unwrap();
+    let net = job.layout().decode(&genome).unwrap();
     assert!(matches!(action(&net, "b1.r_hip").kind,
         ActionKind::Hold { target, .. } if target == -0.25));
     assert!(matches!(action(&net, "b2.r_hip").kind,
@@ -461,10 +467,7 @@ fn a_mirror_is_checked_against_the_scene_like_any_action() {
 
 #[test]
 fn the_documented_example_is_a_valid_layout() {
-    let doc = std::fs::read_to_string(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/trigger-networks.md"),
-    )
-    .unwrap();
+    let doc = std::fs::read_to_string(common::repo("docs/trigger-networks.md")).unwrap();
     let section = &doc[doc.find("## Mirrored actions").unwrap()..];
     let start = section.find("```toml\n").unwrap() + "```toml\n".len();
     let example = &section[start..start + section[start..].find("```").unwrap()];
@@ -474,14 +477,14 @@ fn the_documented_example_is_a_valid_layout() {
         gene_names(&job),
         ["l_step_hip.target", "l_step_hip.urgency"]
     );
-    let text = job.layout.describe();
+    let text = job.layout().describe();
     assert!(
         text.contains(
             "  action r_step_hip   hold -> r_hip.axis1 (in b5), mirror of l_step_hip, sign -1\n"
         ),
         "{text}"
     );
-    let net = job.layout.decode(&[0.3, 0.5]).unwrap();
+    let net = job.layout().decode(&[0.3, 0.5]).unwrap();
     assert_eq!(
         action(&net, "r_step_hip").kind,
         ActionKind::Hold {
@@ -497,7 +500,7 @@ fn a_mirrors_genes_evolve_in_the_phases_of_its_twin() {
     let job = job(&format!("{SUBNETWORKS}{L_HIP}{R_HIP}"));
     let active = |listed: &[&str]| {
         let listed: Vec<String> = listed.iter().map(|s| s.to_string()).collect();
-        job.layout.active_genes(&listed)
+        job.layout().active_genes(&listed)
     };
     assert_eq!(active(&["b3"]), [true; 4]);
     assert_eq!(

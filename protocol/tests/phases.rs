@@ -1,9 +1,10 @@
 //! Evolution in phases: the `[[phases]]` schema and its errors, which genes each phase evolves
 //! and freezes on a small nested layout, and the pruned network of a phase.
 
+mod common;
+
 use protocol::network::ROOT;
 use protocol::{Earlier, Job, LayoutError};
-use std::path::Path;
 
 /// A nested layout on a names-only scene: b2 sits inside b1, b3 beside them, a0 and reset r0 on
 /// the top level, reset r2 restarts b2. Every relay priority, action and vector evolves.
@@ -161,12 +162,12 @@ fn refused(text: &str) -> String {
 fn line_of(text: &str, needle: &str) -> usize {
     let from = text.find("[[phases]]").unwrap();
     let at = from + text[from..].find(needle).unwrap();
-    text[..at].matches('\n').count() + 1
+    protocol::Source::new("", text).line_at(at)
 }
 
 /// The names of the genes whose mask entry is true.
 fn genes_of(job: &Job, mask: &[bool]) -> Vec<String> {
-    job.layout
+    job.layout()
         .genes()
         .iter()
         .zip(mask)
@@ -182,7 +183,7 @@ fn strings(xs: &[&str]) -> Vec<String> {
 #[test]
 fn phases_parse_with_their_boundaries_formulas_and_policies() {
     let job = job(&format!("{NESTED}{PHASES}"));
-    let p = &job.phases;
+    let p = &job.phases();
     assert_eq!(p.len(), 3);
     let summary: Vec<(&str, u32, u32, Earlier)> = p
         .iter()
@@ -215,7 +216,7 @@ fn phases_parse_with_their_boundaries_formulas_and_policies() {
     let text = format!("{NESTED}{PHASES}")
         .replace("formula = \"t - d\"\n", "formula = \"t - d\"\nsteps = 7\n");
     let longer = self::job(&text);
-    assert_eq!(longer.phases[1].steps, Some(7));
+    assert_eq!(longer.phases()[1].steps, Some(7));
     let steps: Vec<u32> = (0..3).map(|i| longer.steps_of(i)).collect();
     assert_eq!(steps, [3000, 7, 3000]);
     let described = longer.describe_phases();
@@ -226,7 +227,7 @@ fn phases_parse_with_their_boundaries_formulas_and_policies() {
     );
     // A job without phases has one phase, 0, of its whole network.
     let plain = self::job(NESTED);
-    assert!(plain.phases.is_empty() && plain.describe_phases().is_empty());
+    assert!(plain.phases().is_empty() && plain.describe_phases().is_empty());
     assert_eq!((plain.phase_at(0), plain.phase_at(100)), (0, 0));
     assert_eq!(plain.formula_of(0).text(), "d");
 }
@@ -361,7 +362,7 @@ fn new_genes_draw_marks_the_genes_a_phase_is_the_first_to_evolve() {
 #[test]
 fn nodes_are_active_when_every_enclosing_relay_is_listed() {
     let job = job(NESTED);
-    let layout = &job.layout;
+    let layout = &job.layout();
     let active = |listed: &[&str]| -> Vec<&str> {
         [ROOT, "b1", "b2", "b3", "a0", "a1", "a2", "a3", "r0", "r2"]
             .into_iter()
@@ -453,10 +454,10 @@ fn gene_masks_follow_evolve_and_freeze() {
 #[test]
 fn a_phase_network_drops_inactive_nodes_and_vectors() {
     let job = job(&format!("{NESTED}{PHASES}"));
-    let genome: Vec<f64> = (0..job.layout.genes().len())
+    let genome: Vec<f64> = (0..job.layout().genes().len())
         .map(|i| 0.1 + 0.05 * i as f64)
         .collect();
-    let full = job.layout.decode(&genome).unwrap();
+    let full = job.layout().decode(&genome).unwrap();
     let names = |n: &protocol::Network| {
         let mut v: Vec<String> = n.subnetworks.iter().map(|s| s.name.clone()).collect();
         v.extend(n.actions.iter().map(|a| a.name.clone()));
@@ -494,7 +495,7 @@ fn a_phase_network_drops_inactive_nodes_and_vectors() {
 
 #[test]
 fn the_test_job_in_phases_loads() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/jobs/pendulum-phases.toml");
+    let path = common::repo("tests/jobs/pendulum-phases.toml");
     let job = Job::load(&path).unwrap_or_else(|e| panic!("{e}"));
     let phases = job.gene_phases();
     assert_eq!(
@@ -520,7 +521,7 @@ fn describe_counts_vectors_inside_between_and_outside_subnetworks() {
     // A second action in b1, triggered by a1: two vectors inside b1, one into it from outside
     // (root -> b1) and one out of it (a1 -> b2).
     let extra = "[[network.actions]]\nname = \"a4\"\ntype = \"direct\"\nsubnetwork = \"b1\"\nchannel = \"j1\"\ntarget = { init = [-1.0, 1.0] }\nurgency = { fixed = 1.0 }\nmax_torque = { fixed = 5.0 }\n[[network.vectors]]\nfrom = \"a1\"\nto = \"a4\"\nvalue = { init = [0.0, 1.0] }\n";
-    let text = job(&format!("{NESTED}{extra}")).layout.describe();
+    let text = job(&format!("{NESTED}{extra}")).layout().describe();
     for line in [
         "nodes: 11 (root + 3 relays + 5 actions + 2 resets)\n",
         "  subnetwork b1: 2 actions (2 genes), 2 vectors inside (2 genes), 1 relay genes\n",

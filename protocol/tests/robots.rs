@@ -2,17 +2,12 @@
 //! that names a body, joint, axis or sensor the robot does not have is refused with the file,
 //! the line and what is known.
 
+mod common;
+
 use protocol::scene::Scene;
 use protocol::{Includes, Job};
-use std::path::{Path, PathBuf};
 
-fn repo(path: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path)
-}
-
-fn read(path: &str) -> String {
-    std::fs::read_to_string(repo(path)).unwrap()
-}
+use common::{line_of, read, repo};
 
 /// The quadruped stand job with its job text and robot text edited.
 fn edited(job: impl Fn(String) -> String, robot: impl Fn(String) -> String) -> String {
@@ -30,26 +25,20 @@ fn edited(job: impl Fn(String) -> String, robot: impl Fn(String) -> String) -> S
     }
 }
 
-fn line_of(text: &str, needle: &str) -> usize {
-    text[..text.find(needle).unwrap()].matches('\n').count() + 1
-}
-
 #[test]
 fn every_scenario_robot_loads_with_its_job() {
     for job in ["arm-reach.toml", "quadruped-guided.toml"] {
         let job = Job::load(&repo("scenarios").join(job)).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(job.includes.len(), 1);
-        assert!(job.file.scene.sensors().len() > 10);
+        assert_eq!(job.includes().len(), 1);
+        assert!(job.scene().sensors().len() > 10);
     }
 }
 
 #[test]
 fn free_bodies_are_surroundings_that_every_body_can_sense() {
-    let robot = protocol::robot::Robot::parse(
-        &read("scenarios/robots/sphere-plate.toml"),
-        "sphere-plate.toml",
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let text = read("scenarios/robots/sphere-plate.toml");
+    let robot = protocol::robot::Robot::parse(protocol::Source::new("sphere-plate.toml", &text))
+        .unwrap_or_else(|e| panic!("{e}"));
     // The sphere `s` is linked to nothing; the arm and the plate are one articulation.
     assert_eq!(robot.surroundings(), ["ground", "s"]);
     let sensors = robot.sensors();
@@ -171,10 +160,10 @@ fn may_touch_and_gait_bodies_must_be_bodies_of_the_robot_on_a_ground() {
         "{err}"
     );
     let job = accepted(may_touch("[]"));
-    let Scene::Robot(scene) = &job.file.scene else {
+    let Scene::Robot(scene) = job.scene() else {
         panic!("a robot job")
     };
-    assert_eq!(scene.fall.as_ref().unwrap().may_touch, Some(vec![]));
+    assert_eq!(scene.spec.fall.as_ref().unwrap().may_touch, Some(vec![]));
 
     let err = edited(|j| with_gait(j, "[\"foot1\", \"hoof\"]", ""), |r| r);
     assert!(
@@ -223,10 +212,14 @@ fn may_touch_and_gait_bodies_must_be_bodies_of_the_robot_on_a_ground() {
         "{err}"
     );
     let job = accepted(|j| with_gait(j, "[\"foot1\", \"foot2\"]", ""));
-    let Scene::Robot(scene) = &job.file.scene else {
+    let Scene::Robot(scene) = job.scene() else {
         panic!("a robot job")
     };
-    assert_eq!(scene.gait.as_ref().unwrap().airborne, 0.1, "the default");
+    assert_eq!(
+        scene.spec.gait.as_ref().unwrap().airborne,
+        0.1,
+        "the default"
+    );
 }
 
 #[test]
@@ -275,15 +268,15 @@ fn bad_measurement_scales_and_starts_are_refused_with_the_values() {
             "x = { sensor = \"torso.x\", reduce = \"delta\", scale = -15.625, from = 2.5 }",
         )
     });
-    let Scene::Robot(scene) = &job.file.scene else {
+    let Scene::Robot(scene) = job.scene() else {
         panic!("a robot job")
     };
-    let m = &scene.measurements["x"];
+    let m = &scene.spec.measurements["x"];
     assert_eq!((m.scale, m.from), (-15.625, 2.5));
     // 2.5 s at 1/30 s is state 75; 2.51 s is state 76.
     assert_eq!(m.from_step(1.0 / 30.0), 75);
     assert_eq!(m.to_step(1.0 / 30.0), u32::MAX, "no `to`: to the end");
-    assert_eq!(scene.measurements["y"].from_step(1.0 / 30.0), 0);
+    assert_eq!(scene.spec.measurements["y"].from_step(1.0 / 30.0), 0);
     let at = |from: f64| {
         let mut m = m.clone();
         m.from = from;
@@ -304,7 +297,7 @@ fn gait_measurement_names_are_built_in_only_with_a_gait() {
     };
     // Without a gait, `distance` is the job's own.
     let job = accepted(distance);
-    assert!(job.file.scene.measurements().contains(&"distance"));
+    assert!(job.scene().measurements().contains(&"distance"));
     let err = edited(
         |j| with_gait(distance(j), "[\"foot1\", \"foot2\"]", ""),
         |r| r,
@@ -325,7 +318,7 @@ fn gait_measurement_names_are_built_in_only_with_a_gait() {
         )
     });
     assert_eq!(
-        job.file.scene.measurements(),
+        job.scene().measurements(),
         [
             "time",
             "steps",
@@ -384,13 +377,11 @@ fn impulse_joints_are_hinges_or_balls_with_right_angled_axes_and_no_passive_dyna
     );
     // The biped's neck and shoulders are impulse balls, its elbows multibody hinges.
     let biped = Job::load(&repo("scenarios/biped.toml")).unwrap_or_else(|e| panic!("{e}"));
-    let Scene::Robot(scene) = &biped.file.scene else {
+    let Scene::Robot(scene) = biped.scene() else {
         panic!()
     };
     let impulse: Vec<&str> = scene
-        .model
-        .as_ref()
-        .unwrap()
+        .robot
         .joints
         .iter()
         .filter(|j| !j.multibody)

@@ -2,20 +2,16 @@
 //! cannot be simulated (unknown links, floating and planar joints, meshes) is refused with the
 //! file, the line and why.
 
+mod common;
+
 use protocol::robot::{JointType, Robot};
 use protocol::{Includes, Job};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-fn repo(path: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path)
-}
-
-fn read(path: &str) -> String {
-    std::fs::read_to_string(repo(path)).unwrap()
-}
+use common::{read, repo};
 
 fn urdf(text: &str) -> Result<Robot, String> {
-    protocol::urdf::parse(text, "robot.urdf").map_err(|e| e.to_string())
+    protocol::urdf::parse(protocol::Source::new("robot.urdf", text)).map_err(|e| e.to_string())
 }
 
 fn close(a: &[f64], b: &[f64], what: &str) {
@@ -27,7 +23,11 @@ fn close(a: &[f64], b: &[f64], what: &str) {
 
 #[test]
 fn the_urdf_arm_is_the_toml_arm() {
-    let toml = Robot::parse(&read("scenarios/robots/arm.toml"), "arm.toml").unwrap();
+    let toml = Robot::parse(protocol::Source::new(
+        "arm.toml",
+        &read("scenarios/robots/arm.toml"),
+    ))
+    .unwrap();
     let urdf = urdf(&read("scenarios/robots/arm.urdf")).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(urdf.bodies.len(), toml.bodies.len());
     for (u, t) in urdf.bodies.iter().zip(&toml.bodies) {
@@ -83,8 +83,8 @@ fn a_job_names_a_urdf_robot_as_it_names_a_toml_one() {
     let job = Job::parse_with(&text, "scenarios/arm-reach.toml", includes)
         .unwrap_or_else(|e| panic!("{e}"));
     let toml = Job::load(&repo("scenarios/arm-reach.toml")).unwrap();
-    assert_eq!(job.file.scene.sensors(), toml.file.scene.sensors());
-    assert_eq!(job.layout.genes(), toml.layout.genes());
+    assert_eq!(job.scene().sensors(), toml.scene().sensors());
+    assert_eq!(job.layout().genes(), toml.layout().genes());
     // Loading from the file system reads the URDF file into the job's includes.
     let dir = tempfile_dir();
     std::fs::create_dir_all(dir.join("robots")).unwrap();
@@ -95,7 +95,7 @@ fn a_job_names_a_urdf_robot_as_it_names_a_toml_one() {
     )
     .unwrap();
     let loaded = Job::load(&dir.join("job.toml")).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(loaded.digest, job.digest);
+    assert_eq!(loaded.digest(), job.digest());
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -177,10 +177,7 @@ fn frames_chain_from_the_root_and_carry_the_axes() {
 
 /// The line of ROTATED where `needle` first is.
 fn line(needle: &str) -> usize {
-    ROTATED[..ROTATED.find(needle).unwrap()]
-        .matches('\n')
-        .count()
-        + 1
+    common::line_of(ROTATED, needle)
 }
 
 /// The error for the ROTATED robot with `from` replaced by `to`.

@@ -40,15 +40,10 @@ pub struct Episode {
     pub evaluation: Evaluation,
 }
 
-/// Evaluates `genome` on `job` with the evaluation seed `seed`, in phase 0 (the whole network
-/// for a job without phases).
-pub fn evaluate(job: &Job, genome: &[f64], seed: u64) -> Result<Evaluation, EvalError> {
-    evaluate_phase(job, genome, seed, 0)
-}
-
-/// Evaluates `genome` in phase `phase` of `job`: the phase's pruned network, episodes of the
+/// Evaluates `genome` in phase `phase` of `job` (0 for a job without phases) with the
+/// evaluation seed `seed`: the phase's pruned network ([`Job::network`]), an episode of the
 /// phase's steps ([`Job::steps_of`]), scored with the phase's formula.
-pub fn evaluate_phase(
+pub fn evaluate(
     job: &Job,
     genome: &[f64],
     seed: u64,
@@ -62,71 +57,48 @@ pub fn evaluate_phase(
     )
 }
 
-/// [`replay`] of a phase's network (see [`Job::network`]) for the phase's steps, scored with
-/// the phase's formula: the episode [`evaluate_phase`] scores.
-pub fn replay_phase(
-    job: &Job,
-    network: &Network,
-    seed: u64,
-    phase: usize,
-) -> Result<Episode, EvalError> {
-    replay_phase_for(job, network, seed, phase, job.steps_of(phase))
-}
-
-/// [`replay_phase`] for `steps` control steps instead of the phase's (e.g. to watch a walk go
-/// on past the evaluated episode; for a cart-pole, the balancing limit). 0 gives the start
+/// The episode of `network` in phase `phase` for `steps` control steps, recorded step by step
+/// and scored with the phase's formula. For the phase's network ([`Job::network`]) and steps
+/// ([`Job::steps_of`]) it is the episode [`evaluate`] scores; more steps watch a walk go on
+/// past the evaluated episode (for a cart-pole, up to the balancing limit); 0 gives the start
 /// state alone.
-pub fn replay_phase_for(
+pub fn record(
     job: &Job,
     network: &Network,
     seed: u64,
     phase: usize,
     steps: u32,
 ) -> Result<Episode, EvalError> {
-    let mut episode = record(job, network, seed, steps)?;
-    episode.evaluation = rescore(job, phase, episode.evaluation)?;
-    Ok(episode)
+    let mut rows = Vec::new();
+    let evaluation = run(job, network, seed, steps, Some(&mut rows))?;
+    let mut columns = vec!["time".to_string()];
+    columns.extend(job.scene().sensors().iter().map(|s| s.to_string()));
+    if let Scene::CartPole(_) = job.scene() {
+        columns.push("force".into());
+    }
+    Ok(Episode {
+        columns,
+        rows,
+        evaluation: rescore(job, phase, evaluation)?,
+    })
 }
 
 /// An episode scored with the `[fitness]` formula, scored again with the phase's own formula if
 /// it has one (same rules: an explosion or a non-finite value gives the job's worst fitness).
 fn rescore(job: &Job, phase: usize, e: Evaluation) -> Result<Evaluation, EvalError> {
-    let Some(formula) = job.phases.get(phase).and_then(|p| p.formula.as_ref()) else {
+    let Some(formula) = job.phases().get(phase).and_then(|p| p.formula.as_ref()) else {
         return Ok(e);
     };
     let fitness = formula.eval(&e.measurements)?;
     let not_finite = !e.exploded && !fitness.is_finite();
     Ok(Evaluation {
         fitness: if e.exploded || not_finite {
-            job.file.fitness.worst
+            job.worst()
         } else {
             fitness
         },
         not_finite,
         ..e
-    })
-}
-
-/// The episode of `network` for `[simulation] steps`, scored with the `[fitness]` formula,
-/// recorded: for a job without phases, the episode [`evaluate`] scores for the genome that
-/// decodes to `network`.
-pub fn replay(job: &Job, network: &Network, seed: u64) -> Result<Episode, EvalError> {
-    record(job, network, seed, job.file.simulation.steps)
-}
-
-/// The episode of `network` for `steps` control steps, recorded, scored with `[fitness]`.
-fn record(job: &Job, network: &Network, seed: u64, steps: u32) -> Result<Episode, EvalError> {
-    let mut rows = Vec::new();
-    let evaluation = run(job, network, seed, steps, Some(&mut rows))?;
-    let mut columns = vec!["time".to_string()];
-    columns.extend(job.file.scene.sensors().iter().map(|s| s.to_string()));
-    if let Scene::CartPole(_) = job.file.scene {
-        columns.push("force".into());
-    }
-    Ok(Episode {
-        columns,
-        rows,
-        evaluation,
     })
 }
 
@@ -157,7 +129,7 @@ fn run(
     max_steps: u32,
     mut record: Option<&mut Vec<Vec<f64>>>,
 ) -> Result<Evaluation, EvalError> {
-    let scene = &job.file.scene;
+    let scene = &job.scene();
     let cp = match scene {
         Scene::CartPole(cp) => cp,
         Scene::Robot(r) => return run_robot(job, r, network, max_steps, record),
@@ -228,10 +200,10 @@ fn fitness_of(
     exploded: bool,
     taken: u32,
 ) -> Result<Evaluation, EvalError> {
-    let fitness = job.formula.eval(&measurements)?;
+    let fitness = job.formula().eval(&measurements)?;
     let not_finite = !exploded && !fitness.is_finite();
     let fitness = if exploded || not_finite {
-        job.file.fitness.worst
+        job.worst()
     } else {
         fitness
     };
@@ -258,19 +230,17 @@ fn run_robot(
     steps: u32,
     mut record: Option<&mut Vec<Vec<f64>>>,
 ) -> Result<Evaluation, EvalError> {
-    let model = scene
-        .model
-        .as_ref()
-        .expect("Job::parse_with attaches the robot description");
-    let names = job.file.scene.sensors();
+    let model = &scene.robot;
+    let names = job.scene().sensors();
     let dt = job.dt();
-    let mut executor = Executor::new(network, &names, &job.file.scene.channels())?;
+    let mut executor = Executor::new(network, &names, &job.scene().channels())?;
     let mut sim = RobotSim::new(model, scene, dt);
     let mut values = Vec::with_capacity(names.len());
     sim.sensors(&mut values);
     let mut meters = Meters::new(scene, model, &names, dt, &values);
     let surroundings = model.surroundings();
     let stops: Vec<usize> = scene
+        .spec
         .stop_on_touch
         .iter()
         .map(|s| surroundings.iter().position(|n| n == s).expect("validated"))

@@ -1,5 +1,6 @@
-//! The trigger-network executor (SPEC §1, §4.3): when each node starts, which actions run at a
-//! time, and what the running actions write to the actuator channels each control step.
+//! The trigger-network executor (§4.3, §4.4; docs/trigger-networks.md, "Execution rules"): when
+//! each node starts, which actions run at a time, and what the running actions write to the
+//! actuator channels each control step.
 //!
 //! Trigger times depend only on the network, never on the simulated state. They are resolved
 //! per *epoch*: the first epoch begins when the root is triggered at t = 0, and each reset
@@ -35,8 +36,8 @@
 //! stands after the action ends, until another action commands the axis.
 
 use crate::boxes::box_index;
+use protocol::network::ChannelKind;
 use protocol::network::{ActionKind, Network, NodeKind, StrategyFn, ROOT};
-use protocol::scene::ChannelKind;
 use std::cmp::Ordering;
 
 /// Tolerance on trigger times, so a trigger at 0.5 s starts on the step at 15·(1/30) s.
@@ -69,7 +70,7 @@ pub enum Output {
     /// An effort channel: the sum of the running actions' contributions (0 when none runs).
     Effort(f64),
     /// A target channel (a joint axis): the command standing on it.
-    Target(Command),
+    Target(AxisCommand),
 }
 
 impl Output {
@@ -84,7 +85,7 @@ impl Output {
 
 /// The command standing on a joint axis (§4.4.1).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Command {
+pub enum AxisCommand {
     /// Released: only the joint's stops act. Every axis starts free.
     Free,
     /// Drive the axis to `angle` (rad) with at most `max_torque` (N·m), arriving `remaining`
@@ -602,7 +603,7 @@ impl Executor {
         for (c, out) in self.out.iter_mut().enumerate() {
             *out = match (self.kinds[c], self.standing[c]) {
                 (ChannelKind::Effort, _) => Output::Effort(self.effort[c]),
-                (ChannelKind::Target, Standing::Free) => Output::Target(Command::Free),
+                (ChannelKind::Target, Standing::Free) => Output::Target(AxisCommand::Free),
                 (
                     ChannelKind::Target,
                     Standing::Hold {
@@ -610,7 +611,7 @@ impl Executor {
                         max_torque,
                         deadline,
                     },
-                ) => Output::Target(Command::Hold {
+                ) => Output::Target(AxisCommand::Hold {
                     angle,
                     max_torque,
                     remaining: (deadline - t).max(0.0),

@@ -1,18 +1,16 @@
 //! GGE cluster worker: the trigger-network executor, the cart-pole and robot scenes, fitness; the Zenoh serving loop.
 
+pub mod answer;
 pub mod boxes;
 pub mod cartpole;
 pub mod evaluate;
 pub mod executor;
-pub mod guarded;
 mod joints;
 pub mod measure;
 pub mod robot;
 
-pub use evaluate::{
-    evaluate, evaluate_phase, replay, replay_phase, replay_phase_for, Episode, EvalError, SIMULATOR,
-};
-pub use guarded::{evaluate_guarded, evaluate_item};
+pub use answer::answer;
+pub use evaluate::{evaluate, record, Episode, EvalError, SIMULATOR};
 // The Zenoh side.
 pub mod bus;
 pub mod cli;

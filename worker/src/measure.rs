@@ -23,6 +23,7 @@ impl<'a> Meters<'a> {
     ) -> Self {
         let index = |name: &str| names.iter().position(|n| *n == name);
         let reductions = scene
+            .spec
             .measurements
             .iter()
             .map(|(name, m)| {
@@ -34,10 +35,12 @@ impl<'a> Meters<'a> {
         Meters {
             reductions,
             fall: scene
+                .spec
                 .fall
                 .as_ref()
                 .map(|f| FallCheck::new(f, bodies(), index)),
             gait: scene
+                .spec
                 .gait
                 .as_ref()
                 .map(|g| GaitMeter::new(g, dt, index, values)),

@@ -14,7 +14,7 @@
 //! there; `free` turns the motor off. Effort channels add a torque (`.torque`) or shift the set
 //! point (`.adjust`).
 
-use crate::executor::{Command, Output};
+use crate::executor::{AxisCommand, Output};
 use crate::joints::{self, Axis};
 use protocol::robot::{Body, JointType, Robot, Shape, WORLD};
 use protocol::scene::{HoldProfile, RobotScene};
@@ -148,12 +148,12 @@ fn collider(body: &Body) -> ColliderBuilder {
 /// An empty physics world with the scene's gravity, substep and solver settings.
 fn world_for(scene: &RobotScene, dt: f64) -> PhysicsWorld {
     let mut world = PhysicsWorld::new();
-    world.gravity = Vector::new(0.0, 0.0, -(scene.gravity as f32));
-    world.integration_parameters.dt = (dt / f64::from(scene.substeps)) as f32;
-    world.integration_parameters.num_solver_iterations = scene.solver_iterations;
+    world.gravity = Vector::new(0.0, 0.0, -(scene.spec.gravity as f32));
+    world.integration_parameters.dt = (dt / f64::from(scene.spec.substeps)) as f32;
+    world.integration_parameters.num_solver_iterations = scene.spec.solver_iterations;
     // Friction also in the solver's position-correction pass: without it a standing robot
     // creeps (the quadruped, 2 x 2: 0.22 m sideways in 10 s; with it, 0.01 mm).
-    world.integration_parameters.friction_in_bias_pass = scene.friction_correction;
+    world.integration_parameters.friction_in_bias_pass = scene.spec.friction_correction;
     world
 }
 
@@ -328,9 +328,9 @@ impl RobotSim {
             surroundings,
             touching: vec![false; (n + 1) * surroundings],
             yaw: vec![0.0; n],
-            substeps: scene.substeps,
+            substeps: scene.spec.substeps,
             dt: dt as f32,
-            profile: scene.hold_profile,
+            profile: scene.spec.hold_profile,
         };
         sim.yaw = (0..n).map(|i| sim.euler(i).2).collect();
         sim
@@ -364,13 +364,13 @@ impl RobotSim {
             );
             let (q, _) = self.axis_state(&self.axes[i]);
             let a = &mut self.axes[i];
-            if target != Output::Target(Command::Free) {
+            if target != Output::Target(AxisCommand::Free) {
                 a.commanded = true;
             }
             let mut velocity = 0.0;
             let mut max_torque = a.max_torque;
             match target {
-                Output::Target(Command::Hold {
+                Output::Target(AxisCommand::Hold {
                     angle,
                     max_torque: m,
                     remaining,

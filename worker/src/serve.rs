@@ -1,6 +1,6 @@
 //! The worker's Zenoh loop: liveliness token, hello, evaluation requests, and the job cache.
 
-use crate::evaluate_item;
+use crate::answer;
 use protocol::message::{EvalReply, JobBundle, WorkerHello};
 use protocol::{keys, Envelope, Job, Message};
 use std::collections::HashMap;
@@ -168,7 +168,7 @@ impl Worker {
         let mut results = tokio::task::spawn_blocking(move || {
             evals
                 .iter()
-                .map(|item| evaluate_item(&job, item))
+                .map(|item| answer(&job, item))
                 .collect::<Vec<_>>()
         })
         .await
@@ -242,7 +242,7 @@ impl Worker {
                     }
                     let job = Job::parse_with(&source, &format!("job {digest}"), includes)
                         .map_err(|e| e.to_string())?;
-                    info!(job = %job.file.name, "job fetched");
+                    info!(job = %job.name(), "job fetched");
                     return Ok(Arc::new(job));
                 }
                 Ok(other) => {

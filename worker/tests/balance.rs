@@ -11,12 +11,12 @@ use worker::evaluate;
 /// The steps balanced on each of `seeds` evaluation seeds.
 fn steps(job: &Job, genome: &[f64], seeds: u64) -> Vec<f64> {
     (0..seeds)
-        .map(|s| evaluate(job, genome, s).unwrap().fitness)
+        .map(|s| evaluate(job, genome, s, 0).unwrap().fitness)
         .collect()
 }
 
 fn assert_feasible(job: &Job, genome: &[f64]) {
-    for (g, v) in job.layout.genes().iter().zip(genome) {
+    for (g, v) in job.layout().genes().iter().zip(genome) {
         assert!(
             g.feasible.contains(*v),
             "{} = {v} is outside its feasible interval",
@@ -78,14 +78,16 @@ fn box_table(w_theta_dot: f64, w_x_dot: f64) -> Vec<f64> {
 #[test]
 fn a_hand_made_box_table_balances_both_dynamics() {
     let rigid = job("pendulum-boxes.toml");
-    assert_eq!(rigid.layout.genes().len(), 162);
+    assert_eq!(rigid.layout().genes().len(), 162);
     assert_eq!(
-        evaluate(&rigid, &box_table(0.1, 1.0), 0).unwrap().fitness,
+        evaluate(&rigid, &box_table(0.1, 1.0), 0, 0)
+            .unwrap()
+            .fitness,
         3000.0
     );
     let classic = job("pendulum-boxes-classic.toml");
     assert_eq!(
-        evaluate(&classic, &box_table(0.05, 0.0), 0)
+        evaluate(&classic, &box_table(0.05, 0.0), 0, 0)
             .unwrap()
             .fitness,
         3000.0
@@ -109,7 +111,7 @@ fn the_thesis_cubic_strategy_does_not_balance_here() {
     // f_theta = 19.32·θ³, f_x = 3.74·x³ (§5.3.5), with F = 20: s = 0.966 and 0.187, g = x³, read
     // with θ and x normalised (as the job does), in rad and m, and in degrees and m.
     let job = job("pendulum-strategy.toml");
-    assert_eq!(job.layout.genes()[0].kind, GeneKind::Discrete(5));
+    assert_eq!(job.layout().genes()[0].kind, GeneKind::Discrete(5));
     let normalised = steps(&job, &[X3, 0.966, X3, 0.187], 5);
     assert!(normalised.iter().all(|&n| n < 300.0), "{normalised:?}");
     for norm in ["1.0", "0.017453292519943295"] {

@@ -6,22 +6,21 @@ use protocol::network::ActionKind;
 use protocol::robot::Robot;
 use protocol::scene::Scene;
 use protocol::Job;
-use std::path::Path;
 
 mod common;
 
 use common::{measurement, repo_job as job};
 
 fn robot(job: &Job) -> &Robot {
-    match &job.file.scene {
-        Scene::Robot(r) => r.model.as_ref().unwrap(),
+    match &job.scene() {
+        Scene::Robot(r) => &r.robot,
         _ => panic!("not a robot job"),
     }
 }
 
 /// The midpoint of every gene's initialisation interval: the guided start of the job.
 fn midpoints(job: &Job) -> Vec<f64> {
-    job.layout
+    job.layout()
         .genes()
         .iter()
         .map(|g| (g.init.lo + g.init.hi) / 2.0)
@@ -31,7 +30,7 @@ fn midpoints(job: &Job) -> Vec<f64> {
 #[test]
 fn the_biped_stands_for_10_s_holding_its_start_pose() {
     let job = job("tests/jobs/biped-stand.toml");
-    let e = worker::evaluate(&job, &[], 0).unwrap();
+    let e = worker::evaluate(&job, &[], 0, 0).unwrap();
     eprintln!("biped stand: {:?}", e.measurements);
     assert_eq!((e.steps, measurement(&e, "fallen")), (300, 0.0));
     for m in ["x", "y", "z"] {
@@ -88,16 +87,16 @@ fn mirrored_actions_drive_the_right_side_with_the_signs_a_mirror_needs() {
     let robot = robot(&job);
     // Distinct values for every gene, inside their intervals.
     let genome: Vec<f64> = job
-        .layout
+        .layout()
         .genes()
         .iter()
         .enumerate()
         .map(|(i, g)| g.init.lo + (g.init.hi - g.init.lo) * (i % 7) as f64 / 6.0)
         .collect();
-    let network = job.layout.decode(&genome).unwrap();
+    let network = job.layout().decode(&genome).unwrap();
     let action = |name: &str| network.actions.iter().find(|a| a.name == name).unwrap();
     let mut mirrors = 0;
-    for spec in &job.layout.spec().actions {
+    for spec in &job.layout().spec().actions {
         let Some(m) = &spec.mirror else { continue };
         mirrors += 1;
         let (a, twin) = (action(&spec.name), action(&m.of));
@@ -147,7 +146,7 @@ fn mirrored_actions_drive_the_right_side_with_the_signs_a_mirror_needs() {
     }
     // b5 and b6 mirror every action of b3 and b4.
     let count = |sub: &str| {
-        job.layout
+        job.layout()
             .spec()
             .actions
             .iter()
@@ -170,14 +169,19 @@ const B1_BY_HAND: [f64; 10] = [
 fn a_hand_made_b1_shifts_the_weight_onto_the_right_foot_without_falling() {
     let job = job("scenarios/biped.toml");
     let mut genome = midpoints(&job);
-    let names: Vec<&str> = job.layout.genes().iter().map(|g| g.name.as_str()).collect();
+    let names: Vec<&str> = job
+        .layout()
+        .genes()
+        .iter()
+        .map(|g| g.name.as_str())
+        .collect();
     assert!(
         names[..10].iter().all(|n| n.starts_with("b1_")),
         "{names:?}"
     );
     genome[..10].copy_from_slice(&B1_BY_HAND);
     let network = job.network(&genome, 0).unwrap();
-    let episode = worker::replay_phase(&job, &network, 0, 0).unwrap();
+    let episode = worker::record(&job, &network, 0, 0, job.steps_of(0)).unwrap();
     let e = &episode.evaluation;
     eprintln!("b1 by hand: fitness {} {:?}", e.fitness, e.measurements);
     // Balanced for the whole 200 steps of b1's episode, the right foot within 1 cm (0.16 u) of
@@ -200,8 +204,7 @@ fn a_hand_made_b1_shifts_the_weight_onto_the_right_foot_without_falling() {
 
 #[test]
 fn an_impulse_jointed_shoulder_holds_its_target_angle() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let stand = std::fs::read_to_string(dir.join("tests/jobs/biped-stand.toml")).unwrap();
+    let stand = common::read("tests/jobs/biped-stand.toml");
     let raise = r#"
 [[network.actions]]
 name = "raise"
@@ -218,7 +221,7 @@ value = { fixed = 0.0 }
 "#;
     let text = stand.replace("[network]\n", &format!("[network]\n{raise}"));
     let robot_file = "../../scenarios/robots/biped.toml";
-    let description = std::fs::read_to_string(dir.join("scenarios/robots/biped.toml")).unwrap();
+    let description = common::read("scenarios/robots/biped.toml");
     let includes = [(robot_file.to_string(), description)]
         .into_iter()
         .collect();
@@ -232,8 +235,8 @@ value = { fixed = 0.0 }
             .multibody,
         "the test is about an impulse joint"
     );
-    let network = job.layout.decode(&[]).unwrap();
-    let e = worker::replay(&job, &network, 0).unwrap();
+    let network = job.layout().decode(&[]).unwrap();
+    let e = worker::record(&job, &network, 0, 0, job.steps_of(0)).unwrap();
     let col = |name: &str| {
         let i = e.columns.iter().position(|c| c == name).unwrap();
         e.rows.iter().map(|r| r[i]).collect::<Vec<_>>()
@@ -264,10 +267,9 @@ value = { fixed = 0.0 }
 #[test]
 #[ignore = "a measurement, not a check"]
 fn settings_for_the_standing_biped() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let stand = std::fs::read_to_string(dir.join("tests/jobs/biped-stand.toml")).unwrap();
+    let stand = common::read("tests/jobs/biped-stand.toml");
     let robot_file = "../../scenarios/robots/biped.toml";
-    let description = std::fs::read_to_string(dir.join("scenarios/robots/biped.toml")).unwrap();
+    let description = common::read("scenarios/robots/biped.toml");
     for (substeps, iterations) in [(1, 1), (1, 2), (2, 1), (2, 2), (1, 4), (2, 4)] {
         let text = stand
             .replace("substeps = 2", &format!("substeps = {substeps}"))
@@ -283,7 +285,7 @@ fn settings_for_the_standing_biped() {
         let runs = 5;
         let mut e = None;
         for _ in 0..runs {
-            e = Some(worker::evaluate(&job, &[], 0).unwrap());
+            e = Some(worker::evaluate(&job, &[], 0, 0).unwrap());
         }
         let e = e.unwrap();
         let per_episode = started.elapsed().as_secs_f64() / f64::from(runs);

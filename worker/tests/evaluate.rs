@@ -5,8 +5,7 @@ mod common;
 use common::{job, job_with};
 use protocol::scene::Scene;
 use protocol::{Job, LayoutError};
-use std::path::Path;
-use worker::{evaluate, replay, EvalError, SIMULATOR};
+use worker::{evaluate, record, EvalError, SIMULATOR};
 
 const GENOME: [f64; 4] = [0.5, 0.3, 0.5, 0.05];
 
@@ -23,14 +22,14 @@ fn evaluation_is_deterministic_and_seeded() {
             .collect::<Vec<_>>()
     };
     let (a, b) = (
-        evaluate(&short, &GENOME, 7).unwrap(),
-        evaluate(&short, &GENOME, 7).unwrap(),
+        evaluate(&short, &GENOME, 7, 0).unwrap(),
+        evaluate(&short, &GENOME, 7, 0).unwrap(),
     );
     assert_eq!(bits(&a), bits(&b));
-    let c = evaluate(&short, &GENOME, 8).unwrap();
+    let c = evaluate(&short, &GENOME, 8, 0).unwrap();
     assert_ne!(bits(&a), bits(&c), "another seed, another initial state");
     let names: Vec<&str> = a.measurements.iter().map(|(n, _)| n.as_str()).collect();
-    assert_eq!(names, job.file.scene.measurements());
+    assert_eq!(names, job.scene().measurements());
     assert_eq!(a.steps, 200);
     assert!(!a.exploded);
 }
@@ -41,9 +40,9 @@ fn replay_records_the_same_episode() {
         t.replace("steps = 3000", "steps = 300")
     });
     for genome in [GENOME, [2.5, 0.9, 0.5, 0.0]] {
-        let network = job.layout.decode(&genome).unwrap();
-        let episode = replay(&job, &network, 3).unwrap();
-        let evaluation = evaluate(&job, &genome, 3).unwrap();
+        let network = job.layout().decode(&genome).unwrap();
+        let episode = record(&job, &network, 3, 0, job.steps_of(0)).unwrap();
+        let evaluation = evaluate(&job, &genome, 3, 0).unwrap();
         assert_eq!(episode.evaluation, evaluation);
         assert_eq!(
             episode.columns,
@@ -69,7 +68,7 @@ fn replay_records_the_same_episode() {
 fn failure_ends_the_episode_and_is_measured() {
     let job = job("pendulum-strategy.toml");
     // No force at all: the pole falls within a couple of seconds.
-    let e = evaluate(&job, &[0.5, 0.0, 0.5, 0.0], 1).unwrap();
+    let e = evaluate(&job, &[0.5, 0.0, 0.5, 0.0], 1, 0).unwrap();
     let m = |name: &str| e.measurements.iter().find(|(n, _)| n == name).unwrap().1;
     assert!(m("steps") > 10.0 && m("steps") < 200.0, "{e:?}");
     assert_eq!(e.fitness, m("steps"));
@@ -86,7 +85,7 @@ fn failure_ends_the_episode_and_is_measured() {
 #[test]
 fn bad_genomes_are_errors_with_their_values() {
     let job = job("pendulum-strategy.toml");
-    let e = evaluate(&job, &[0.5, 0.3], 0).unwrap_err();
+    let e = evaluate(&job, &[0.5, 0.3], 0, 0).unwrap_err();
     assert_eq!(
         e,
         EvalError::Genome(LayoutError::GenomeLength {
@@ -98,7 +97,7 @@ fn bad_genomes_are_errors_with_their_values() {
         e.to_string().contains("2 genes") && e.to_string().contains('4'),
         "{e}"
     );
-    let e = evaluate(&job, &[0.5, f64::NAN, 0.5, 0.0], 0).unwrap_err();
+    let e = evaluate(&job, &[0.5, f64::NAN, 0.5, 0.0], 0, 0).unwrap_err();
     assert!(e.to_string().contains("a_theta.scale"), "{e}");
 }
 
@@ -129,13 +128,13 @@ fn extreme_finite_genomes_never_panic() {
         }),
     ];
     for job in &jobs {
-        let n = job.layout.genes().len();
+        let n = job.layout().genes().len();
         for (i, &v) in extremes.iter().enumerate() {
             for (k, &w) in extremes.iter().enumerate() {
                 let genome: Vec<f64> = (0..n)
                     .map(|g| if (g + i) % 2 == 0 { v } else { w })
                     .collect();
-                let e = evaluate(job, &genome, (i * 31 + k) as u64).unwrap();
+                let e = evaluate(job, &genome, (i * 31 + k) as u64, 0).unwrap();
                 assert!(e.fitness.is_finite(), "{genome:?}: {e:?}");
                 assert!(
                     e.measurements.iter().all(|(_, v)| !v.is_nan()) || e.exploded,
@@ -154,7 +153,7 @@ fn a_blown_up_simulation_gets_the_worst_fitness() {
                 .replace("formula = \"steps\"", "formula = \"steps\"\nworst = -1")
         });
         // s·F overflows to infinity: the force is not finite on the first step.
-        let e = evaluate(&job, &[0.5, 1e308, 0.5, 0.0], 2).unwrap();
+        let e = evaluate(&job, &[0.5, 1e308, 0.5, 0.0], 2, 0).unwrap();
         assert!(e.exploded, "{dynamics}: {e:?}");
         assert_eq!(e.fitness, -1.0);
     }
@@ -168,7 +167,7 @@ fn a_non_finite_formula_gets_the_worst_fitness_without_exploding() {
             "formula = \"1 / (steps - 50)\"\nworst = -7",
         )
     });
-    let e = evaluate(&job, &[0.5, 0.3, 0.5, 0.05], 0).unwrap();
+    let e = evaluate(&job, &[0.5, 0.3, 0.5, 0.05], 0, 0).unwrap();
     assert_eq!(e.fitness, -7.0);
     assert!(!e.exploded);
 }
@@ -176,17 +175,16 @@ fn a_non_finite_formula_gets_the_worst_fitness_without_exploding() {
 #[test]
 fn classic_jobs_evaluate_at_their_own_step() {
     let job = job("pendulum-boxes-classic.toml");
-    assert!(matches!(job.file.scene, Scene::CartPole(_)));
+    assert!(matches!(job.scene(), Scene::CartPole(_)));
     assert_eq!(job.dt(), 0.02);
-    let e = evaluate(&job, &[1.0; 162], 0).unwrap();
+    let e = evaluate(&job, &[1.0; 162], 0, 0).unwrap();
     // Always pushing right: the pole falls back within a second.
     assert!(e.fitness > 0.0 && e.fitness < 50.0, "{e:?}");
 }
 
 #[test]
 fn simulator_names_the_locked_rapier_version() {
-    let lock = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../Cargo.lock"))
-        .unwrap();
+    let lock = common::read("Cargo.lock");
     let at = lock
         .find("name = \"rapier3d\"\nversion = \"")
         .expect("rapier3d in Cargo.lock");
@@ -205,12 +203,9 @@ fn simulator_names_the_locked_rapier_version() {
 
 #[test]
 fn a_scene_without_dynamics_is_refused_with_a_clear_error() {
-    let job = Job::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/jobs/quadruped-guided.toml"),
-    )
-    .unwrap();
-    let genome: Vec<f64> = job.layout.genes().iter().map(|g| g.init.lo).collect();
-    let e = evaluate(&job, &genome, 1).unwrap_err();
+    let job = Job::load(&common::repo("tests/jobs/quadruped-guided.toml")).unwrap();
+    let genome: Vec<f64> = job.layout().genes().iter().map(|g| g.init.lo).collect();
+    let e = evaluate(&job, &genome, 1, 0).unwrap_err();
     assert_eq!(e, EvalError::NoDynamics("channels"));
     assert!(
         e.to_string()

@@ -1,11 +1,11 @@
-//! The trigger-network rules of SPEC §1 on small networks, with a fake actuator and no physics:
-//! trigger timing, signs and activations, fluent EX, cycles, pruning, resets, priority and
-//! concurrency, and the action laws (§4.3, §4.4).
+//! The trigger-network rules (docs/trigger-networks.md, "Execution rules") on small networks,
+//! with a fake actuator and no physics: trigger timing, signs and activations, fluent EX,
+//! cycles, pruning, resets, priority and concurrency, and the action laws (§4.3, §4.4).
 
+use protocol::network::ChannelKind;
 use protocol::network::{Action, ActionKind, Network, Reset, StrategyFn, Subnetwork, Vector, ROOT};
-use protocol::scene::ChannelKind;
 use protocol::Job;
-use worker::executor::{start_times, Command, Executor, NetworkError, Output};
+use worker::executor::{start_times, AxisCommand, Executor, NetworkError, Output};
 
 const SENSORS: &[&str] = &["x", "x_dot", "theta", "theta_dot"];
 const CHANNELS: &[(&str, ChannelKind)] = &[
@@ -94,7 +94,7 @@ impl FakeActuator {
         for k in 0..steps {
             let out = ex.step(f64::from(k) * dt, dt, &X1).to_vec();
             for (c, o) in out.iter().enumerate() {
-                if let Output::Target(Command::Hold {
+                if let Output::Target(AxisCommand::Hold {
                     angle, remaining, ..
                 }) = *o
                 {
@@ -114,7 +114,7 @@ impl FakeActuator {
     /// The time left to arrive, commanded on target channel `c` at `step`.
     fn remaining(&self, step: usize, c: usize) -> f64 {
         match self.log[step][c] {
-            Output::Target(Command::Hold { remaining, .. }) => remaining,
+            Output::Target(AxisCommand::Hold { remaining, .. }) => remaining,
             ref other => panic!("channel {c} holds no angle: {other:?}"),
         }
     }
@@ -122,8 +122,8 @@ impl FakeActuator {
     /// The angle commanded on channel `c` at `step` (`None`: free).
     fn target(&self, step: usize, c: usize) -> Option<f64> {
         match self.log[step][c] {
-            Output::Target(Command::Hold { angle, .. }) => Some(angle),
-            Output::Target(Command::Free) => None,
+            Output::Target(AxisCommand::Hold { angle, .. }) => Some(angle),
+            Output::Target(AxisCommand::Free) => None,
             Output::Effort(_) => panic!("channel {c} is an effort channel"),
         }
     }
@@ -229,12 +229,12 @@ mutation = {{ p = 0.0 }}
 fn a_negative_value_reverses_the_dependency() {
     let job = two_action_job("{ init = [-2.0, 2.0] }", "{ fixed = 1.0 }");
     // v = +0.5: a triggers b half-way through a.
-    let net = job.layout.decode(&[0.5]).unwrap();
+    let net = job.layout().decode(&[0.5]).unwrap();
     assert_eq!(net.vectors[1], vector("a", "b", 0.5));
     assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), Some(1.0)]);
     // v = −0.5: b would trigger a, but nothing triggers b: b is pruned with its vector
     // (§4.3.5), so a starts on the root's vector alone and b never runs.
-    let net = job.layout.decode(&[-0.5]).unwrap();
+    let net = job.layout().decode(&[-0.5]).unwrap();
     assert_eq!(net.vectors[1], vector("b", "a", 0.5));
     assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), None]);
 }
@@ -287,11 +287,11 @@ fn a_node_waiting_on_a_cycle_the_root_reaches_still_never_runs() {
 #[test]
 fn activation_below_one_half_removes_the_vector() {
     let job = two_action_job("{ fixed = 1.0 }", "{ init = [0.0, 1.0] }");
-    let net = job.layout.decode(&[0.49]).unwrap();
+    let net = job.layout().decode(&[0.49]).unwrap();
     assert_eq!(net.vectors.len(), 1, "only root -> a is left");
     // b has no active input: it is pruned and never runs.
     assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), None]);
-    let net = job.layout.decode(&[0.5]).unwrap();
+    let net = job.layout().decode(&[0.5]).unwrap();
     assert_eq!(start_times(&net).unwrap(), vec![Some(0.0), Some(2.0)]);
 }
 
@@ -649,7 +649,7 @@ fn a_hold_stands_until_another_action_commands_the_axis() {
     let mut ex = Executor::new(&net, SENSORS, CHANNELS).unwrap();
     let at = |ex: &mut Executor, t: f64| ex.step(t, 0.5, &X1)[1];
     let hold_at = |remaining| {
-        Output::Target(Command::Hold {
+        Output::Target(AxisCommand::Hold {
             angle: 0.4,
             max_torque: 10.0,
             remaining,
@@ -664,8 +664,8 @@ fn a_hold_stands_until_another_action_commands_the_axis() {
     );
     assert_eq!(at(&mut ex, 2.5), hold_at(0.0));
     // free has urgency 0, so no step falls inside it: it still commands once, at 3 s.
-    assert_eq!(at(&mut ex, 3.0), Output::Target(Command::Free));
-    assert_eq!(at(&mut ex, 3.5), Output::Target(Command::Free));
+    assert_eq!(at(&mut ex, 3.0), Output::Target(AxisCommand::Free));
+    assert_eq!(at(&mut ex, 3.5), Output::Target(AxisCommand::Free));
 }
 
 #[test]

@@ -1,26 +1,11 @@
 //! Gaits and falls by ground contact: the footstep counter on contact sequences, the stepper
 //! robot's footsteps, distance and drift, and `fall.may_touch` ending an episode at once.
 
-use protocol::message::Evaluation;
+mod common;
+
+use common::{measurement, read};
 use protocol::{Includes, Job};
-use std::path::{Path, PathBuf};
 use worker::measure::Footsteps;
-
-fn repo(path: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path)
-}
-
-fn read(path: &str) -> String {
-    std::fs::read_to_string(repo(path)).unwrap()
-}
-
-fn measurement(e: &Evaluation, name: &str) -> f64 {
-    e.measurements
-        .iter()
-        .find(|(n, _)| n == name)
-        .unwrap_or_else(|| panic!("no measurement {name} in {:?}", e.measurements))
-        .1
-}
 
 /// Footsteps counted over a contact sequence, `ab` per step: each foot's `1` touches, `0` not.
 fn count(airborne: f64, dt: f64, steps: &[&str]) -> u32 {
@@ -120,8 +105,8 @@ fn stepper(edit: impl Fn(String) -> String) -> Job {
 #[test]
 fn the_stepper_takes_three_alternating_footsteps() {
     let job = stepper(|j| j);
-    let network = job.layout.decode(&[]).unwrap();
-    let episode = worker::replay(&job, &network, 0).unwrap();
+    let network = job.layout().decode(&[]).unwrap();
+    let episode = worker::record(&job, &network, 0, 0, job.steps_of(0)).unwrap();
     let e = &episode.evaluation;
     assert_eq!(e.steps, 90, "{:?}", e.measurements);
     assert_eq!(measurement(e, "fallen"), 0.0);
@@ -155,7 +140,7 @@ fn the_stepper_takes_three_alternating_footsteps() {
     assert_eq!(lifts, 2, "fa seen leaving the ground twice");
     // Off the ground for about 0.5 s per lift: with airborne 0.6 s none is a touch-down.
     let strict = stepper(|j| j.replace("airborne = 0.2", "airborne = 0.6"));
-    let e = worker::evaluate(&strict, &[], 0).unwrap();
+    let e = worker::evaluate(&strict, &[], 0, 0).unwrap();
     assert_eq!(measurement(&e, "footsteps"), 0.0, "{:?}", e.measurements);
 }
 
@@ -165,13 +150,13 @@ fn a_body_not_allowed_to_touch_the_ground_is_a_fall_at_the_first_step() {
     // fb rests on the ground from the start: with only fa allowed, the robot has fallen after
     // step 1, and `stop` ends the episode there.
     let job = stepper(|j| j.replace("may_touch = [\"fa\", \"fb\"]", "may_touch = [\"fa\"]"));
-    let e = worker::evaluate(&job, &[], 0).unwrap();
+    let e = worker::evaluate(&job, &[], 0, 0).unwrap();
     assert_eq!(e.steps, 1, "{:?}", e.measurements);
     assert_eq!(measurement(&e, "fallen"), 1.0);
     assert_eq!(measurement(&e, "fall_time"), dt);
     assert_eq!(measurement(&e, "steps"), 1.0);
     let none = stepper(|j| j.replace("may_touch = [\"fa\", \"fb\"]", "may_touch = []"));
-    let e = worker::evaluate(&none, &[], 0).unwrap();
+    let e = worker::evaluate(&none, &[], 0, 0).unwrap();
     assert_eq!((e.steps, measurement(&e, "fallen")), (1, 1.0));
     // Without `stop` the episode goes on; the fall time stays that of the first fall.
     let on = stepper(|j| {
@@ -180,7 +165,7 @@ fn a_body_not_allowed_to_touch_the_ground_is_a_fall_at_the_first_step() {
             "may_touch = [\"fa\"]",
         )
     });
-    let e = worker::evaluate(&on, &[], 0).unwrap();
+    let e = worker::evaluate(&on, &[], 0, 0).unwrap();
     assert_eq!(e.steps, 90);
     assert_eq!(measurement(&e, "fallen"), 1.0);
     assert_eq!(measurement(&e, "fall_time"), dt);
@@ -205,7 +190,7 @@ fn a_quadruped_whose_feet_may_not_touch_has_fallen_at_once() {
         let job = job(&format!(
             "fall = {{ body = \"torso\", may_touch = {may_touch}, stop = true }}"
         ));
-        let e = worker::evaluate(&job, &[], 0).unwrap();
+        let e = worker::evaluate(&job, &[], 0, 0).unwrap();
         assert_eq!(
             measurement(&e, "fall_time"),
             f64::from(e.steps) / 30.0,

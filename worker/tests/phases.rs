@@ -1,14 +1,15 @@
 //! Evaluating in a phase: the phase's pruned network and its own fitness formula.
 
+mod common;
+
 use protocol::message::Evaluation;
 use protocol::{Job, LayoutError};
-use std::path::Path;
-use worker::{evaluate, evaluate_phase, replay_phase, replay_phase_for, EvalError};
+use worker::{evaluate, record, EvalError};
 
 /// tests/jobs/pendulum-phases.toml: phase 0 runs b1 (a_theta) only, phase 1 adds b2 (a_x) and
 /// scores `steps - 100 * mean_abs_x`. Genes: a_theta.function, a_theta.scale, a_x.function, a_x.scale.
 fn job() -> Job {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/jobs/pendulum-phases.toml");
+    let path = common::repo("tests/jobs/pendulum-phases.toml");
     Job::load(&path).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -22,16 +23,11 @@ fn a_phase_runs_its_pruned_network_with_its_formula() {
     // x³ on θ with a weak scale; a strong x strategy that changes the episode when it runs.
     let genome = [2.5, 0.4, 0.5, 1.5];
     let without_x = [2.5, 0.4, 0.5, 0.0];
-    let one = evaluate_phase(&job, &genome, 9, 0).unwrap();
-    assert_eq!(
-        one,
-        evaluate(&job, &genome, 9).unwrap(),
-        "evaluate is phase 0"
-    );
+    let one = evaluate(&job, &genome, 9, 0).unwrap();
     // Phase 0 prunes a_x: the same episode as the whole network with a zero x force.
-    let two_without_x = evaluate_phase(&job, &without_x, 9, 1).unwrap();
+    let two_without_x = evaluate(&job, &without_x, 9, 1).unwrap();
     assert_eq!(one.measurements, two_without_x.measurements);
-    let two = evaluate_phase(&job, &genome, 9, 1).unwrap();
+    let two = evaluate(&job, &genome, 9, 1).unwrap();
     assert_ne!(one.measurements, two.measurements, "a_x runs in phase 1");
     assert_eq!(one.fitness, measured(&one, "steps"));
     let expected = measured(&two, "steps") - 100.0 * measured(&two, "mean_abs_x");
@@ -39,9 +35,14 @@ fn a_phase_runs_its_pruned_network_with_its_formula() {
     assert_ne!(two.fitness, measured(&two, "steps"));
     // Replay of the phase's network agrees with the evaluation.
     let network = job.network(&genome, 1).unwrap();
-    assert_eq!(replay_phase(&job, &network, 9, 1).unwrap().evaluation, two);
     assert_eq!(
-        evaluate_phase(&job, &genome, 9, 2),
+        record(&job, &network, 9, 1, job.steps_of(1))
+            .unwrap()
+            .evaluation,
+        two
+    );
+    assert_eq!(
+        evaluate(&job, &genome, 9, 2),
         Err(EvalError::Genome(LayoutError::UnknownPhase {
             phase: 2,
             count: 2
@@ -51,7 +52,7 @@ fn a_phase_runs_its_pruned_network_with_its_formula() {
 
 #[test]
 fn a_phase_with_steps_balances_for_at_most_that_many() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/jobs/pendulum-phases.toml");
+    let path = common::repo("tests/jobs/pendulum-phases.toml");
     let text = std::fs::read_to_string(path).unwrap().replace(
         "formula = \"steps - 100 * mean_abs_x\"\n",
         "formula = \"steps - 100 * mean_abs_x\"\nsteps = 50\n",
@@ -59,16 +60,21 @@ fn a_phase_with_steps_balances_for_at_most_that_many() {
     let job = Job::parse(&text, "pendulum-phases.toml").unwrap_or_else(|e| panic!("{e}"));
     // a_x's scale 0: the same balancing in both phases, for longer than 50 steps.
     let genome = [2.5, 0.4, 0.5, 0.0];
-    let one = evaluate_phase(&job, &genome, 9, 0).unwrap();
+    let one = evaluate(&job, &genome, 9, 0).unwrap();
     assert_eq!(measured(&one, "max_steps"), 3000.0);
     assert!(one.steps > 50, "{:?}", one.measurements);
-    let two = evaluate_phase(&job, &genome, 9, 1).unwrap();
+    let two = evaluate(&job, &genome, 9, 1).unwrap();
     assert_eq!(measured(&two, "max_steps"), 50.0);
     assert_eq!((two.steps, measured(&two, "steps")), (50, 50.0));
     // A replay may run longer or shorter than the phase's episodes.
     let network = job.network(&genome, 1).unwrap();
-    assert_eq!(replay_phase(&job, &network, 9, 1).unwrap().evaluation, two);
-    let short = replay_phase_for(&job, &network, 9, 1, 25).unwrap();
+    assert_eq!(
+        record(&job, &network, 9, 1, job.steps_of(1))
+            .unwrap()
+            .evaluation,
+        two
+    );
+    let short = record(&job, &network, 9, 1, 25).unwrap();
     assert_eq!(measured(&short.evaluation, "max_steps"), 25.0);
     assert_eq!((short.evaluation.steps, short.rows.len()), (25, 26));
 }
@@ -76,9 +82,7 @@ fn a_phase_with_steps_balances_for_at_most_that_many() {
 /// tests/jobs/stepper-walk.toml (90 steps) in two phases of the whole network, the second
 /// `steps = 30`.
 fn stepper_in_phases() -> Job {
-    let read = |p: &str| {
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(p)).unwrap()
-    };
+    let read = common::read;
     let text = read("tests/jobs/stepper-walk.toml").replace("generations = 1\n", "generations = 2\n")
         + "\n[[phases]]\nname = \"stand\"\nsubnetworks = []\ngenerations = 1\n\n[[phases]]\nname = \"walk\"\nsubnetworks = []\ngenerations = 1\nsteps = 30\n";
     let includes = [(
@@ -94,9 +98,9 @@ fn stepper_in_phases() -> Job {
 fn a_phase_with_steps_gives_robot_episodes_of_that_length() {
     let job = stepper_in_phases();
     assert_eq!((job.steps_of(0), job.steps_of(1)), (90, 30));
-    let stand = evaluate_phase(&job, &[], 0, 0).unwrap();
+    let stand = evaluate(&job, &[], 0, 0).unwrap();
     assert_eq!((stand.steps, measured(&stand, "steps")), (90, 90.0));
-    let walk = evaluate_phase(&job, &[], 0, 1).unwrap();
+    let walk = evaluate(&job, &[], 0, 1).unwrap();
     assert_eq!((walk.steps, measured(&walk, "steps")), (30, 30.0));
     assert_eq!(measured(&walk, "time"), 30.0 / 30.0);
     // fa lifts on step 1, before any contact is recorded: its landing at about 0.6 s is its
@@ -104,10 +108,10 @@ fn a_phase_with_steps_gives_robot_episodes_of_that_length() {
     assert_eq!(measured(&walk, "footsteps"), 0.0);
     assert_eq!(measured(&stand, "footsteps"), 3.0);
     let network = job.network(&[], 1).unwrap();
-    let replayed = replay_phase(&job, &network, 0, 1).unwrap();
+    let replayed = record(&job, &network, 0, 1, job.steps_of(1)).unwrap();
     assert_eq!(replayed.rows.len(), 31);
     assert_eq!(replayed.evaluation, walk);
-    let longer = replay_phase_for(&job, &network, 0, 1, 120).unwrap();
+    let longer = record(&job, &network, 0, 1, 120).unwrap();
     assert_eq!((longer.evaluation.steps, longer.rows.len()), (120, 121));
     assert_eq!(measured(&longer.evaluation, "footsteps"), 3.0);
     // The first 31 rows are the phase's episode.

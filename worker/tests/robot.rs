@@ -2,19 +2,19 @@
 //! determinism, direct joint control reaching its target within the urgency, contacts, falls.
 
 use protocol::Job;
-use std::path::Path;
 use std::time::Instant;
-use worker::replay;
+use worker::record;
 
 mod common;
 
+use common::column;
 use common::{measurement, repo_job as job};
 
 #[test]
 fn quadruped_holding_zero_angles_stands_for_the_whole_episode() {
     let job = job("tests/jobs/quadruped-stand.toml");
     let started = Instant::now();
-    let e = worker::evaluate(&job, &[], 0).unwrap();
+    let e = worker::evaluate(&job, &[], 0, 0).unwrap();
     let took = started.elapsed();
     eprintln!(
         "quadruped stand: {:?} for {} steps ({:.0} steps/s); {:?}",
@@ -38,19 +38,13 @@ fn quadruped_holding_zero_angles_stands_for_the_whole_episode() {
     );
 }
 
-/// The column `name` of a replay.
-fn column(e: &worker::Episode, name: &str) -> Vec<f64> {
-    let i = e.columns.iter().position(|c| c == name).unwrap();
-    e.rows.iter().map(|r| r[i]).collect()
-}
-
 #[test]
 fn an_episode_is_bit_identical_when_repeated() {
     let job = job("scenarios/arm-reach.toml");
     let genome = [0.7, -1.2, 0.4];
-    let network = job.layout.decode(&genome).unwrap();
-    let a = replay(&job, &network, 1).unwrap();
-    let b = replay(&job, &network, 2).unwrap();
+    let network = job.layout().decode(&genome).unwrap();
+    let a = record(&job, &network, 1, 0, job.steps_of(0)).unwrap();
+    let b = record(&job, &network, 2, 0, job.steps_of(0)).unwrap();
     assert_eq!(a.rows.len(), 151);
     let bits = |e: &worker::Episode| -> Vec<u64> {
         e.rows.iter().flatten().map(|v| v.to_bits()).collect()
@@ -66,8 +60,8 @@ fn an_episode_is_bit_identical_when_repeated() {
 fn hold_drives_the_axis_to_its_target_within_the_urgency_then_holds_it() {
     let job = job("scenarios/arm-reach.toml");
     // a1 to 0.6 rad over 2 s from t = 0; a2 (v1 = 1: after a1 ends) to -0.8 rad from t = 2 s.
-    let network = job.layout.decode(&[0.6, -0.8, 1.0]).unwrap();
-    let e = replay(&job, &network, 0).unwrap();
+    let network = job.layout().decode(&[0.6, -0.8, 1.0]).unwrap();
+    let e = record(&job, &network, 0, 0, job.steps_of(0)).unwrap();
     let (t, q1, q2) = (
         column(&e, "time"),
         column(&e, "j1.axis1.angle"),
@@ -102,7 +96,14 @@ fn hold_drives_the_axis_to_its_target_within_the_urgency_then_holds_it() {
 #[test]
 fn feet_touch_the_ground_and_the_torso_does_not() {
     let job = job("tests/jobs/quadruped-stand.toml");
-    let e = replay(&job, &job.layout.decode(&[]).unwrap(), 0).unwrap();
+    let e = record(
+        &job,
+        &job.layout().decode(&[]).unwrap(),
+        0,
+        0,
+        job.steps_of(0),
+    )
+    .unwrap();
     let last = |name: &str| *column(&e, name).last().unwrap();
     for k in 1..=4 {
         assert_eq!(last(&format!("foot{k}.touches.ground")), 1.0, "foot{k}");
@@ -113,7 +114,7 @@ fn feet_touch_the_ground_and_the_torso_does_not() {
 
 #[test]
 fn a_robot_whose_motors_are_off_falls() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/jobs/quadruped-stand.toml");
+    let path = common::repo("tests/jobs/quadruped-stand.toml");
     let text = std::fs::read_to_string(&path).unwrap();
     let robot_path = "../../scenarios/robots/quadruped.toml";
     let robot = std::fs::read_to_string(path.parent().unwrap().join(robot_path)).unwrap();
@@ -130,7 +131,7 @@ fn a_robot_whose_motors_are_off_falls() {
     let text = text.replace("below = 0.1,", "below = 0.14,");
     assert!(text.contains("below = 0.14,"));
     let job = Job::parse_with(&text, "limp.toml", includes).unwrap();
-    let e = worker::evaluate(&job, &[], 0).unwrap();
+    let e = worker::evaluate(&job, &[], 0, 0).unwrap();
     assert_eq!(measurement(&e, "fallen"), 1.0, "{:?}", e.measurements);
     assert!(measurement(&e, "fall_time") < 1.0, "{:?}", e.measurements);
     assert!(measurement(&e, "z_low") < 0.11, "{:?}", e.measurements);
@@ -138,7 +139,7 @@ fn a_robot_whose_motors_are_off_falls() {
 
 #[test]
 fn measurements_scale_and_reduce_the_states_from_their_start_time() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/jobs/quadruped-stand.toml");
+    let path = common::repo("tests/jobs/quadruped-stand.toml");
     let robot_path = "../../scenarios/robots/quadruped.toml";
     let robot = std::fs::read_to_string(path.parent().unwrap().join(robot_path)).unwrap();
     let includes = [(robot_path.to_string(), robot)].into_iter().collect();
@@ -185,7 +186,14 @@ fn measurements_scale_and_reduce_the_states_from_their_start_time() {
         &format!("[scene.measurements]\n{lines}"),
     );
     let job = Job::parse_with(&text, "stand.toml", includes).unwrap_or_else(|e| panic!("{e}"));
-    let e = replay(&job, &job.layout.decode(&[]).unwrap(), 0).unwrap();
+    let e = record(
+        &job,
+        &job.layout().decode(&[]).unwrap(),
+        0,
+        0,
+        job.steps_of(0),
+    )
+    .unwrap();
     let m = |name: &str| measurement(&e.evaluation, name);
     // Row k is the state at k/30 s: the start state, then the state after each of 300 steps.
     let (z, x) = (column(&e, "torso.z"), column(&e, "torso.x"));
@@ -238,7 +246,7 @@ fn measurements_scale_and_reduce_the_states_from_their_start_time() {
 
 /// The arm-reach job with `[scene]` extended by `line`.
 fn arm_reach_with(line: &str) -> Job {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let dir = common::repo("scenarios");
     let text = std::fs::read_to_string(dir.join("arm-reach.toml"))
         .unwrap()
         .replace(
@@ -256,7 +264,16 @@ fn arm_reach_with(line: &str) -> Job {
 fn a_smooth_hold_starts_and_arrives_at_rest_and_is_halfway_at_half_time() {
     // a1 to 0.6 rad over 2 s from t = 0, as in the linear test above.
     let genome = [0.6, -0.8, 1.0];
-    let replay_of = |job: &Job| replay(job, &job.layout.decode(&genome).unwrap(), 0).unwrap();
+    let replay_of = |job: &Job| {
+        record(
+            job,
+            &job.layout().decode(&genome).unwrap(),
+            0,
+            0,
+            job.steps_of(0),
+        )
+        .unwrap()
+    };
     let linear = replay_of(&arm_reach_with(""));
     assert_eq!(
         linear.rows,

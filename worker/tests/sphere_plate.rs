@@ -4,23 +4,16 @@
 
 mod common;
 
+use common::{column, measurement};
 use protocol::message::Evaluation;
 use protocol::Job;
 
 /// Half the plate's width (m): a sphere further than this from the centre is off the plate.
 const HALF_WIDTH: f64 = 1.25;
 
-fn measurement(e: &Evaluation, name: &str) -> f64 {
-    e.measurements
-        .iter()
-        .find(|(n, _)| n == name)
-        .unwrap_or_else(|| panic!("no measurement {name} in {:?}", e.measurements))
-        .1
-}
-
 /// The genome with these gene values, by name; every gene of the layout must be given.
 fn genome(job: &Job, values: &[(&str, f64)]) -> Vec<f64> {
-    let genes = job.layout.genes();
+    let genes = job.layout().genes();
     assert_eq!(genes.len(), values.len(), "the layout's genes: {genes:?}");
     genes
         .iter()
@@ -52,11 +45,6 @@ fn controller(job: &Job, a2: [f64; 3], a3: [f64; 3]) -> Vec<f64> {
     )
 }
 
-fn column(e: &worker::Episode, name: &str) -> Vec<f64> {
-    let i = e.columns.iter().position(|c| c == name).unwrap();
-    e.rows.iter().map(|r| r[i]).collect()
-}
-
 /// The sphere stayed on the plate for the whole episode, and the arm got across.
 fn assert_stays_on(e: &Evaluation) {
     let m = |n| measurement(e, n);
@@ -76,8 +64,8 @@ fn a_pd_controller_keeps_the_sphere_on_the_plate_for_the_whole_motion() {
     // (Picked again when r3 and the plate stopped colliding through j4's gimbal: kd 0 then
     // bounces the sphere 22 cm high at 1.4 s; kd -0.1 keeps it within 3.2 cm, d_mean 0.196.)
     let g = controller(&job, [1.6, 0.0, -0.1], [0.5, 0.0, 0.0]);
-    let network = job.layout.decode(&g).unwrap();
-    let episode = worker::replay(&job, &network, 0).unwrap();
+    let network = job.layout().decode(&g).unwrap();
+    let episode = worker::record(&job, &network, 0, 0, job.steps_of(0)).unwrap();
     let e = &episode.evaluation;
     eprintln!(
         "PD controller: fitness {:.2}, {:?}",
@@ -104,7 +92,7 @@ fn a_pd_controller_keeps_the_sphere_on_the_plate_for_the_whole_motion() {
 #[test]
 fn the_evolved_controller_of_seed_1_keeps_the_sphere_on_the_plate() {
     let job = common::job("sphere-plate.toml");
-    let e = worker::evaluate(&job, &EVOLVED_SEED_1, 0).unwrap();
+    let e = worker::evaluate(&job, &EVOLVED_SEED_1, 0, 0).unwrap();
     eprintln!("evolved: fitness {:.2}, {:?}", e.fitness, e.measurements);
     assert_stays_on(&e);
     assert!(measurement(&e, "d_mean") < 0.3, "{:?}", e.measurements);
@@ -114,14 +102,14 @@ fn the_evolved_controller_of_seed_1_keeps_the_sphere_on_the_plate() {
 fn without_pid_gains_the_sphere_rolls_off() {
     let job = common::job("sphere-plate.toml");
     let zero = controller(&job, [0.0; 3], [0.0; 3]);
-    let e = worker::evaluate(&job, &zero, 0).unwrap();
+    let e = worker::evaluate(&job, &zero, 0, 0).unwrap();
     eprintln!("zero gains: fitness {:.2}, {:?}", e.fitness, e.measurements);
     // It rolls off the plate's edge and falls to the ground, which ends the episode.
     assert_eq!(measurement(&e, "touched"), 1.0, "{:?}", e.measurements);
     assert!(e.steps < 180);
     assert!(measurement(&e, "d_max") > HALF_WIDTH);
     let pd = controller(&job, [1.6, 0.0, 0.0], [0.5, 0.0, 0.0]);
-    let good = worker::evaluate(&job, &pd, 0).unwrap();
+    let good = worker::evaluate(&job, &pd, 0, 0).unwrap();
     assert!(
         good.fitness > 5.0 * e.fitness,
         "{} vs {}",
@@ -136,8 +124,8 @@ fn without_pid_gains_the_sphere_rolls_off() {
 fn the_plate_senses_the_sphere_until_it_rolls_off() {
     let job = common::job("sphere-plate.toml");
     let zero = controller(&job, [0.0; 3], [0.0; 3]);
-    let network = job.layout.decode(&zero).unwrap();
-    let e = worker::replay(&job, &network, 0).unwrap();
+    let network = job.layout().decode(&zero).unwrap();
+    let e = worker::record(&job, &network, 0, 0, job.steps_of(0)).unwrap();
     let on_plate = column(&e, "p.touches.s");
     let on_ground = column(&e, "s.touches.ground");
     assert_eq!(
@@ -165,13 +153,13 @@ fn without_a1_r3_leans_with_r2_and_the_sphere_is_lost() {
     let job = common::job("sphere-plate.toml");
     let mut g = controller(&job, [1.6, 0.0, 0.0], [0.5, 0.0, 0.0]);
     let scale = job
-        .layout
+        .layout()
         .genes()
         .iter()
         .position(|g| g.name == "a1.scale")
         .unwrap();
     g[scale] = 0.0;
-    let e = worker::evaluate(&job, &g, 0).unwrap();
+    let e = worker::evaluate(&job, &g, 0, 0).unwrap();
     eprintln!("no a1: fitness {:.2}, {:?}", e.fitness, e.measurements);
     // r2 ends the move leaning 30° (0.52 rad); r3, held in line with it, leans with it (the
     // PIDs only tilt the plate within its ±0.5 rad stops), and the sphere rolls off and falls
@@ -192,7 +180,7 @@ fn the_gains_of_table_4_2_do_not_carry_over_to_our_plant() {
     // thrown off. The thesis gives neither its plant nor the units of its gains.
     let job = common::job("sphere-plate.toml");
     let g = controller(&job, [3.97, 1.41, -4.11], [3.71, 3.60, -2.38]);
-    let e = worker::evaluate(&job, &g, 0).unwrap();
+    let e = worker::evaluate(&job, &g, 0, 0).unwrap();
     eprintln!("Table 4.2: fitness {:.2}, {:?}", e.fitness, e.measurements);
     assert_eq!(measurement(&e, "touched"), 1.0, "{:?}", e.measurements);
     assert!(e.steps < 180);

@@ -6,14 +6,15 @@
 //! (3.0, 0, 2.05). The tip reaches it with the lower part leaning 0.5257 rad towards the wall
 //! and the upper part bent a further 0.9851 rad (1.5108 rad from vertical, nearly level).
 
-use protocol::message::Evaluation;
+mod common;
+
+use common::{column, measurement};
 use protocol::Job;
 use std::collections::HashMap;
-use std::path::Path;
 use worker::Episode;
 
 fn job() -> Job {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/tunnel-arm.toml");
+    let path = common::repo("scenarios/tunnel-arm.toml");
     Job::load(&path).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -27,11 +28,11 @@ fn genome(job: &Job, genes: &[(&str, f64)]) -> Vec<f64> {
     named.extend(genes.iter().map(|&(n, v)| (n.to_string(), v)));
     for name in named.keys() {
         assert!(
-            job.layout.genes().iter().any(|g| &g.name == name),
+            job.layout().genes().iter().any(|g| &g.name == name),
             "no gene {name}"
         );
     }
-    job.layout
+    job.layout()
         .genes()
         .iter()
         .map(|g| named.get(&g.name).copied().unwrap_or(0.0))
@@ -40,15 +41,15 @@ fn genome(job: &Job, genes: &[(&str, f64)]) -> Vec<f64> {
 
 /// The last phase, where both subnetworks run (the job evolves b1 alone first).
 fn whole(job: &Job) -> usize {
-    job.phases.len().saturating_sub(1)
+    job.phases().len().saturating_sub(1)
 }
 
 /// The episode of `genome` in `phase`, recorded.
 fn run_in(job: &Job, genome: &[f64], phase: usize) -> Episode {
     let network = job.network(genome, phase).unwrap();
-    let e = worker::replay_phase(job, &network, 0, phase).unwrap();
+    let e = worker::record(job, &network, 0, phase, job.steps_of(phase)).unwrap();
     // The replay is the evaluation the GA sees.
-    let again = worker::evaluate_phase(job, genome, 0, phase).unwrap();
+    let again = worker::evaluate(job, genome, 0, phase).unwrap();
     assert_eq!(again.fitness.to_bits(), e.evaluation.fitness.to_bits());
     e
 }
@@ -56,19 +57,6 @@ fn run_in(job: &Job, genome: &[f64], phase: usize) -> Episode {
 /// The episode of `genome` with both subnetworks.
 fn run(job: &Job, genome: &[f64]) -> Episode {
     run_in(job, genome, whole(job))
-}
-
-fn column(e: &Episode, name: &str) -> Vec<f64> {
-    let i = e.columns.iter().position(|c| c == name).unwrap();
-    e.rows.iter().map(|r| r[i]).collect()
-}
-
-fn measurement(e: &Evaluation, name: &str) -> f64 {
-    e.measurements
-        .iter()
-        .find(|(n, _)| n == name)
-        .unwrap_or_else(|| panic!("no measurement {name}"))
-        .1
 }
 
 /// The value of `name` at time `t` (s).
@@ -105,7 +93,7 @@ fn in_b2(name: &str) -> bool {
 /// phase's `new_genes = "draw"` draws them.
 fn with_random_b2(job: &Job, plan: &[f64], rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
     use rand::Rng;
-    job.layout
+    job.layout()
         .genes()
         .iter()
         .zip(plan)
@@ -185,7 +173,12 @@ fn the_planned_genome_reaches_the_target_through_the_tunnel_without_touching() {
 fn with_the_lateral_actions_deactivated_b2_still_starts_and_the_tip_reaches_the_target() {
     let job = job();
     let mut plan = through_the_tunnel(&job);
-    let names: Vec<&str> = job.layout.genes().iter().map(|g| g.name.as_str()).collect();
+    let names: Vec<&str> = job
+        .layout()
+        .genes()
+        .iter()
+        .map(|g| g.name.as_str())
+        .collect();
     for gene in ["b1->a2.active", "b1->a4.active"] {
         plan[names.iter().position(|n| *n == gene).unwrap()] = 0.0;
     }
@@ -207,11 +200,11 @@ fn with_the_lateral_actions_deactivated_b2_still_starts_and_the_tip_reaches_the_
 fn in_the_first_phase_b2_is_pruned_and_the_arm_stops_in_front_of_the_opening() {
     let job = job();
     // Fig. 5.10's layout: 8 x (angle, urgency), 8 relay-to-action magnitudes, 8 activations.
-    assert_eq!(job.layout.genes().len(), 32);
-    assert_eq!(job.phases.len(), 2);
-    assert_eq!(job.phases[0].subnetworks, ["b1"]);
-    assert_eq!(job.phases[1].subnetworks, ["b1", "b2"]);
-    assert_eq!(job.phases[1].start, 50);
+    assert_eq!(job.layout().genes().len(), 32);
+    assert_eq!(job.phases().len(), 2);
+    assert_eq!(job.phases()[0].subnetworks, ["b1"]);
+    assert_eq!(job.phases()[1].subnetworks, ["b1", "b2"]);
+    assert_eq!(job.phases()[1].start, 50);
     let e = run_in(&job, &through_the_tunnel(&job), 0);
     let ev = &e.evaluation;
     assert_eq!(measurement(ev, "touched"), 0.0);
@@ -257,7 +250,7 @@ fn driving_straight_at_the_target_hits_the_wall_and_fails() {
     assert_eq!(*column(&e, "touches.wall_top").last().unwrap(), 1.0);
     assert_eq!(ev.fitness, 100_000.0);
     // Worse than not moving at all (tip 3 m short of the target and 2.15 m above it).
-    let still = worker::evaluate_phase(&job, &genome(&job, &[]), 0, whole(&job)).unwrap();
+    let still = worker::evaluate(&job, &genome(&job, &[]), 0, whole(&job)).unwrap();
     assert_eq!(measurement(&still, "touched"), 0.0);
     assert_eq!(still.steps, 270);
     let expected = 3.0_f64.powi(5) + 2.15_f64.powi(5);
@@ -322,7 +315,7 @@ fn random_b2s_after_the_plans_b1_rarely_enter_the_tunnel() {
     let (n, mut touched, mut entered, mut deep, mut best) = (1000, 0, 0, 0, f64::MAX);
     for _ in 0..n {
         let genome = with_random_b2(&job, &plan, &mut rng);
-        let f = worker::evaluate_phase(&job, &genome, 0, whole(&job))
+        let f = worker::evaluate(&job, &genome, 0, whole(&job))
             .unwrap()
             .fitness;
         best = best.min(f);
@@ -345,14 +338,14 @@ fn random_b2s_after_the_plans_b1_rarely_enter_the_tunnel() {
 #[test]
 fn tied_random_b2s_after_the_plans_b1_get_deep_and_seldom_reach_the_target() {
     use rand::SeedableRng;
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/tunnel-arm-guided.toml");
+    let path = common::repo("scenarios/tunnel-arm-guided.toml");
     let job = Job::load(&path).unwrap_or_else(|e| panic!("{e}"));
     let plan = genome(&job, &PLANS_B1);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     let (n, mut touched, mut deep, mut reached, mut best) = (1000, 0, 0, 0, f64::MAX);
     for _ in 0..n {
         let genome = with_random_b2(&job, &plan, &mut rng);
-        let e = worker::evaluate_phase(&job, &genome, 0, whole(&job)).unwrap();
+        let e = worker::evaluate(&job, &genome, 0, whole(&job)).unwrap();
         best = best.min(e.fitness);
         touched += usize::from(e.fitness >= 1e5);
         deep += usize::from(e.fitness < 0.03); // d_x < 0.5 m: 0.4 m or more in

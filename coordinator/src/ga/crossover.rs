@@ -1,6 +1,6 @@
 //! BLX-α crossover with the dynamically managed α (§4.2.3), applied per pair with probability p_c; children clamped to the feasible interval.
 
-use protocol::job::Crossover;
+use protocol::ga::Crossover;
 use protocol::{GeneDef, Interval};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;

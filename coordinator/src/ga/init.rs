@@ -1,6 +1,6 @@
 //! Generation 0: uniform and non-clustering initialisation in the genes' initialisation intervals (§2.3.1, §4.2.1).
 
-use protocol::job::Initialisation;
+use protocol::ga::Initialisation;
 use protocol::GeneDef;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;

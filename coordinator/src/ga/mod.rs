@@ -34,7 +34,7 @@ pub mod stats;
 pub use champion::Champion;
 pub use stats::GenerationStats;
 
-use protocol::job::{GaConfig, Selection};
+use protocol::ga::{GaConfig, Selection};
 use protocol::{GeneDef, GenePhase};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -463,7 +463,7 @@ fn splitmix64(x: u64) -> u64 {
 /// `GaConfig` goes into checkpoints as its TOML text: its job-file form (an untagged population
 /// size, `alpha` shorthands) needs a self-describing format, and bincode is not one.
 mod config_as_toml {
-    use protocol::job::GaConfig;
+    use protocol::ga::GaConfig;
     use serde::{de::Error as _, ser::Error as _, Deserialize, Deserializer, Serializer};
 
     pub fn serialize<S: Serializer>(config: &GaConfig, s: S) -> Result<S::Ok, S::Error> {
@@ -478,8 +478,8 @@ mod config_as_toml {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use protocol::ga::{Crossover, Initialisation, Mutation, PopulationSize, Probability};
     use protocol::gene::GeneKind;
-    use protocol::job::{Crossover, Initialisation, Mutation, PopulationSize, Probability};
     use protocol::Interval;
 
     fn config(population: PopulationSize, generations: u32) -> GaConfig {

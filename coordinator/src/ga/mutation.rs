@@ -1,6 +1,6 @@
 //! Non-uniform mutation (§4.2.4, Michalewicz's form): each gene with probability p_m, within its feasible interval.
 
-use protocol::job::Mutation;
+use protocol::ga::Mutation;
 use protocol::{GeneDef, Interval};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -54,8 +54,8 @@ pub fn mutate(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use protocol::ga::Probability;
     use protocol::gene::GeneKind;
-    use protocol::job::Probability;
     use rand::SeedableRng;
 
     const N: usize = 20_000;

@@ -113,13 +113,13 @@ impl Stage {
                 .position(|c| c == name)
                 .ok_or_else(|| StageError::Column(name.to_string()))
         };
-        match &job.file.scene {
+        match &job.scene() {
             Scene::CartPole(cp) => cart_pole(cp, episode, &column),
             Scene::Robot(r) => {
-                let model = r.model.as_ref().expect("a loaded job carries its robot");
+                let model = &r.robot;
                 robot(model, episode, &column)
             }
-            Scene::Channels(_) => Err(StageError::Nothing(job.file.scene.kind())),
+            Scene::Channels(_) => Err(StageError::Nothing(job.scene().kind())),
         }
     }
 

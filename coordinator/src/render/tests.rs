@@ -113,13 +113,13 @@ fn every_robot_scene_draws_its_bodies_in_view() {
     ] {
         let job = scenario(name);
         let genome: Vec<f64> = job
-            .layout
+            .layout()
             .genes()
             .iter()
             .map(|g| (g.init.lo + g.init.hi) / 2.0)
             .collect();
         let network = job.network(&genome, 0).unwrap();
-        let episode = worker::replay_phase_for(&job, &network, 1, 0, 20).unwrap();
+        let episode = worker::record(&job, &network, 1, 0, 20).unwrap();
         let stage = Stage::of(&job, &episode).unwrap();
         let frame = stage.frames.last().unwrap();
         let px = draw::frame(&stage, frame, W, H, "t");
@@ -128,8 +128,8 @@ fn every_robot_scene_draws_its_bodies_in_view() {
             px.save_png(Path::new(&dir).join(name.replace(".toml", ".png")))
                 .unwrap();
         }
-        let bodies = match &job.file.scene {
-            protocol::scene::Scene::Robot(r) => r.model.as_ref().unwrap().bodies.len(),
+        let bodies = match &job.scene() {
+            protocol::scene::Scene::Robot(r) => r.robot.bodies.len(),
             _ => unreachable!(),
         };
         for i in 0..bodies {
