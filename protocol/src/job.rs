@@ -10,6 +10,7 @@ use crate::network_spec::NetworkSpec;
 use crate::phase::{self, GenePhase, Phase, PhaseSpec};
 use crate::scene::{Scene, SceneSpec};
 use crate::source::{Includes, JobError, Source};
+use crate::trials::{TrialsSpec, Varies};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -53,6 +54,9 @@ pub struct JobFile {
     /// network and the `[fitness]` formula.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub phases: Vec<PhaseSpec>,
+    /// Randomised trials (`[trials]`, see [`crate::trials`]); none: one noise-free episode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trials: Option<TrialsSpec>,
 }
 
 fn default_simulation() -> SimulationSpec {
@@ -79,6 +83,8 @@ pub struct Job {
     formula: Formula,
     /// The `[[phases]]`, checked; empty: one phase of the whole network.
     phases: Vec<Phase>,
+    /// The `[trials]`, checked.
+    trials: Option<TrialsSpec>,
     /// The job file's text, as sent to workers.
     source: String,
     /// The files the job names, sent to workers with it.
@@ -132,6 +138,9 @@ impl Job {
             .map_err(|e| source.invalid_at(spanned.span().start, e.to_string()))?;
         let phases = phase::compile(&file.phases, &layout, &measurements, ga.generations)
             .map_err(|(at, e)| source.invalid_at(at, e.to_string()))?;
+        if let Some(t) = &file.trials {
+            check_trials(t, &scene, source)?;
+        }
         Ok(Job {
             name: file.name,
             description: file.description,
@@ -146,6 +155,7 @@ impl Job {
             layout,
             formula,
             phases,
+            trials: file.trials,
         })
     }
 
@@ -234,6 +244,16 @@ impl Job {
     /// The `[[phases]]`, checked; empty for a job without phases.
     pub fn phases(&self) -> &[Phase] {
         &self.phases
+    }
+
+    /// The `[trials]`, checked; `None` for a job of one noise-free episode per individual.
+    pub fn trials(&self) -> Option<&TrialsSpec> {
+        self.trials.as_ref()
+    }
+
+    /// Evaluations per individual: `[trials] count`, 1 without trials.
+    pub fn trial_count(&self) -> u32 {
+        self.trials.as_ref().map_or(1, |t| t.count)
     }
 
     /// The job file's text, as workers receive it.
@@ -343,6 +363,21 @@ impl Job {
         }
         out
     }
+}
+
+/// Checks `[trials]` against the scene: what it can vary, and the bodies a push names.
+fn check_trials(trials: &TrialsSpec, scene: &Scene, source: Source) -> Result<(), JobError> {
+    let (varies, bodies) = match scene {
+        Scene::Robot(r) => {
+            let bodies = r.robot.bodies.iter().map(|b| b.name.as_str()).collect();
+            (Varies::Robot, bodies)
+        }
+        Scene::CartPole(_) => (Varies::CartPole, Vec::new()),
+        Scene::Channels(_) => (Varies::Nothing, Vec::new()),
+    };
+    trials
+        .validate(varies, &bodies)
+        .map_err(|p| source.invalid_on(source.line_in("[trials]", p.key), p.message))
 }
 
 /// Shares of a budget of `total` generations over phases written with `written` generations:

@@ -8,7 +8,7 @@
 //! - the pieces every layer shares: genes ([`gene`]), decoded networks and channels
 //!   ([`network`]), fitness formulas ([`fitness`]);
 //! - the tables as written: robot descriptions ([`robot`], [`urdf`]), the `[network]` table
-//!   ([`network_spec`]), the `[ga]` table ([`ga`]);
+//!   ([`network_spec`]), the `[ga]` table ([`ga`]), the `[trials]` table ([`trials`]);
 //! - compiled from them: the unguided layout ([`unguided`]), the genome schema ([`layout`]),
 //!   the scene with its robot ([`scene`]), the phases ([`phase`]);
 //! - the [`job`], which compiles all of them against each other;
@@ -23,6 +23,7 @@ pub mod network;
 pub mod ga;
 pub mod network_spec;
 pub mod robot;
+pub mod trials;
 pub mod urdf;
 
 pub mod layout;

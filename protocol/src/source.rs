@@ -48,6 +48,16 @@ impl<'a> Source<'a> {
         self.text.find(needle).map_or(1, |at| self.line_at(at))
     }
 
+    /// The line of the first `needle` after the first `section` (the section's line when the
+    /// needle is not there; 1 when the section is not).
+    pub fn line_in(&self, section: &str, needle: &str) -> usize {
+        let Some(start) = self.text.find(section) else {
+            return 1;
+        };
+        let at = self.text[start..].find(needle).map_or(start, |i| start + i);
+        self.line_at(at)
+    }
+
     /// An error on the line of byte `offset`.
     pub fn invalid_at(&self, offset: usize, message: impl Into<String>) -> JobError {
         self.invalid_on(self.line_at(offset), message)
@@ -96,5 +106,9 @@ mod tests {
         assert_eq!(s.line_of("zz"), 1, "absent: line 1");
         let e = s.invalid("bb", "wrong").to_string();
         assert_eq!(e, "f:2: wrong");
+        let t = Source::new("g", "c = 1\n[t]\nb = 2\nc = 3");
+        assert_eq!(t.line_in("[t]", "c ="), 4, "the needle after the section");
+        assert_eq!(t.line_in("[t]", "z ="), 2, "absent: the section's line");
+        assert_eq!(t.line_in("[u]", "c ="), 1, "no section: line 1");
     }
 }
