@@ -223,7 +223,7 @@ impl Comparison {
         }
         let baseline = jobs
             .iter()
-            .position(|j| &j.name() == file.baseline.get_ref())
+            .position(|j| j.name() == file.baseline.get_ref())
             .ok_or_else(|| {
                 let names: Vec<&str> = jobs.iter().map(|j| j.name()).collect();
                 invalid(
@@ -351,7 +351,7 @@ pub fn table(c: &Comparison, results: &[RunResult]) -> String {
         results.iter().filter(|r| r.job == job).map(f).collect()
     };
     let baseline = &c.jobs[c.baseline];
-    let baseline_mean = mean_std(&column(&baseline.name(), |r| r.final_mean)).0;
+    let baseline_mean = mean_std(&column(baseline.name(), |r| r.final_mean)).0;
     let baseline_thesis = c.file.jobs[c.baseline].thesis_mean;
     let seeds: Vec<String> = c.file.seeds.get_ref().iter().map(u64::to_string).collect();
     let budgets: Vec<String> = c.jobs.iter().map(budget_text).collect();

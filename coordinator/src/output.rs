@@ -46,9 +46,14 @@ pub struct Best {
     pub phase: u32,
     pub generation: u32,
     pub index: usize,
-    /// The evaluation seed its fitness was measured with.
+    /// The evaluation seed its fitness was measured with (with trials: its first trial's).
     pub seed: u64,
     pub fitness: f64,
+    /// With `[trials]`: each trial's fitness (their reduction is `fitness`) and seed.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub trials: Vec<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub trial_seeds: Vec<u64>,
     /// Every evolved gene, in layout order (the exact values).
     pub genome: Vec<f64>,
     /// The same genes by name, for reading.
@@ -65,6 +70,8 @@ impl Best {
             index,
             seed,
             fitness,
+            ref trials,
+            ref trial_seeds,
             ref genome,
         } = *champion;
         let genome = genome.clone();
@@ -86,6 +93,8 @@ impl Best {
             index,
             seed,
             fitness,
+            trials: trials.clone(),
+            trial_seeds: trial_seeds.clone(),
             genome,
             genes,
             network,

@@ -115,7 +115,7 @@ pub fn episode_of(
 /// For a scene with a gait: `walked D m in T s, S steps, fell: yes|no`, the gait body's forward
 /// distance, the time simulated, the alternating footsteps and whether the robot fell.
 pub fn walk_line(job: &Job, e: &Evaluation) -> Option<String> {
-    match &job.scene() {
+    match job.scene() {
         protocol::scene::Scene::Robot(r) if r.spec.gait.is_some() => {}
         _ => return None,
     }

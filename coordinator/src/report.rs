@@ -240,8 +240,8 @@ pub fn write_run_report(job: &Job, dir: &Path) -> Result<PathBuf, ReportError> {
     let _ = writeln!(
         html,
         "<section id=\"job\"><h2>Job</h2><details><summary>{}</summary><pre>{}</pre></details></section>",
-        escape(&job.name()),
-        escape(&job.source())
+        escape(job.name()),
+        escape(job.source())
     );
     html.push_str(&page_end());
     let path = dir.join("report.html");

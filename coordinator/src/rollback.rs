@@ -80,9 +80,9 @@ mod tests {
 
     /// Evaluates the current generation with made-up fitness, as a run would record it.
     fn evaluate_and_advance(state: &mut Checkpoint, dir: &mut RunDir) {
-        for index in state.evolution.missing() {
+        for (index, trial) in state.evolution.missing() {
             let fitness = (index as f64 + 1.0) * f64::from(state.evolution.generation() + 1);
-            state.evolution.record(index, fitness).unwrap();
+            state.evolution.record(index, trial, fitness).unwrap();
         }
         let stats = state.evolution.advance().unwrap();
         dir.record(&stats).unwrap();

@@ -3,7 +3,7 @@
 
 use crate::checkpoint::Checkpoint;
 use crate::dispatch::{DispatchError, Dispatcher, RoundEnd};
-use crate::ga::{Evolution, GaError, GenerationStats};
+use crate::ga::{Evolution, GaError, GenerationStats, TrialPlan};
 use crate::local::LocalWorkers;
 use crate::output::{generation_line, Best, OutputError, RunDir};
 use crate::rollback::{RollBackError, Snapshots};
@@ -73,7 +73,7 @@ pub enum RunError {
         exe: PathBuf,
         source: std::io::Error,
     },
-    #[error("in-process evaluation of individual {index}: {failure}")]
+    #[error("in-process evaluation {index} (individual × trials + trial): {failure}")]
     Evaluation { index: usize, failure: EvalFailure },
     #[error("an in-process evaluation thread panicked outside an evaluation")]
     Thread,
@@ -126,16 +126,18 @@ impl Flags {
     }
 }
 
-/// Records the score of individual `index` into the state, the flags into both the
-/// generation's `flags` and the run's totals: a checkpoint written in the middle of a
-/// generation then holds the flags of every fitness it holds.
+/// Records the score of task `task` into the state (the trial [`tasks_of`] numbered so), the
+/// flags into both the generation's `flags` and the run's totals: a checkpoint written in the
+/// middle of a generation then holds the flags of every fitness it holds.
 fn record(
     state: &mut Checkpoint,
     flags: &mut Flags,
-    index: usize,
+    task: usize,
     score: &Score,
 ) -> Result<(), GaError> {
-    state.evolution.record(index, score.fitness)?;
+    let k = state.evolution.trial_count() as usize;
+    let (index, trial) = (task / k, (task % k) as u32);
+    state.evolution.record(index, trial, score.fitness)?;
     flags.count(score);
     state.exploded += u64::from(score.exploded);
     state.not_finite += u64::from(score.not_finite);
@@ -236,12 +238,15 @@ fn open_run(config: &RunConfig) -> Result<(Checkpoint, RunDir), RunError> {
         );
         return Ok(((**checkpoint).clone(), dir));
     }
-    let evolution = Evolution::try_with_phases(
+    let mut evolution = Evolution::try_with_phases(
         job.ga().clone(),
         job.layout().genes().to_vec(),
         job.gene_phases(),
         config.seed,
     )?;
+    if let Some(trials) = job.trials() {
+        evolution = evolution.with_trials(TrialPlan::from(trials));
+    }
     let state = Checkpoint::new(
         config.run_id.clone(),
         config.seed,
@@ -341,16 +346,18 @@ async fn open_session(
 }
 
 /// The evaluations the current generation still needs (elites carried over, and evaluations
-/// finished before a resume, keep their fitness).
+/// finished before a resume, keep their fitness): one per trial of an individual, trial t of
+/// individual i numbered i·K + t (K trials per individual), each with its own seed.
 fn tasks_of(evolution: &Evolution) -> Vec<Task> {
     let phase = evolution.phase() as u32;
+    let k = evolution.trial_count() as usize;
     evolution
         .missing()
         .into_iter()
-        .map(|index| Task {
-            index,
+        .map(|(index, trial)| Task {
+            index: index * k + trial as usize,
             genome: evolution.population()[index].clone(),
-            seed: evolution.eval_seed(index),
+            seed: evolution.eval_seed(index, trial),
             phase,
         })
         .collect()
@@ -551,7 +558,7 @@ async fn serve_job(
     job: &Job,
     shutdown: CancellationToken,
 ) -> Result<(), RunError> {
-    let key = keys::job(run_id, &job.digest());
+    let key = keys::job(run_id, job.digest());
     let frame = Envelope::encode(&Message::Job(JobBundle {
         digest: job.digest().to_string(),
         source: job.source().to_string(),

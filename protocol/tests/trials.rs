@@ -42,7 +42,7 @@ fn pendulum(trials: &str) -> Result<Job, String> {
 
 #[test]
 fn a_full_trials_table_loads_and_a_job_without_has_one_trial() {
-    let job = quadruped(&TRIALS.to_string()).unwrap_or_else(|e| panic!("{e}"));
+    let job = quadruped(TRIALS).unwrap_or_else(|e| panic!("{e}"));
     let t = job.trials().expect("trials");
     assert_eq!(
         (t.count, t.reduce, t.vary),

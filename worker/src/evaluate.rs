@@ -129,7 +129,7 @@ fn run(
     max_steps: u32,
     mut record: Option<&mut Vec<Vec<f64>>>,
 ) -> Result<Evaluation, EvalError> {
-    let scene = &job.scene();
+    let scene = job.scene();
     let cp = match scene {
         Scene::CartPole(cp) => cp,
         Scene::Robot(r) => return run_robot(job, r, network, max_steps, record),

@@ -12,7 +12,7 @@ mod common;
 use common::{measurement, repo_job as job};
 
 fn robot(job: &Job) -> &Robot {
-    match &job.scene() {
+    match job.scene() {
         Scene::Robot(r) => &r.robot,
         _ => panic!("not a robot job"),
     }

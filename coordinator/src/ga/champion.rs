@@ -10,7 +10,12 @@ pub struct Champion {
     pub phase: u32,
     pub generation: u32,
     pub index: usize,
+    /// The evaluation seed of its (first) trial.
     pub seed: u64,
     pub fitness: f64,
+    /// With trials: each trial's fitness, whose reduction is `fitness`, and its seed (the
+    /// first is `seed`); both empty without.
+    pub trials: Vec<f64>,
+    pub trial_seeds: Vec<u64>,
     pub genome: Vec<f64>,
 }

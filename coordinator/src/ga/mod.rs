@@ -1,4 +1,4 @@
-//! The sans-IO genetic algorithm (SPEC §3): `Evolution` owns the population, its fitness slots and the seeded rng.
+//! The sans-IO genetic algorithm (§4.2, §4.7): `Evolution` owns the population, its fitness slots and the seeded rng.
 //!
 //! A caller asks for [`Evolution::population`], evaluates individuals however it likes (in any
 //! order, any number of times), [`Evolution::record`]s the first fitness of each, and calls
@@ -9,7 +9,7 @@
 //! Generation g breeds generation g + 1 with α(g) and Δ(g, ·) (g_max = `config.generations`).
 //! Elites are copied unchanged *with their fitness*, so they are not evaluated again.
 //!
-//! Phases ([`GenePhase`], SPEC §3): a run is a sequence of phases, each with the genes it evolves.
+//! Phases ([`GenePhase`], §5.4.5, §6.5): a run is a sequence of phases, each with the genes it evolves.
 //! A job without phases is one phase of every gene over the whole run, and the rules below then
 //! change nothing. Crossover and mutation touch only the evolving genes of the phase of the child's
 //! generation; a child takes the others unchanged from its own parent (the first child of a pair
@@ -23,6 +23,10 @@
 //! individual then gene order), and [`Evolution::best`] starts
 //! afresh: fitness of different phases is not comparable. Population sizing stays over the whole
 //! run; `target_mean`/`target_best` end the run only in its last phase.
+//!
+//! Trials ([`TrialPlan`], the job's `[trials]`): each individual is evaluated `count` times, one
+//! record per trial, and its fitness is the trials' reduction once all are in. Elites are
+//! evaluated again, on their generation's new conditions, unless the conditions never vary.
 
 pub mod champion;
 pub mod crossover;
@@ -30,11 +34,14 @@ pub mod init;
 pub mod mutation;
 pub mod selection;
 pub mod stats;
+pub mod trials;
 
 pub use champion::Champion;
 pub use stats::GenerationStats;
+pub use trials::TrialPlan;
 
 use protocol::ga::{GaConfig, Selection};
+use protocol::trials::Vary;
 use protocol::{GeneDef, GenePhase};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -52,6 +59,14 @@ pub enum GaError {
         generation: u32,
     },
     #[error(
+        "trial {trial} of individual {index} is out of range: an individual has {count} trials"
+    )]
+    NoSuchTrial {
+        index: usize,
+        trial: u32,
+        count: u32,
+    },
+    #[error(
         "individual {index} of generation {generation}: fitness {fitness} is not a finite number"
     )]
     NonFinite {
@@ -59,9 +74,10 @@ pub enum GaError {
         generation: u32,
         fitness: f64,
     },
-    #[error("individual {index} of generation {generation} already has fitness {kept}; {ignored} ignored")]
+    #[error("trial {trial} of individual {index} of generation {generation} already has fitness {kept}; {ignored} ignored")]
     AlreadyRecorded {
         index: usize,
+        trial: u32,
         generation: u32,
         kept: f64,
         ignored: f64,
@@ -97,7 +113,12 @@ pub struct Evolution {
     seed: u64,
     generation: u32,
     population: Vec<Vec<f64>>,
+    /// Per individual: its fitness, once every trial is in (the trials' reduction).
     fitness: Vec<Option<f64>>,
+    /// Per individual and trial: the trial's fitness (one trial without a plan).
+    trial_fitness: Vec<Vec<Option<f64>>>,
+    /// The job's `[trials]`; `None`: one noise-free evaluation per individual.
+    trials: Option<TrialPlan>,
     rng: ChaCha8Rng,
     evaluations: u64,
     /// The best individual of the phase of the last closed generation (the one place the
@@ -165,6 +186,8 @@ impl Evolution {
         let population = init::population(config.init, &genes, n, config.min_distance, &mut rng);
         Ok(Evolution {
             fitness: vec![None; n],
+            trial_fitness: vec![vec![None]; n],
+            trials: None,
             config,
             genes,
             phases,
@@ -176,6 +199,20 @@ impl Evolution {
             champion: None,
             finished: false,
         })
+    }
+
+    /// This run with every individual evaluated in `plan.count` trials. Call it before anything
+    /// is recorded.
+    pub fn with_trials(mut self, plan: TrialPlan) -> Self {
+        let k = plan.count.max(1) as usize;
+        self.trial_fitness = vec![vec![None; k]; self.population.len()];
+        self.trials = Some(plan);
+        self
+    }
+
+    /// Trials per individual (1 without a plan).
+    pub fn trial_count(&self) -> u32 {
+        self.trials.map_or(1, |p| p.count)
     }
 
     pub fn config(&self) -> &GaConfig {
@@ -218,22 +255,36 @@ impl Evolution {
         self.evaluations
     }
 
-    /// The seed for evaluating individual `index` of the current generation: a hash of
-    /// (run seed, generation, index), independent of the GA's rng.
-    pub fn eval_seed(&self, index: usize) -> u64 {
-        let h = splitmix64(self.seed);
-        let h = splitmix64(h ^ u64::from(self.generation));
-        splitmix64(h ^ index as u64)
+    /// The seed for evaluating trial `trial` of individual `index` of the current generation
+    /// ([`trials::eval_seed`]), independent of the GA's rng.
+    pub fn eval_seed(&self, index: usize, trial: u32) -> u64 {
+        trials::eval_seed(
+            self.seed,
+            self.generation,
+            index,
+            trial,
+            self.trials.as_ref(),
+        )
     }
 
-    /// Records the fitness of individual `index`; the first record wins.
-    pub fn record(&mut self, index: usize, fitness: f64) -> Result<(), GaError> {
+    /// Records the fitness of trial `trial` of individual `index`; the first record wins. Once
+    /// every trial of the individual is in, its fitness is their reduction.
+    pub fn record(&mut self, index: usize, trial: u32, fitness: f64) -> Result<(), GaError> {
         let generation = self.generation;
         let len = self.population.len();
-        let slot = self.fitness.get_mut(index).ok_or(GaError::OutOfRange {
+        let count = self.trial_count();
+        let trials = self
+            .trial_fitness
+            .get_mut(index)
+            .ok_or(GaError::OutOfRange {
+                index,
+                len,
+                generation,
+            })?;
+        let slot = trials.get_mut(trial as usize).ok_or(GaError::NoSuchTrial {
             index,
-            len,
-            generation,
+            trial,
+            count,
         })?;
         if !fitness.is_finite() {
             return Err(GaError::NonFinite {
@@ -245,6 +296,7 @@ impl Evolution {
         if let Some(kept) = *slot {
             return Err(GaError::AlreadyRecorded {
                 index,
+                trial,
                 generation,
                 kept,
                 ignored: fitness,
@@ -252,14 +304,33 @@ impl Evolution {
         }
         *slot = Some(fitness);
         self.evaluations += 1;
+        let values: Option<Vec<f64>> = trials.iter().copied().collect();
+        if let Some(values) = values {
+            self.fitness[index] = Some(match self.trials {
+                Some(plan) => plan.reduce.apply(&values),
+                None => values[0],
+            });
+        }
         Ok(())
     }
 
-    /// Indices of the current generation still without fitness, ascending.
-    pub fn missing(&self) -> Vec<usize> {
-        (0..self.fitness.len())
-            .filter(|&i| self.fitness[i].is_none())
-            .collect()
+    /// The trials of the current generation still without fitness, as (individual, trial),
+    /// ascending.
+    pub fn missing(&self) -> Vec<(usize, u32)> {
+        let mut out = Vec::new();
+        for (i, trials) in self.trial_fitness.iter().enumerate() {
+            for (t, f) in trials.iter().enumerate() {
+                if f.is_none() {
+                    out.push((i, t as u32));
+                }
+            }
+        }
+        out
+    }
+
+    /// The fitness of each trial of individual `index` of the current generation so far.
+    pub fn trial_fitness(&self, index: usize) -> &[Option<f64>] {
+        &self.trial_fitness[index]
     }
 
     pub fn is_complete(&self) -> bool {
@@ -328,10 +399,20 @@ impl Evolution {
         });
         let elites = &ranked[..self.config.elitism.min(n).min(ranked.len())];
         let mut next: Vec<Vec<f64>> = elites.iter().map(|&i| self.population[i].clone()).collect();
-        // Across a boundary elites are evaluated again: the network and formula change.
+        // Across a boundary elites are evaluated again: the network and formula change; and so
+        // they are when their trials' conditions change.
+        let carry = !boundary && self.trials.is_none_or(|p| p.vary == Vary::Never);
         let mut next_fitness: Vec<Option<f64>> = elites
             .iter()
-            .map(|&i| (!boundary).then_some(fitness[i]))
+            .map(|&i| carry.then_some(fitness[i]))
+            .collect();
+        let k = self.trial_count() as usize;
+        let mut next_trials: Vec<Vec<Option<f64>>> = elites
+            .iter()
+            .map(|&i| match carry {
+                true => self.trial_fitness[i].clone(),
+                false => vec![None; k],
+            })
             .collect();
         let wheel =
             (self.config.selection == Selection::Roulette).then(|| Roulette::new(fitness, reverse));
@@ -372,6 +453,7 @@ impl Evolution {
                     }
                     next.push(child);
                     next_fitness.push(None);
+                    next_trials.push(vec![None; k]);
                 }
             }
         }
@@ -380,6 +462,7 @@ impl Evolution {
         }
         self.population = next;
         self.fitness = next_fitness;
+        self.trial_fitness = next_trials;
         self.generation += 1;
     }
 
@@ -411,12 +494,25 @@ impl Evolution {
                 .as_ref()
                 .is_none_or(|c| c.phase != phase || better(f, c.fitness, reverse));
             if wins {
+                let (trials, trial_seeds) = match self.trials {
+                    Some(p) => (
+                        self.trial_fitness[index]
+                            .iter()
+                            .flatten()
+                            .copied()
+                            .collect(),
+                        (0..p.count).map(|t| self.eval_seed(index, t)).collect(),
+                    ),
+                    None => (Vec::new(), Vec::new()),
+                };
                 self.champion = Some(Champion {
                     phase,
                     generation: self.generation,
                     index,
-                    seed: self.eval_seed(index),
+                    seed: self.eval_seed(index, 0),
                     fitness: f,
+                    trials,
+                    trial_seeds,
                     genome: self.population[index].clone(),
                 });
             }
@@ -453,13 +549,6 @@ impl Evolution {
     }
 }
 
-fn splitmix64(x: u64) -> u64 {
-    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 /// `GaConfig` goes into checkpoints as its TOML text: its job-file form (an untagged population
 /// size, `alpha` shorthands) needs a self-describing format, and bincode is not one.
 mod config_as_toml {
@@ -477,9 +566,11 @@ mod config_as_toml {
 
 #[cfg(test)]
 mod tests {
+    use super::trials::splitmix64;
     use super::*;
     use protocol::ga::{Crossover, Initialisation, Mutation, PopulationSize, Probability};
     use protocol::gene::GeneKind;
+    use protocol::trials::Reduce;
     use protocol::Interval;
 
     fn config(population: PopulationSize, generations: u32) -> GaConfig {
@@ -529,12 +620,17 @@ mod tests {
     ) {
         for i in order {
             let fit = f(&evo.population()[i]);
-            evo.record(i, fit).unwrap();
+            evo.record(i, 0, fit).unwrap();
         }
     }
 
+    /// The individuals of `missing` trials (one trial each without a plan).
+    fn individuals(missing: Vec<(usize, u32)>) -> Vec<usize> {
+        missing.into_iter().map(|(i, _)| i).collect()
+    }
+
     fn evaluate_all(evo: &mut Evolution, f: impl Fn(&[f64]) -> f64) {
-        let missing = evo.missing();
+        let missing = individuals(evo.missing());
         evaluate(evo, missing.into_iter(), f);
     }
 
@@ -550,24 +646,25 @@ mod tests {
         let mut evo = Evolution::new(config(PopulationSize::Fixed(4), 5), genes(2), 1);
         for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
             assert!(matches!(
-                evo.record(0, bad),
+                evo.record(0, 0, bad),
                 Err(GaError::NonFinite { index: 0, .. })
             ));
         }
         assert_eq!(
-            evo.record(4, 1.0),
+            evo.record(4, 0, 1.0),
             Err(GaError::OutOfRange {
                 index: 4,
                 len: 4,
                 generation: 0
             })
         );
-        evo.record(0, 1.0).unwrap();
-        let err = evo.record(0, 2.0).unwrap_err();
+        evo.record(0, 0, 1.0).unwrap();
+        let err = evo.record(0, 0, 2.0).unwrap_err();
         assert_eq!(
             err,
             GaError::AlreadyRecorded {
                 index: 0,
+                trial: 0,
                 generation: 0,
                 kept: 1.0,
                 ignored: 2.0
@@ -575,7 +672,7 @@ mod tests {
         );
         assert!(err.to_string().contains("already has fitness 1"), "{err}");
         assert_eq!(evo.fitness()[0], Some(1.0));
-        assert_eq!(evo.missing(), vec![1, 2, 3]);
+        assert_eq!(individuals(evo.missing()), vec![1, 2, 3]);
         assert_eq!(evo.evaluations(), 1);
         assert!(!evo.is_complete());
         assert_eq!(
@@ -593,13 +690,13 @@ mod tests {
         let mut evo = Evolution::new(config(PopulationSize::Fixed(3), 5), genes(2), 1);
         for i in 0..3 {
             assert_eq!((evo.recorded(), evo.is_complete()), (i, false));
-            evo.record(i, 1.0).unwrap();
+            evo.record(i, 0, 1.0).unwrap();
         }
         assert_eq!((evo.recorded(), evo.is_complete()), (3, true));
         assert_eq!(evo.evaluations(), 3);
         evo.advance().unwrap();
         assert_eq!((evo.recorded(), evo.is_complete()), (0, false));
-        evo.record(2, 1.0).unwrap();
+        evo.record(2, 0, 1.0).unwrap();
         assert_eq!((evo.recorded(), evo.evaluations()), (1, 4));
     }
 
@@ -619,17 +716,17 @@ mod tests {
     fn eval_seeds_depend_on_seed_generation_and_index_only() {
         let mut evo = Evolution::new(config(PopulationSize::Fixed(8), 5), genes(2), 7);
         let other = Evolution::new(config(PopulationSize::Fixed(8), 5), genes(2), 8);
-        let g0: Vec<u64> = (0..8).map(|i| evo.eval_seed(i)).collect();
+        let g0: Vec<u64> = (0..8).map(|i| evo.eval_seed(i, 0)).collect();
         let mut distinct = g0.clone();
         distinct.sort_unstable();
         distinct.dedup();
         assert_eq!(distinct.len(), 8);
-        assert_ne!(g0[0], other.eval_seed(0));
+        assert_ne!(g0[0], other.eval_seed(0, 0));
         let twin = Evolution::new(config(PopulationSize::Fixed(8), 5), genes(2), 7);
-        assert_eq!(g0, (0..8).map(|i| twin.eval_seed(i)).collect::<Vec<_>>());
+        assert_eq!(g0, (0..8).map(|i| twin.eval_seed(i, 0)).collect::<Vec<_>>());
         evaluate_all(&mut evo, sphere);
         evo.advance().unwrap();
-        assert!((0..8).all(|i| evo.eval_seed(i) != g0[i]));
+        assert!((0..8).all(|i| evo.eval_seed(i, 0) != g0[i]));
     }
 
     /// `splitmix64` is SplitMix64's output function (Steele, Lea & Flood 2014; Vigna's
@@ -642,7 +739,11 @@ mod tests {
         assert_eq!(splitmix64(1_234_567), 6_457_827_717_110_365_317);
         let mut evo = Evolution::new(config(PopulationSize::Fixed(8), 5), genes(2), 7);
         assert_eq!(
-            [evo.eval_seed(0), evo.eval_seed(1), evo.eval_seed(5)],
+            [
+                evo.eval_seed(0, 0),
+                evo.eval_seed(1, 0),
+                evo.eval_seed(5, 0)
+            ],
             [
                 11_241_344_834_629_033_336,
                 17_770_702_679_626_417_888,
@@ -652,7 +753,7 @@ mod tests {
         evaluate_all(&mut evo, sphere);
         evo.advance().unwrap();
         assert_eq!(evo.generation(), 1);
-        assert_eq!(evo.eval_seed(3), 15_068_375_702_381_615_036);
+        assert_eq!(evo.eval_seed(3, 0), 15_068_375_702_381_615_036);
     }
 
     #[test]
@@ -664,15 +765,15 @@ mod tests {
         let mut c = Evolution::new(cfg, genes(3), 43);
         for _ in 0..6 {
             evaluate_all(&mut a, sphere);
-            let mut order = b.missing();
+            let mut order = individuals(b.missing());
             order.reverse();
             let third = order.len() / 3;
             order.rotate_left(third);
             for &i in &order {
                 // A duplicate reply is refused and changes nothing.
                 let fit = sphere(&b.population()[i]);
-                b.record(i, fit).unwrap();
-                assert!(b.record(i, fit + 1.0).is_err());
+                b.record(i, 0, fit).unwrap();
+                assert!(b.record(i, 0, fit + 1.0).is_err());
             }
             evaluate_all(&mut c, sphere);
             assert_eq!(a.advance().unwrap(), b.advance().unwrap());
@@ -807,7 +908,7 @@ mod tests {
                     );
                     assert_eq!(evo.fitness()[k], Some(*fit));
                 }
-                assert_eq!(evo.missing(), (2..10).collect::<Vec<_>>());
+                assert_eq!(individuals(evo.missing()), (2..10).collect::<Vec<_>>());
                 // With p_m = 1 nothing else survives unchanged.
                 assert!(evo.population()[2..]
                     .iter()
@@ -1021,7 +1122,7 @@ mod tests {
         let frozen: Vec<f64> = best[..2].to_vec();
         assert!(evo.population().iter().all(|x| x[..2] == frozen[..]));
         // Everyone, the elite too, is evaluated in the new phase.
-        assert_eq!(evo.missing(), (0..10).collect::<Vec<_>>());
+        assert_eq!(individuals(evo.missing()), (0..10).collect::<Vec<_>>());
         let tails = slice_bits(&evo, 2..4);
         let mut first = true;
         while !evo.finished() {
@@ -1078,7 +1179,7 @@ mod tests {
         let mut evo = Evolution::try_with_phases(cfg, genes(2), phases, 23).unwrap();
         let mut missing = vec![];
         while !evo.finished() {
-            missing.push(evo.missing().len());
+            missing.push(individuals(evo.missing()).len());
             evaluate_all(&mut evo, sphere);
             evo.advance().unwrap();
         }
@@ -1124,9 +1225,9 @@ mod tests {
             a.advance().unwrap();
         }
         // Half of the last generation of phase a is evaluated when the state is saved.
-        for i in a.missing().into_iter().take(4) {
+        for i in individuals(a.missing()).into_iter().take(4) {
             let f = sphere(&a.population()[i]);
-            a.record(i, f).unwrap();
+            a.record(i, 0, f).unwrap();
         }
         let opts = bincode::config::standard();
         let bytes = bincode::serde::encode_to_vec(&a, opts).unwrap();
@@ -1184,5 +1285,134 @@ mod tests {
             closed, 4,
             "phase a runs its 3 generations, phase b stops at its first"
         );
+    }
+
+    fn with_trials(count: u32, reduce: Reduce, vary: Vary, elitism: usize) -> Evolution {
+        let mut cfg = config(PopulationSize::Fixed(4), 5);
+        cfg.elitism = elitism;
+        let plan = TrialPlan {
+            count,
+            reduce,
+            vary,
+        };
+        Evolution::new(cfg, genes(2), 11).with_trials(plan)
+    }
+
+    #[test]
+    fn an_individuals_fitness_is_the_reduction_of_its_trials_once_all_are_in() {
+        let mut evo = with_trials(3, Reduce::Min, Vary::EachEvaluation, 0);
+        assert_eq!(evo.trial_count(), 3);
+        assert_eq!(evo.missing().len(), 12);
+        assert_eq!(&evo.missing()[..4], &[(0, 0), (0, 1), (0, 2), (1, 0)]);
+        evo.record(0, 2, 5.0).unwrap();
+        evo.record(0, 0, 3.0).unwrap();
+        assert_eq!(evo.fitness()[0], None, "a trial is still missing");
+        assert_eq!(evo.trial_fitness(0), &[Some(3.0), None, Some(5.0)]);
+        evo.record(0, 1, 4.0).unwrap();
+        assert_eq!(evo.fitness()[0], Some(3.0), "the lowest of the three");
+        assert_eq!(evo.evaluations(), 3, "every trial is an evaluation");
+        let again = evo.record(0, 1, 9.0).unwrap_err();
+        assert!(
+            matches!(again, GaError::AlreadyRecorded { trial: 1, .. }),
+            "{again}"
+        );
+        let e = evo.record(1, 3, 1.0).unwrap_err();
+        assert_eq!(
+            e,
+            GaError::NoSuchTrial {
+                index: 1,
+                trial: 3,
+                count: 3
+            }
+        );
+        let mut mean = with_trials(3, Reduce::Mean, Vary::EachEvaluation, 0);
+        for (t, f) in [1.0, 2.0, 6.0].into_iter().enumerate() {
+            mean.record(2, t as u32, f).unwrap();
+        }
+        assert_eq!(mean.fitness()[2], Some(3.0));
+    }
+
+    #[test]
+    fn trials_have_their_own_seeds_and_a_run_without_keeps_the_old_ones() {
+        let evo = with_trials(3, Reduce::Mean, Vary::EachEvaluation, 0);
+        let plain = Evolution::new(config(PopulationSize::Fixed(4), 5), genes(2), 11);
+        let seeds: Vec<u64> = (0..3).map(|t| evo.eval_seed(1, t)).collect();
+        assert!(seeds[0] != seeds[1] && seeds[1] != seeds[2]);
+        assert!(!seeds.contains(&plain.eval_seed(1, 0)));
+        let shared = with_trials(3, Reduce::Mean, Vary::EachGeneration, 0);
+        assert_eq!(shared.eval_seed(0, 2), shared.eval_seed(3, 2));
+    }
+
+    /// Runs `evo` to its end with made-up fitness per trial (the trial's seed's low bits), and
+    /// returns every generation's stats.
+    fn run_trials(mut evo: Evolution, reverse_order: bool) -> Vec<GenerationStats> {
+        let mut out = Vec::new();
+        while !evo.finished() {
+            let mut order = evo.missing();
+            if reverse_order {
+                order.reverse();
+            }
+            for (i, t) in order {
+                let f = sphere(&evo.population()[i]) + (evo.eval_seed(i, t) % 1000) as f64;
+                evo.record(i, t, f).unwrap();
+            }
+            out.push(evo.advance().unwrap());
+        }
+        out
+    }
+
+    #[test]
+    fn a_run_in_trials_is_the_same_whatever_the_record_order() {
+        let a = run_trials(
+            with_trials(3, Reduce::Median, Vary::EachEvaluation, 1),
+            false,
+        );
+        let b = run_trials(
+            with_trials(3, Reduce::Median, Vary::EachEvaluation, 1),
+            true,
+        );
+        assert_eq!(a, b);
+        assert_eq!(
+            a.last().unwrap().evaluations,
+            5 * 4 * 3,
+            "elites evaluated again"
+        );
+    }
+
+    #[test]
+    fn elites_are_evaluated_again_on_new_conditions_unless_they_never_vary() {
+        for (vary, missing) in [
+            (Vary::EachEvaluation, 12),
+            (Vary::EachGeneration, 12),
+            (Vary::Never, 9),
+        ] {
+            let mut evo = with_trials(3, Reduce::Mean, vary, 1);
+            evaluate_trials(&mut evo);
+            evo.advance().unwrap();
+            assert_eq!(evo.missing().len(), missing, "{vary:?}");
+        }
+    }
+
+    fn evaluate_trials(evo: &mut Evolution) {
+        for (i, t) in evo.missing() {
+            evo.record(i, t, (i * 10 + t as usize) as f64).unwrap();
+        }
+    }
+
+    #[test]
+    fn the_champion_keeps_its_trials_and_their_seeds() {
+        let mut evo = with_trials(2, Reduce::Mean, Vary::EachEvaluation, 0);
+        evaluate_trials(&mut evo);
+        let seeds = [evo.eval_seed(3, 0), evo.eval_seed(3, 1)];
+        evo.advance().unwrap();
+        let c = evo.champion().unwrap();
+        assert_eq!((c.index, c.fitness), (3, 30.5));
+        assert_eq!(c.trials, [30.0, 31.0]);
+        assert_eq!(c.trial_seeds, seeds);
+        assert_eq!(c.seed, seeds[0]);
+        let mut plain = Evolution::new(config(PopulationSize::Fixed(4), 5), genes(2), 11);
+        evaluate_trials(&mut plain);
+        plain.advance().unwrap();
+        assert!(plain.champion().unwrap().trials.is_empty());
     }
 }

@@ -113,7 +113,7 @@ impl Stage {
                 .position(|c| c == name)
                 .ok_or_else(|| StageError::Column(name.to_string()))
         };
-        match &job.scene() {
+        match job.scene() {
             Scene::CartPole(cp) => cart_pole(cp, episode, &column),
             Scene::Robot(r) => {
                 let model = &r.robot;

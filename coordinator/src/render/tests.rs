@@ -128,7 +128,7 @@ fn every_robot_scene_draws_its_bodies_in_view() {
             px.save_png(Path::new(&dir).join(name.replace(".toml", ".png")))
                 .unwrap();
         }
-        let bodies = match &job.scene() {
+        let bodies = match job.scene() {
             protocol::scene::Scene::Robot(r) => r.robot.bodies.len(),
             _ => unreachable!(),
         };
