@@ -40,6 +40,11 @@ pub enum Command {
         /// Seconds of simulated time to replay, e.g. longer than the champion was trained for.
         #[arg(long)]
         seconds: Option<f64>,
+        /// Replay on this many held-out randomised trials of the job's `[trials]` (seeds
+        /// evolution never used) instead: one row per trial into `--out` (default `trials.csv`
+        /// beside `best.toml`), and a line that sums them up.
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        trials: Option<u32>,
         #[command(flatten)]
         pictures: crate::render::PictureArgs,
     },

@@ -41,6 +41,29 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             steps,
             seconds,
+            trials: Some(n),
+            ..
+        }) => {
+            let job = protocol::Job::load(&job)?;
+            let steps = steps.or(seconds.map(|s| job.steps_in(s)));
+            let out = out.unwrap_or_else(|| best.with_file_name("trials.csv"));
+            if job.trials().is_none() {
+                eprintln!("note: {} has no [trials]: its held-out trials vary only what its scene's seed varies", job.name());
+            }
+            let best = coordinator::output::Best::load(&best)?;
+            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let trials = coordinator::held_out::replay_held_out(&job, &best, n, steps, threads)?;
+            coordinator::held_out::write_csv(&out, &trials)?;
+            println!("{n} held-out trials: {}", out.display());
+            println!("{}", coordinator::held_out::summary_line(&job, &trials));
+        }
+        Some(Command::Replay {
+            job,
+            best,
+            out,
+            steps,
+            seconds,
+            trials: None,
             pictures,
         }) => {
             let job = protocol::Job::load(&job)?;

@@ -95,15 +95,17 @@ pub fn episode_of(
     let episode = worker::record(job, &network, best.seed, phase, steps)
         .map_err(|e| ReplayError::Evaluation(e.to_string()))?;
     let replayed = episode.evaluation.fitness;
+    // With trials, the replay is of the first trial (its seed is `best.seed`).
+    let recorded = best.trials.first().copied().unwrap_or(best.fitness);
     if steps != evaluated {
         tracing::info!(
             steps,
             evaluated,
             "replaying for another episode length than evaluated: the fitness is not compared with the recorded one"
         );
-    } else if replayed.to_bits() != best.fitness.to_bits() {
+    } else if replayed.to_bits() != recorded.to_bits() {
         tracing::warn!(
-            recorded = best.fitness,
+            recorded,
             replayed,
             simulator = worker::SIMULATOR,
             "the replay does not reproduce the recorded fitness: the run was evolved with another simulator build or job"
