@@ -25,29 +25,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Replay a run's best individual and write the episode as CSV (time and the scene's sensors).
-    Replay {
-        #[arg(long)]
-        job: PathBuf,
-        /// A run's `best.toml`.
-        #[arg(long)]
-        best: PathBuf,
-        /// Where to write the CSV (default: `replay.csv` beside `best.toml`).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Control steps to replay (default: the phase's episode length, as evaluated).
-        #[arg(long, conflicts_with = "seconds")]
-        steps: Option<u32>,
-        /// Seconds of simulated time to replay, e.g. longer than the champion was trained for.
-        #[arg(long)]
-        seconds: Option<f64>,
-        /// Replay on this many held-out randomised trials of the job's `[trials]` (seeds
-        /// evolution never used) instead: one row per trial into `--out` (default `trials.csv`
-        /// beside `best.toml`), and a line that sums them up.
-        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
-        trials: Option<u32>,
-        #[command(flatten)]
-        pictures: crate::render::PictureArgs,
-    },
+    Replay(ReplayArgs),
     /// Run the jobs of a comparison file over its seeds and tabulate their final fitness.
     Compare(CompareArgs),
     /// Measure dispatch: a short and a long job in process and through local workers, side by side.
@@ -55,6 +33,32 @@ pub enum Command {
     /// Serve evaluations as a worker (how the coordinator starts its local workers).
     #[command(hide = true)]
     Worker(WorkerArgs),
+}
+
+/// `coordinator replay`: a run's best individual, replayed.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    #[arg(long)]
+    pub job: PathBuf,
+    /// A run's `best.toml`.
+    #[arg(long)]
+    pub best: PathBuf,
+    /// Where to write the CSV (default: `replay.csv` beside `best.toml`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Control steps to replay (default: the phase's episode length, as evaluated).
+    #[arg(long, conflicts_with = "seconds")]
+    pub steps: Option<u32>,
+    /// Seconds of simulated time to replay, e.g. longer than the champion was trained for.
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// Replay on this many held-out randomised trials of the job's `[trials]` (seeds
+    /// evolution never used) instead: one row per trial into `--out` (default `trials.csv`
+    /// beside `best.toml`), and a line that sums them up.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub trials: Option<u32>,
+    #[command(flatten)]
+    pub pictures: crate::render::PictureArgs,
 }
 
 #[derive(Debug, clap::Args)]

@@ -1,7 +1,7 @@
 //! `coordinator`: parse arguments, set up tracing, and run the job (or compare jobs, replay, or serve as a worker).
 
 use clap::Parser;
-use coordinator::cli::{Cli, Command};
+use coordinator::cli::{Cli, Command, ReplayArgs};
 use tokio_util::sync::CancellationToken;
 use worker::cli::{cancel_on_signal, init_tracing};
 
@@ -35,54 +35,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Bench(args)) => {
             println!("{}", coordinator::bench::bench(args, shutdown).await?);
         }
-        Some(Command::Replay {
-            job,
-            best,
-            out,
-            steps,
-            seconds,
-            trials: Some(n),
-            ..
-        }) => {
-            let job = protocol::Job::load(&job)?;
-            let steps = steps.or(seconds.map(|s| job.steps_in(s)));
-            let out = out.unwrap_or_else(|| best.with_file_name("trials.csv"));
-            if job.trials().is_none() {
-                eprintln!("note: {} has no [trials]: its held-out trials vary only what its scene's seed varies", job.name());
-            }
-            let best = coordinator::output::Best::load(&best)?;
-            let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-            let trials = coordinator::held_out::replay_held_out(&job, &best, n, steps, threads)?;
-            coordinator::held_out::write_csv(&out, &trials)?;
-            println!("{n} held-out trials: {}", out.display());
-            println!("{}", coordinator::held_out::summary_line(&job, &trials));
-        }
-        Some(Command::Replay {
-            job,
-            best,
-            out,
-            steps,
-            seconds,
-            trials: None,
-            pictures,
-        }) => {
-            let job = protocol::Job::load(&job)?;
-            let out = out.unwrap_or_else(|| best.with_file_name("replay.csv"));
-            let steps = steps.or(seconds.map(|s| job.steps_in(s)));
-            let r = coordinator::replay::replay_to_csv(&job, &best, &out, steps)?;
-            println!(
-                "replayed {} steps, fitness {}: {}",
-                r.evaluation.steps,
-                r.evaluation.fitness,
-                out.display()
-            );
-            if let Some(line) = coordinator::replay::walk_line(&job, &r.evaluation) {
-                println!("{line}");
-            }
-            for line in coordinator::render::write_pictures(&job, &r.episode, &pictures)? {
-                println!("{line}");
-            }
-        }
+        Some(Command::Replay(args)) => replay(args)?,
         None => {
             let (job, resume) = cli.run.load_job()?;
             if cli.run.describe {
@@ -103,6 +56,48 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
                 summary.best_fitness
             );
         }
+    }
+    Ok(())
+}
+
+/// `coordinator replay`: the champion's episode as CSV (and pictures), or with `--trials N` its
+/// held-out trials.
+fn replay(args: ReplayArgs) -> anyhow::Result<()> {
+    let job = protocol::Job::load(&args.job)?;
+    let steps = args.steps.or(args.seconds.map(|s| job.steps_in(s)));
+    if let Some(n) = args.trials {
+        let out = args
+            .out
+            .unwrap_or_else(|| args.best.with_file_name("trials.csv"));
+        if job.trials().is_none() {
+            eprintln!(
+                "note: {} has no [trials]: its held-out trials vary only what its scene's seed varies",
+                job.name()
+            );
+        }
+        let best = coordinator::output::Best::load(&args.best)?;
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let trials = coordinator::held_out::replay_held_out(&job, &best, n, steps, threads)?;
+        coordinator::held_out::write_csv(&out, &trials)?;
+        println!("{n} held-out trials: {}", out.display());
+        println!("{}", coordinator::held_out::summary_line(&job, &trials));
+        return Ok(());
+    }
+    let out = args
+        .out
+        .unwrap_or_else(|| args.best.with_file_name("replay.csv"));
+    let r = coordinator::replay::replay_to_csv(&job, &args.best, &out, steps)?;
+    println!(
+        "replayed {} steps, fitness {}: {}",
+        r.evaluation.steps,
+        r.evaluation.fitness,
+        out.display()
+    );
+    if let Some(line) = coordinator::replay::walk_line(&job, &r.evaluation) {
+        println!("{line}");
+    }
+    for line in coordinator::render::write_pictures(&job, &r.episode, &args.pictures)? {
+        println!("{line}");
     }
     Ok(())
 }

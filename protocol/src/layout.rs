@@ -559,8 +559,13 @@ fn walk_vectors(specs: &[VectorSpec], value: &mut Value) -> Vec<Vector> {
 
 /// Checks the node names, the nesting of subnetworks, the resets and the vectors' ends.
 fn check_structure(spec: &NetworkSpec) -> Result<(), LayoutError> {
-    let subnetworks: Vec<&str> = spec.subnetworks.iter().map(|s| s.name.as_str()).collect();
-    let known_subnetworks = || subnetworks.join(", ");
+    let names = check_names(spec)?;
+    check_nesting(spec)?;
+    check_vectors(spec, &names)
+}
+
+/// Every node's name is unique and none is the root's; returns them, the root first.
+fn check_names(spec: &NetworkSpec) -> Result<Vec<&str>, LayoutError> {
     let mut names: Vec<&str> = vec![ROOT];
     let all = spec
         .subnetworks
@@ -577,6 +582,14 @@ fn check_structure(spec: &NetworkSpec) -> Result<(), LayoutError> {
         }
         names.push(name);
     }
+    Ok(names)
+}
+
+/// Subnetworks and actions name known parents, the nesting has no cycle, resets restart the
+/// root or a subnetwork.
+fn check_nesting(spec: &NetworkSpec) -> Result<(), LayoutError> {
+    let subnetworks: Vec<&str> = spec.subnetworks.iter().map(|s| s.name.as_str()).collect();
+    let known_subnetworks = || subnetworks.join(", ");
     let memberships = spec
         .subnetworks
         .iter()
@@ -614,6 +627,11 @@ fn check_structure(spec: &NetworkSpec) -> Result<(), LayoutError> {
             });
         }
     }
+    Ok(())
+}
+
+/// Every vector joins two different known nodes, never into the root or out of a reset.
+fn check_vectors(spec: &NetworkSpec, names: &[&str]) -> Result<(), LayoutError> {
     for (index, v) in spec.vectors.iter().enumerate() {
         for end in [&v.from, &v.to] {
             if !names.contains(&end.as_str()) {
@@ -824,6 +842,47 @@ impl Layout {
             spec.actions.len(),
             spec.resets.len()
         );
+        let (inside, between) = self.describe_subnetworks(&mut out);
+        for (i, a) in spec.actions.iter().enumerate() {
+            let within = a
+                .subnetwork
+                .as_ref()
+                .map_or(String::new(), |s| format!(" (in {s})"));
+            let mirror = match &self.params[i] {
+                Params::Mirror(m) => {
+                    format!(", mirror of {}, sign {}", spec.actions[m.twin].name, m.sign)
+                }
+                _ => String::new(),
+            };
+            let _ = writeln!(
+                out,
+                "  action {:<12} {} -> {}{within}{mirror}",
+                a.name,
+                self.kind_text(i),
+                a.channel
+            );
+        }
+        for r in &spec.resets {
+            let _ = writeln!(out, "  reset {} -> restarts {}", r.name, r.restart);
+        }
+        let _ = writeln!(
+            out,
+            "vectors: {} ({inside} inside subnetworks, {between} between subnetworks, {} with the root, a reset or the top level)",
+            spec.vectors.len(),
+            spec.vectors.len() - inside - between
+        );
+        for v in &spec.vectors {
+            let _ = writeln!(out, "  vector {} -> {}", v.from, v.to);
+        }
+        self.describe_genes(&mut out);
+        let _ = write!(out, "genes: {}", self.genes.len());
+        out
+    }
+
+    /// `describe`'s line per subnetwork; returns how many vectors lie inside one subnetwork
+    /// and how many between two.
+    fn describe_subnetworks(&self, out: &mut String) -> (usize, usize) {
+        let spec = &self.spec;
         let genes_of = |prefix: &str| {
             self.genes
                 .iter()
@@ -870,37 +929,11 @@ impl Layout {
                 genes_of(&format!("{n}.priority"))
             );
         }
-        for (i, a) in spec.actions.iter().enumerate() {
-            let within = a
-                .subnetwork
-                .as_ref()
-                .map_or(String::new(), |s| format!(" (in {s})"));
-            let mirror = match &self.params[i] {
-                Params::Mirror(m) => {
-                    format!(", mirror of {}, sign {}", spec.actions[m.twin].name, m.sign)
-                }
-                _ => String::new(),
-            };
-            let _ = writeln!(
-                out,
-                "  action {:<12} {} -> {}{within}{mirror}",
-                a.name,
-                self.kind_text(i),
-                a.channel
-            );
-        }
-        for r in &spec.resets {
-            let _ = writeln!(out, "  reset {} -> restarts {}", r.name, r.restart);
-        }
-        let _ = writeln!(
-            out,
-            "vectors: {} ({inside} inside subnetworks, {between} between subnetworks, {} with the root, a reset or the top level)",
-            spec.vectors.len(),
-            spec.vectors.len() - inside - between
-        );
-        for v in &spec.vectors {
-            let _ = writeln!(out, "  vector {} -> {}", v.from, v.to);
-        }
+        (inside, between)
+    }
+
+    /// `describe`'s gene table: every gene with its initialisation and feasible intervals.
+    fn describe_genes(&self, out: &mut String) {
         let _ = writeln!(out, "{:<28} {:>24} {:>24}", "gene", "init", "feasible");
         for g in &self.genes {
             let kind = match g.kind {
@@ -915,8 +948,6 @@ impl Layout {
                 format!("[{}, {}]", g.feasible.lo, g.feasible.hi)
             );
         }
-        let _ = write!(out, "genes: {}", self.genes.len());
-        out
     }
 }
 

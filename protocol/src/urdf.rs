@@ -323,189 +323,21 @@ pub fn convert(text: &str) -> Result<Robot, UrdfError> {
         return Err(UrdfError::WorldLink);
     }
     let links: Vec<&urdf_rs::Link> = urdf.links.iter().filter(|l| l.name != WORLD).collect();
-    let known = || {
-        let names: Vec<&str> = links.iter().map(|l| l.name.as_str()).collect();
-        names.join(", ")
-    };
-    let is_link = |name: &str| links.iter().any(|l| l.name == name);
-
-    let mut parent_joint: BTreeMap<&str, &urdf_rs::Joint> = BTreeMap::new();
-    for j in &urdf.joints {
-        let (parent, child) = (j.parent.link.as_str(), j.child.link.as_str());
-        for (role, link, ok) in [
-            ("parent", parent, parent == WORLD || is_link(parent)),
-            ("child", child, is_link(child)),
-        ] {
-            if !ok {
-                return Err(UrdfError::UnknownLink {
-                    joint: j.name.clone(),
-                    role,
-                    link: link.to_string(),
-                    known: known(),
-                });
-            }
-        }
-        if let Some(first) = parent_joint.insert(child, j) {
-            return Err(UrdfError::TwoParents {
-                link: child.to_string(),
-                first: first.name.clone(),
-                second: j.name.clone(),
-            });
-        }
-        let kind = match j.joint_type {
-            JointType::Planar => Some("planar"),
-            JointType::Floating if parent != WORLD => Some("floating"),
-            _ => None,
-        };
-        if let Some(kind) = kind {
-            return Err(UrdfError::UnsupportedJoint {
-                joint: j.name.clone(),
-                kind,
-            });
-        }
-        if let Some(m) = &j.mimic {
-            return Err(UrdfError::Mimic {
-                joint: j.name.clone(),
-                other: m.joint.clone(),
-            });
-        }
-    }
-
-    // Each link's frame in the world at zero joint angles: its chain of joint origins.
-    let frame_of = |link: &str| -> Result<Pose, UrdfError> {
-        let mut chain = Vec::new();
-        let mut at = link;
-        while let Some(j) = parent_joint.get(at) {
-            chain.push(Pose::of(&j.origin));
-            if chain.len() > urdf.joints.len() {
-                return Err(UrdfError::Loop {
-                    link: link.to_string(),
-                });
-            }
-            at = &j.parent.link;
-        }
-        Ok(chain.iter().rev().fold(IDENTITY, |p, o| p.then(o)))
-    };
-
+    let tree = Tree::of(&urdf.joints, &links)?;
     let mut bodies = Vec::new();
     // Each body's geometry frame in its link's frame, for probe points given in link frames.
     let mut geometry_frames: BTreeMap<&str, Pose> = BTreeMap::new();
     for link in &links {
-        let (geometry, origin, collides) = match (link.collision.first(), link.visual.first()) {
-            (Some(c), _) => (&c.geometry, &c.origin, true),
-            (None, Some(v)) => (&v.geometry, &v.origin, false),
-            (None, None) => {
-                return Err(UrdfError::NoGeometry {
-                    link: link.name.clone(),
-                })
-            }
-        };
-        let local = Pose::of(origin);
-        let at = frame_of(&link.name)?.then(&local);
+        let (body, local) = body_of(link, &tree, &extensions)?;
         geometry_frames.insert(&link.name, local);
-        let mut b = Table::new();
-        b.insert("name".into(), Value::String(link.name.clone()));
-        let shape = match geometry {
-            Geometry::Box { size } => {
-                b.insert("size".into(), vector(size.0));
-                "box"
-            }
-            Geometry::Sphere { radius } => {
-                b.insert("radius".into(), Value::Float(*radius));
-                "sphere"
-            }
-            Geometry::Cylinder { radius, length } | Geometry::Capsule { radius, length } => {
-                b.insert("radius".into(), Value::Float(*radius));
-                b.insert("length".into(), Value::Float(*length));
-                if matches!(geometry, Geometry::Capsule { .. }) {
-                    "capsule"
-                } else {
-                    "cylinder"
-                }
-            }
-            Geometry::Mesh { filename, .. } => {
-                return Err(UrdfError::Mesh {
-                    link: link.name.clone(),
-                    file: filename.clone(),
-                })
-            }
-        };
-        b.insert("shape".into(), Value::String(shape.into()));
-        b.insert("position".into(), vector(at.t));
-        b.insert("rotation".into(), vector(at.rpy()));
-        if link.inertial.mass.value > 0.0 {
-            b.insert("mass".into(), Value::Float(link.inertial.mass.value));
-        }
-        let welded = parent_joint
-            .get(link.name.as_str())
-            .is_some_and(|j| j.parent.link == WORLD && j.joint_type == JointType::Fixed);
-        if welded {
-            b.insert("fixed".into(), Value::Boolean(true));
-        }
-        if !collides {
-            b.insert("collides".into(), Value::Boolean(false));
-        }
-        bodies.push(amended::<Body>(b, &extensions, "body", &BODY_KEYS)?);
+        bodies.push(body);
     }
-
     let mut joints = Vec::new();
     for j in &urdf.joints {
-        let from_world = j.parent.link == WORLD;
-        let kind = match j.joint_type {
-            JointType::Revolute | JointType::Continuous => "hinge",
-            JointType::Prismatic => "prismatic",
-            JointType::Spherical => "ball",
-            JointType::Fixed if !from_world => "fixed",
-            // Welded or free roots: their bodies carry it.
-            _ => continue,
-        };
-        let frame = frame_of(&j.child.link)?;
-        let mut t = Table::new();
-        t.insert("name".into(), Value::String(j.name.clone()));
-        t.insert("type".into(), Value::String(kind.into()));
-        t.insert("parent".into(), Value::String(j.parent.link.clone()));
-        t.insert("child".into(), Value::String(j.child.link.clone()));
-        t.insert("anchor".into(), vector(frame.t));
-        let axes: Vec<[f64; 3]> = match kind {
-            "hinge" | "prismatic" => vec![apply(&frame.r, j.axis.xyz.0)],
-            "ball" => (0..3).map(|c| [0, 1, 2].map(|i| frame.r[i][c])).collect(),
-            _ => Vec::new(),
-        };
-        t.insert(
-            "axes".into(),
-            Value::Array(axes.into_iter().map(vector).collect()),
-        );
-        if matches!(j.joint_type, JointType::Revolute | JointType::Prismatic) {
-            let (lower, upper) = (j.limit.lower, j.limit.upper);
-            if lower.partial_cmp(&upper) != Some(std::cmp::Ordering::Less) {
-                return Err(UrdfError::Limits {
-                    joint: j.name.clone(),
-                    kind: if kind == "hinge" {
-                        "revolute"
-                    } else {
-                        "prismatic"
-                    },
-                    lower,
-                    upper,
-                });
-            }
-            t.insert(
-                "limits".into(),
-                Value::Array(vec![Value::Array(vec![
-                    Value::Float(lower),
-                    Value::Float(upper),
-                ])]),
-            );
+        if let Some(joint) = joint_of(j, &tree, &extensions)? {
+            joints.push(joint);
         }
-        if j.limit.effort > 0.0 {
-            t.insert("max_torque".into(), Value::Float(j.limit.effort));
-        }
-        if let Some(d) = &j.dynamics {
-            t.insert("damping".into(), Value::Float(d.damping));
-        }
-        joints.push(amended::<Joint>(t, &extensions, "joint", &JOINT_KEYS)?);
     }
-
     let mut robot = Robot {
         name: urdf.name.clone(),
         description: String::new(),
@@ -517,62 +349,292 @@ pub fn convert(text: &str) -> Result<Robot, UrdfError> {
         obstacles: Vec::new(),
     };
     for e in &extensions {
-        match e.tag.as_str() {
-            "gge" => {
-                let table = &e.attributes;
-                if let Some(k) = table.keys().find(|k| *k != "description") {
-                    return Err(e.error(format!(
-                        "`{k}` is not an attribute of <gge> (only `description`)"
-                    )));
-                }
-                if let Some(d) = table.get("description").and_then(Value::as_str) {
-                    robot.description = d.to_string();
-                }
-            }
-            "ground" => robot.ground = e.part()?,
-            "target" => robot.targets.push(e.part::<Target>()?),
-            "obstacle" => robot.obstacles.push(e.part::<Obstacle>()?),
-            "probe" => {
-                // `point` in the body's link frame, `offset` in the reference link's frame.
-                let mut probe: Probe = e.part()?;
-                if let Some(g) = geometry_frames.get(probe.body.as_str()) {
-                    probe.point = g.local(probe.point);
-                }
-                if let Some(g) = geometry_frames.get(probe.relative_to.as_str()) {
-                    probe.offset = g.local(probe.offset);
-                }
-                robot.probes.push(probe);
-            }
-            "body" | "joint" => {
-                let (names, plural): (Vec<&str>, _) = if e.tag == "body" {
-                    (
-                        robot.bodies.iter().map(|b| b.name.as_str()).collect(),
-                        "bodies",
-                    )
-                } else {
-                    (
-                        robot.joints.iter().map(|j| j.name.as_str()).collect(),
-                        "joints",
-                    )
-                };
-                let name = e.name().unwrap_or_default();
-                if !names.contains(&name) {
-                    return Err(e.error(format!(
-                        "`{name}` is not a {} of this robot ({plural}: {})",
-                        e.tag,
-                        names.join(", ")
-                    )));
-                }
-            }
-            other => {
-                return Err(e.error(format!(
-                    "unknown element `{other}` (known: {})",
-                    ELEMENTS.join(", ")
-                )))
-            }
-        }
+        apply_extension(&mut robot, e, &geometry_frames)?;
     }
     Ok(robot)
+}
+
+/// The joints as a tree: each link's joint to its parent, checked (known links, one parent,
+/// joints that can be simulated).
+struct Tree<'a> {
+    parent_joint: BTreeMap<&'a str, &'a urdf_rs::Joint>,
+    joints: usize,
+}
+
+impl<'a> Tree<'a> {
+    fn of(joints: &'a [urdf_rs::Joint], links: &[&urdf_rs::Link]) -> Result<Self, UrdfError> {
+        let known = || {
+            let names: Vec<&str> = links.iter().map(|l| l.name.as_str()).collect();
+            names.join(", ")
+        };
+        let is_link = |name: &str| links.iter().any(|l| l.name == name);
+        let mut parent_joint: BTreeMap<&str, &urdf_rs::Joint> = BTreeMap::new();
+        for j in joints {
+            let (parent, child) = (j.parent.link.as_str(), j.child.link.as_str());
+            for (role, link, ok) in [
+                ("parent", parent, parent == WORLD || is_link(parent)),
+                ("child", child, is_link(child)),
+            ] {
+                if !ok {
+                    return Err(UrdfError::UnknownLink {
+                        joint: j.name.clone(),
+                        role,
+                        link: link.to_string(),
+                        known: known(),
+                    });
+                }
+            }
+            if let Some(first) = parent_joint.insert(child, j) {
+                return Err(UrdfError::TwoParents {
+                    link: child.to_string(),
+                    first: first.name.clone(),
+                    second: j.name.clone(),
+                });
+            }
+            check_joint_kind(j)?;
+        }
+        Ok(Tree {
+            parent_joint,
+            joints: joints.len(),
+        })
+    }
+
+    /// A link's frame in the world at zero joint angles: its chain of joint origins.
+    fn frame_of(&self, link: &str) -> Result<Pose, UrdfError> {
+        let mut chain = Vec::new();
+        let mut at = link;
+        while let Some(j) = self.parent_joint.get(at) {
+            chain.push(Pose::of(&j.origin));
+            if chain.len() > self.joints {
+                return Err(UrdfError::Loop {
+                    link: link.to_string(),
+                });
+            }
+            at = &j.parent.link;
+        }
+        Ok(chain.iter().rev().fold(IDENTITY, |p, o| p.then(o)))
+    }
+
+    /// Whether `link` is welded to the world (a fixed joint from `world`).
+    fn welded(&self, link: &str) -> bool {
+        self.parent_joint
+            .get(link)
+            .is_some_and(|j| j.parent.link == WORLD && j.joint_type == JointType::Fixed)
+    }
+}
+
+/// Planar joints, floating joints between links and mimic joints cannot be simulated.
+fn check_joint_kind(j: &urdf_rs::Joint) -> Result<(), UrdfError> {
+    let kind = match j.joint_type {
+        JointType::Planar => Some("planar"),
+        JointType::Floating if j.parent.link != WORLD => Some("floating"),
+        _ => None,
+    };
+    if let Some(kind) = kind {
+        return Err(UrdfError::UnsupportedJoint {
+            joint: j.name.clone(),
+            kind,
+        });
+    }
+    match &j.mimic {
+        Some(m) => Err(UrdfError::Mimic {
+            joint: j.name.clone(),
+            other: m.joint.clone(),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// A link's body, and its geometry's frame in the link's frame.
+fn body_of(
+    link: &urdf_rs::Link,
+    tree: &Tree,
+    extensions: &[Extension],
+) -> Result<(Body, Pose), UrdfError> {
+    let (geometry, origin, collides) = match (link.collision.first(), link.visual.first()) {
+        (Some(c), _) => (&c.geometry, &c.origin, true),
+        (None, Some(v)) => (&v.geometry, &v.origin, false),
+        (None, None) => {
+            return Err(UrdfError::NoGeometry {
+                link: link.name.clone(),
+            })
+        }
+    };
+    let local = Pose::of(origin);
+    let at = tree.frame_of(&link.name)?.then(&local);
+    let mut b = Table::new();
+    b.insert("name".into(), Value::String(link.name.clone()));
+    let shape = shape_of(geometry, &link.name, &mut b)?;
+    b.insert("shape".into(), Value::String(shape.into()));
+    b.insert("position".into(), vector(at.t));
+    b.insert("rotation".into(), vector(at.rpy()));
+    if link.inertial.mass.value > 0.0 {
+        b.insert("mass".into(), Value::Float(link.inertial.mass.value));
+    }
+    if tree.welded(&link.name) {
+        b.insert("fixed".into(), Value::Boolean(true));
+    }
+    if !collides {
+        b.insert("collides".into(), Value::Boolean(false));
+    }
+    Ok((amended::<Body>(b, extensions, "body", &BODY_KEYS)?, local))
+}
+
+/// A geometry's shape name, its sizes put into `b`; meshes are refused.
+fn shape_of(geometry: &Geometry, link: &str, b: &mut Table) -> Result<&'static str, UrdfError> {
+    Ok(match geometry {
+        Geometry::Box { size } => {
+            b.insert("size".into(), vector(size.0));
+            "box"
+        }
+        Geometry::Sphere { radius } => {
+            b.insert("radius".into(), Value::Float(*radius));
+            "sphere"
+        }
+        Geometry::Cylinder { radius, length } | Geometry::Capsule { radius, length } => {
+            b.insert("radius".into(), Value::Float(*radius));
+            b.insert("length".into(), Value::Float(*length));
+            if matches!(geometry, Geometry::Capsule { .. }) {
+                "capsule"
+            } else {
+                "cylinder"
+            }
+        }
+        Geometry::Mesh { filename, .. } => {
+            return Err(UrdfError::Mesh {
+                link: link.to_string(),
+                file: filename.clone(),
+            })
+        }
+    })
+}
+
+/// A URDF joint as a joint of the model; `None` for a root welded to or floating in the world
+/// (its body carries it).
+fn joint_of(
+    j: &urdf_rs::Joint,
+    tree: &Tree,
+    extensions: &[Extension],
+) -> Result<Option<Joint>, UrdfError> {
+    let from_world = j.parent.link == WORLD;
+    let kind = match j.joint_type {
+        JointType::Revolute | JointType::Continuous => "hinge",
+        JointType::Prismatic => "prismatic",
+        JointType::Spherical => "ball",
+        JointType::Fixed if !from_world => "fixed",
+        _ => return Ok(None),
+    };
+    let frame = tree.frame_of(&j.child.link)?;
+    let mut t = Table::new();
+    t.insert("name".into(), Value::String(j.name.clone()));
+    t.insert("type".into(), Value::String(kind.into()));
+    t.insert("parent".into(), Value::String(j.parent.link.clone()));
+    t.insert("child".into(), Value::String(j.child.link.clone()));
+    t.insert("anchor".into(), vector(frame.t));
+    let axes: Vec<[f64; 3]> = match kind {
+        "hinge" | "prismatic" => vec![apply(&frame.r, j.axis.xyz.0)],
+        "ball" => (0..3).map(|c| [0, 1, 2].map(|i| frame.r[i][c])).collect(),
+        _ => Vec::new(),
+    };
+    t.insert(
+        "axes".into(),
+        Value::Array(axes.into_iter().map(vector).collect()),
+    );
+    if matches!(j.joint_type, JointType::Revolute | JointType::Prismatic) {
+        t.insert("limits".into(), limits_of(j, kind)?);
+    }
+    if j.limit.effort > 0.0 {
+        t.insert("max_torque".into(), Value::Float(j.limit.effort));
+    }
+    if let Some(d) = &j.dynamics {
+        t.insert("damping".into(), Value::Float(d.damping));
+    }
+    Ok(Some(amended::<Joint>(t, extensions, "joint", &JOINT_KEYS)?))
+}
+
+/// A revolute or prismatic joint's `[[lower, upper]]`, which must have lower < upper.
+fn limits_of(j: &urdf_rs::Joint, kind: &str) -> Result<Value, UrdfError> {
+    let (lower, upper) = (j.limit.lower, j.limit.upper);
+    if lower.partial_cmp(&upper) != Some(std::cmp::Ordering::Less) {
+        return Err(UrdfError::Limits {
+            joint: j.name.clone(),
+            kind: if kind == "hinge" {
+                "revolute"
+            } else {
+                "prismatic"
+            },
+            lower,
+            upper,
+        });
+    }
+    Ok(Value::Array(vec![Value::Array(vec![
+        Value::Float(lower),
+        Value::Float(upper),
+    ])]))
+}
+
+/// Takes one `<gge>` element into `robot`: the description, the ground, a target, an obstacle
+/// or a probe; `<body>` and `<joint>` (already amended) only have their names checked.
+fn apply_extension(
+    robot: &mut Robot,
+    e: &Extension,
+    geometry_frames: &BTreeMap<&str, Pose>,
+) -> Result<(), UrdfError> {
+    match e.tag.as_str() {
+        "gge" => {
+            let table = &e.attributes;
+            if let Some(k) = table.keys().find(|k| *k != "description") {
+                return Err(e.error(format!(
+                    "`{k}` is not an attribute of <gge> (only `description`)"
+                )));
+            }
+            if let Some(d) = table.get("description").and_then(Value::as_str) {
+                robot.description = d.to_string();
+            }
+        }
+        "ground" => robot.ground = e.part()?,
+        "target" => robot.targets.push(e.part::<Target>()?),
+        "obstacle" => robot.obstacles.push(e.part::<Obstacle>()?),
+        "probe" => {
+            // `point` in the body's link frame, `offset` in the reference link's frame.
+            let mut probe: Probe = e.part()?;
+            if let Some(g) = geometry_frames.get(probe.body.as_str()) {
+                probe.point = g.local(probe.point);
+            }
+            if let Some(g) = geometry_frames.get(probe.relative_to.as_str()) {
+                probe.offset = g.local(probe.offset);
+            }
+            robot.probes.push(probe);
+        }
+        "body" | "joint" => {
+            let (names, plural): (Vec<&str>, _) = if e.tag == "body" {
+                (
+                    robot.bodies.iter().map(|b| b.name.as_str()).collect(),
+                    "bodies",
+                )
+            } else {
+                (
+                    robot.joints.iter().map(|j| j.name.as_str()).collect(),
+                    "joints",
+                )
+            };
+            let name = e.name().unwrap_or_default();
+            if !names.contains(&name) {
+                return Err(e.error(format!(
+                    "`{name}` is not a {} of this robot ({plural}: {})",
+                    e.tag,
+                    names.join(", ")
+                )));
+            }
+        }
+        other => {
+            return Err(e.error(format!(
+                "unknown element `{other}` (known: {})",
+                ELEMENTS.join(", ")
+            )))
+        }
+    }
+    Ok(())
 }
 
 /// A table as a part of the TOML model, or the deserialiser's message.

@@ -127,6 +127,13 @@ pub struct Evolution {
     finished: bool,
 }
 
+/// A generation being bred: its individuals, and the fitness and trials of those that keep them.
+struct Next {
+    population: Vec<Vec<f64>>,
+    fitness: Vec<Option<f64>>,
+    trials: Vec<Vec<Option<f64>>>,
+}
+
 impl Evolution {
     /// Builds generation 0.
     ///
@@ -388,32 +395,8 @@ impl Evolution {
         // α and Δ run over the phase: g' = 0 in its first generation.
         let (g_in, g_len) = (g.saturating_sub(start), self.phases[phase].generations);
         let evolving = &self.phases[phase].evolving;
-        let mut ranked: Vec<usize> = (0..fitness.len()).collect();
-        ranked.sort_by(|&a, &b| {
-            let order = fitness[a].total_cmp(&fitness[b]);
-            if reverse {
-                order
-            } else {
-                order.reverse()
-            }
-        });
-        let elites = &ranked[..self.config.elitism.min(n).min(ranked.len())];
-        let mut next: Vec<Vec<f64>> = elites.iter().map(|&i| self.population[i].clone()).collect();
-        // Across a boundary elites are evaluated again: the network and formula change; and so
-        // they are when their trials' conditions change.
-        let carry = !boundary && self.trials.is_none_or(|p| p.vary == Vary::Never);
-        let mut next_fitness: Vec<Option<f64>> = elites
-            .iter()
-            .map(|&i| carry.then_some(fitness[i]))
-            .collect();
+        let mut next = self.elites(fitness, n, boundary);
         let k = self.trial_count() as usize;
-        let mut next_trials: Vec<Vec<Option<f64>>> = elites
-            .iter()
-            .map(|&i| match carry {
-                true => self.trial_fitness[i].clone(),
-                false => vec![None; k],
-            })
-            .collect();
         let wheel =
             (self.config.selection == Selection::Roulette).then(|| Roulette::new(fitness, reverse));
         let rng = &mut self.rng;
@@ -421,7 +404,7 @@ impl Evolution {
             Some(wheel) => wheel.spin(rng),
             None => selection::tournament(fitness, self.config.tournament_size, reverse, rng),
         };
-        while next.len() < n {
+        while next.population.len() < n {
             let (p1, p2) = (parent(rng), parent(rng));
             let (p1, p2) = (&self.population[p1], &self.population[p2]);
             let children = crossover::pair(
@@ -434,7 +417,7 @@ impl Evolution {
                 rng,
             );
             for (mut child, parent) in children.into_iter().zip([p1, p2]) {
-                if next.len() < n {
+                if next.population.len() < n {
                     mutation::mutate(
                         &self.genes,
                         &mut child,
@@ -451,19 +434,53 @@ impl Evolution {
                     {
                         *x = p;
                     }
-                    next.push(child);
-                    next_fitness.push(None);
-                    next_trials.push(vec![None; k]);
+                    next.population.push(child);
+                    next.fitness.push(None);
+                    next.trials.push(vec![None; k]);
                 }
             }
         }
         if boundary {
-            self.enter_phase(phase, &mut next);
+            self.enter_phase(phase, &mut next.population);
         }
-        self.population = next;
-        self.fitness = next_fitness;
-        self.trial_fitness = next_trials;
+        self.population = next.population;
+        self.fitness = next.fitness;
+        self.trial_fitness = next.trials;
         self.generation += 1;
+    }
+
+    /// The next generation's first individuals: the best `elitism` (at most `n`) of the closing
+    /// one, with their fitness and trials, or none of it where they must be evaluated again:
+    /// across a phase `boundary` (the network and formula change) and when their trials'
+    /// conditions change.
+    fn elites(&self, fitness: &[f64], n: usize, boundary: bool) -> Next {
+        let reverse = self.config.reverse;
+        let mut ranked: Vec<usize> = (0..fitness.len()).collect();
+        ranked.sort_by(|&a, &b| {
+            let order = fitness[a].total_cmp(&fitness[b]);
+            if reverse {
+                order
+            } else {
+                order.reverse()
+            }
+        });
+        let elites = &ranked[..self.config.elitism.min(n).min(ranked.len())];
+        let carry = !boundary && self.trials.is_none_or(|p| p.vary == Vary::Never);
+        let k = self.trial_count() as usize;
+        Next {
+            population: elites.iter().map(|&i| self.population[i].clone()).collect(),
+            fitness: elites
+                .iter()
+                .map(|&i| carry.then_some(fitness[i]))
+                .collect(),
+            trials: elites
+                .iter()
+                .map(|&i| match carry {
+                    true => self.trial_fitness[i].clone(),
+                    false => vec![None; k],
+                })
+                .collect(),
+        }
     }
 
     /// At the start of phase `phase`: its frozen genes set to the ending phase's best in every
