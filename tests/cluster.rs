@@ -27,8 +27,8 @@ fn two_workers_run_a_short_job_to_the_end() {
     let rows: Vec<&str> = csv.lines().collect();
     assert_eq!(rows[0], "generation,evaluations,best,mean,min,std");
     assert_eq!(rows.len(), 9);
-    for (g, row) in rows[1..].iter().enumerate() {
-        let cols: Vec<f64> = row.split(',').map(|c| c.parse().unwrap()).collect();
+    for (g, cols) in numbers(&csv).iter().enumerate() {
+        let row = rows[g + 1];
         assert_eq!(cols[0] as usize, g);
         assert_eq!(cols[1] as usize, 12 * (g + 1));
         assert!(
@@ -56,7 +56,7 @@ fn two_workers_run_a_short_job_to_the_end() {
     );
 
     // The best individual replays to the fitness the run recorded.
-    replay_reproduces_best("pendulum-short.toml", &dir);
+    replay_reproduces_best(&job("pendulum-short.toml"), &dir);
     let episode = read(&dir, "episode.csv");
     assert!(
         episode.starts_with("time,x,x_dot,theta,theta_dot"),

@@ -27,10 +27,9 @@ fn start_compare(file: &Path, out: &Path) -> Proc {
 
 /// The `mean` of the last row of a run's `generations.csv`.
 fn last_mean(run_dir: &Path) -> f64 {
-    let mut reader = csv::Reader::from_path(run_dir.join("generations.csv")).unwrap();
-    let mean = reader.headers().unwrap().iter().position(|h| h == "mean");
-    let last = reader.records().last().unwrap().unwrap();
-    last[mean.unwrap()].parse().unwrap()
+    *column(&read(run_dir, "generations.csv"), "mean")
+        .last()
+        .unwrap()
 }
 
 /// The comparison's `comparison.md` and `comparison.html` (also printed in `lines`): the

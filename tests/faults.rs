@@ -183,8 +183,9 @@ async fn fake_workers(
     (keep, tokens)
 }
 
-/// A hostile peer on the run's network: fake workers, a queryable answering every evaluation
-/// request with bad frames, and bad queries and puts at every key our processes use.
+/// A hostile peer on the run's network: a queryable answering every evaluation request with bad
+/// frames, fake workers, and bad queries and puts at every key our processes use; `ready` once
+/// all of it is declared.
 async fn flood(port: u16, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender<()>) {
     let mut config = zenoh::Config::default();
     config.insert_json5("mode", r#""peer""#).unwrap();
@@ -196,8 +197,9 @@ async fn flood(port: u16, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender<
         .unwrap();
     let session = zenoh::open(config).await.unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
-    let (keep, tokens) = fake_workers(&session).await;
-    // Answer every evaluation request of every worker with bad frames.
+    // Answer every evaluation request of every worker with bad frames. Declared before the fake
+    // workers: a peer's declarations arrive in order, so a coordinator that has seen (and
+    // refused) the fake workers has seen this queryable too.
     let evals = session
         .declare_queryable("gge/worker/*/eval")
         .await
@@ -216,11 +218,7 @@ async fn flood(port: u16, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender<
             }
         }
     });
-    // Ready once connected to the coordinator (bounded: the test's own wait gives up after 30 s).
-    while session.info().peers_zid().await.next().is_none() {
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    let (keep, tokens) = fake_workers(&session).await;
     let _ = ready.send(());
     // Bad queries and puts at the workers' and the run's keys, until the run is over.
     while !stop.load(Ordering::Relaxed) {
@@ -247,15 +245,21 @@ fn a_flood_of_bad_messages_changes_nothing_and_is_counted() {
     let tmp = tempfile::tempdir().unwrap();
     let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
     let dir = tmp.path().join("flooded");
-    let (c, port) = coordinator(&job(JOB), &dir, 2);
+    let (job, out) = (job(JOB), dir.clone());
+    let (c, port, log) = logged_coordinator(&job_args(&job, &out), 2, "warn");
     let stop = Arc::new(AtomicBool::new(false));
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (ready_tx, ready) = std::sync::mpsc::channel();
     let flooder = runtime.spawn(flood(port, stop.clone(), ready_tx));
-    // The flood is on the network before the first real worker joins.
     ready
         .recv_timeout(Duration::from_secs(30))
         .expect("the flood peer is up");
+    // The flood is on the network before the first real worker joins: the coordinator has
+    // refused its three fake workers (and so has seen its evaluation queryable, declared first).
+    let mut seen = Vec::new();
+    for _ in 0..3 {
+        wait_line(&log, "refusing worker", &mut seen);
+    }
     let _w = [worker(port, "a"), worker(port, "b")];
     let lines = finish(c, |_| {});
     stop.store(true, Ordering::Relaxed);

@@ -12,10 +12,6 @@ const JOB: &str = "pendulum-short.toml";
 /// The workers' log filter: our lines and Zenoh's warnings.
 const INFO: &str = "info,zenoh=warn";
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
 /// Runs deploy/make-certs.sh into `out` for `hosts`.
 fn make_certs(out: &Path, hosts: &[&str]) {
     let status = Command::new(repo().join("deploy/make-certs.sh"))
@@ -73,7 +69,7 @@ fn lab_workers_join_over_mutual_tls_and_a_foreign_certificate_is_refused() {
     let intruder_creds = creds("intruder", &rogue);
     let intruder_args = worker_args(&endpoint, "intruder", &["--credentials", &intruder_creds]);
     let (_intruder, intruder_log) = spawn_logged(&intruder_args, INFO);
-    let refused = wait_line(&intruder_log, "not on the bus", &mut Vec::new());
+    let refused = line_with(&intruder_log, "not on the bus");
     eprintln!("the intruder says: {refused}");
     let (w1, w2) = (creds("w1", &lab), creds("w2", &lab));
     let _w1 = spawn_logged(&worker_args(&endpoint, "w1", &["--credentials", &w1]), INFO);
@@ -100,37 +96,39 @@ fn lab_workers_join_over_mutual_tls_and_a_foreign_certificate_is_refused() {
 fn a_worker_whose_endpoint_is_down_says_so_and_joins_once_it_is_up() {
     let tmp = tempfile::tempdir().unwrap();
     let quiet = run_with_workers(JOB, 1, &tmp.path().join("quiet"));
-    // A port a coordinator bound and left: the worker waits for the one restarted on it.
-    let gone = tmp.path().join("gone");
-    let (first, port) = coordinator(&job(JOB), &gone, 1);
-    drop(first);
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    // A port this test holds with nothing listening on it: the endpoint is down until the test
+    // relays it to the coordinator, and no other process can take it meanwhile.
+    let held = hold_port();
+    let endpoint = format!("tcp/127.0.0.1:{}", held.port);
     let (_w, log) = spawn_logged(&worker_args(&endpoint, "early", &[]), INFO);
-    let line = wait_line(&log, "not on the bus", &mut Vec::new());
-    assert!(line.contains(&endpoint), "{line}");
-    let (job, out) = (job(JOB), tmp.path().join("run"));
-    let args = [
-        "--job".as_ref(),
-        job.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-    ];
-    let (c, _) = coordinator_with(port, &args, 1);
-    wait_line(&log, "connected to the bus", &mut Vec::new());
+    let line = line_with(&log, "not on the bus");
+    assert!(
+        line.contains(&endpoint) && line.contains("cannot reach"),
+        "{line}"
+    );
+    let out = tmp.path().join("run");
+    let (c, port) = coordinator(&job(JOB), &out, 1);
+    held.relay_to(port);
+    line_with(&log, "connected to the bus");
     finish(c, |_| {});
     assert_eq!(read(&out, "generations.csv"), quiet);
 }
 
-/// `zenohd` on PATH or in .tools/bin (cargo install zenohd --version 1.10.2 --locked --root .tools).
-fn zenohd() -> Option<PathBuf> {
+/// `zenohd` in .tools/bin or on PATH. Without it `test` is skipped, saying so on the
+/// terminal, or fails where the run requires it (scripts/test installed it: `GGE_REQUIRE_ZENOHD=1`,
+/// or CI: `GGE_CI=1`).
+fn zenohd(test: &str) -> Option<PathBuf> {
     let local = repo().join(".tools/bin/zenohd");
-    if local.is_file() {
-        return Some(local);
-    }
-    let path = std::env::var_os("PATH")?;
-    std::env::split_paths(&path)
+    let on_path = std::env::split_paths(&std::env::var_os("PATH").unwrap_or_default())
         .map(|d| d.join("zenohd"))
-        .find(|p| p.is_file())
+        .find(|p| p.is_file());
+    let found = Some(local).filter(|p| p.is_file()).or(on_path);
+    if found.is_none() {
+        let why = "no zenohd in .tools/bin or on PATH (scripts/test installs it: cargo install \
+                   zenohd --version 1.10.2 --locked --root .tools)";
+        skip("GGE_REQUIRE_ZENOHD", &format!("lab::{test}"), why);
+    }
+    found
 }
 
 /// Starts `zenohd` with `deploy/zenohd.json5`, or with `deploy/zenohd-tls.json5` and the router
@@ -162,11 +160,7 @@ fn start_zenohd(zenohd: &Path, dir: &Path, tls: Option<&Path>) -> (Proc, String)
         .unwrap();
     let rx = lines_of(child.stdout.take().expect("piped stdout"));
     let router = Proc::new(child);
-    let line = wait_line(
-        &rx,
-        &format!("can be reached at: {proto}/127.0.0.1:"),
-        &mut Vec::new(),
-    );
+    let line = line_with(&rx, &format!("can be reached at: {proto}/127.0.0.1:"));
     let endpoint = line
         .split("reached at: ")
         .nth(1)
@@ -180,10 +174,7 @@ fn start_zenohd(zenohd: &Path, dir: &Path, tls: Option<&Path>) -> (Proc, String)
 /// each run's `generations.csv` is its undisturbed one.
 #[test]
 fn two_runs_share_workers_through_a_real_zenohd_router() {
-    let Some(zenohd) = zenohd() else {
-        eprintln!(
-            "skipped: no zenohd (cargo install zenohd --version 1.10.2 --locked --root .tools)"
-        );
+    let Some(zenohd) = zenohd("two_runs_share_workers_through_a_real_zenohd_router") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
@@ -216,8 +207,7 @@ fn two_runs_share_workers_through_a_real_zenohd_router() {
 /// completes undisturbed.
 #[test]
 fn a_worker_certificate_may_not_ask_workers_for_evaluations() {
-    let Some(zenohd) = zenohd() else {
-        eprintln!("skipped: no zenohd (scripts/test installs it into .tools)");
+    let Some(zenohd) = zenohd("a_worker_certificate_may_not_ask_workers_for_evaluations") else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();

@@ -1,6 +1,6 @@
 //! Evolution in phases end to end: a two-phase cart-pole job (tests/jobs/pendulum-phases.toml)
 //! through the real coordinator, on bus workers and in process, and resumed across its boundary;
-//! a damaged checkpoint is refused.
+//! a damaged checkpoint is refused; a run killed mid-generation resumes to the same result.
 
 mod support;
 
@@ -23,8 +23,8 @@ fn a_two_phase_job_runs_alike_on_the_bus_and_in_process() {
     let rows: Vec<&str> = csv.lines().collect();
     assert_eq!(rows[0], "generation,evaluations,best,mean,min,std");
     assert_eq!(rows.len(), 7, "{csv}");
-    for (g, row) in rows[1..].iter().enumerate() {
-        let cols: Vec<f64> = row.split(',').map(|c| c.parse().unwrap()).collect();
+    for (g, cols) in numbers(&csv).iter().enumerate() {
+        let row = rows[g + 1];
         assert_eq!(cols[0] as usize, g);
         // Every individual is evaluated in every generation (no elitism).
         assert_eq!(cols[1] as usize, 12 * (g + 1));
@@ -53,25 +53,47 @@ fn a_two_phase_job_runs_alike_on_the_bus_and_in_process() {
         best.contains("name = \"a_x\"") && best.contains("name = \"b2\""),
         "{best}"
     );
-    let phase_best = rows[4..]
+    let phase_best = column(&csv, "best")[3..]
         .iter()
-        .map(|r| r.split(',').nth(2).unwrap().parse::<f64>().unwrap())
+        .copied()
         .fold(f64::MIN, f64::max);
-    assert_eq!(replay_reproduces_best(JOB, &bus), phase_best);
+    assert_eq!(replay_reproduces_best(&job(JOB), &bus).0, phase_best);
 }
 
+/// Killed before the boundary into b1+b2 (generation 3), however late the kill: until then every
+/// result needs a second opinion (`--verify 1`, no worker trusted) and the run's two workers are
+/// the only ones, one of which lies after its 24th answer. Each evaluation needs one of its
+/// answers, so at most 24 evaluations (generations 0 and 1 of 12 individuals) can complete;
+/// the next waits for a third opinion that never comes. Resumed on honest workers.
 #[test]
 fn a_run_killed_before_its_phase_boundary_resumes_to_the_same_result() {
+    use coordinator::checkpoint::Checkpoint;
     let tmp = tempfile::tempdir().unwrap();
     let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
-    let dir = tmp.path().join("resumed");
-    // Stopped right after generation 0's line: its checkpoint is of generation 1 (the next is
-    // written 100 ms later at the earliest), before the boundary into phase b1+b2 at 3.
-    let (lines, at) = killed_and_resumed(JOB, &dir, 0);
+    let (dir, file) = (tmp.path().join("resumed"), job(JOB));
+    let mut args = job_args(&file, &dir).to_vec();
+    args.extend(["--verify", "1", "--probation", "1"].map(std::ffi::OsStr::new));
+    let endpoint = hold_port();
+    let (mut c, port) = coordinator_with(&args, 2);
+    endpoint.relay_to(port);
+    let honest = worker(endpoint.port, "honest");
+    let liar = lying_worker(endpoint.port, "liar", 1e12, 24);
+    let seen = follow(&mut c, |l| !l.starts_with("gen 0 "));
     assert!(
-        at < 3,
-        "the checkpoint is already past the phase boundary: {at}"
+        seen.last().is_some_and(|l| l.starts_with("gen 0 ")),
+        "{seen:#?}"
     );
+    c.signal("STOP");
+    let at = Checkpoint::load(&dir)
+        .expect("a checkpoint after the first generation")
+        .evolution
+        .generation();
+    c.signal("KILL");
+    let _ = c.child.wait();
+    assert!((1..3).contains(&at), "the checkpoint is of generation {at}");
+    drop(liar);
+    let _w = [honest, worker(endpoint.port, "another")];
+    let lines = resume_on(&endpoint, &dir, &[]);
     assert_eq!(first_generation(&lines), at, "{lines:#?}");
     assert!(lines.iter().any(|l| l.starts_with("gen 3 ")), "{lines:#?}");
     assert_eq!(read(&dir, "generations.csv"), undisturbed);
@@ -103,7 +125,7 @@ fn a_truncated_or_damaged_checkpoint_is_refused_and_kept() {
             std::fs::copy(run.join(file), dir.join(file)).unwrap();
         }
         std::fs::write(dir.join("checkpoint.bin"), &bytes).unwrap();
-        let mut c = std::process::Command::new(COORDINATOR)
+        let c = std::process::Command::new(COORDINATOR)
             .args([
                 "--resume".as_ref(),
                 dir.as_os_str(),
@@ -113,20 +135,12 @@ fn a_truncated_or_damaged_checkpoint_is_refused_and_kept() {
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap();
-        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
-        let status = loop {
-            if let Some(status) = c.try_wait().unwrap() {
-                break status;
-            }
-            assert!(
-                std::time::Instant::now() < deadline,
-                "{name}: still running"
-            );
-            std::thread::sleep(std::time::Duration::from_millis(20));
-        };
-        let mut stderr = String::new();
-        std::io::Read::read_to_string(&mut c.stderr.take().unwrap(), &mut stderr).unwrap();
-        assert!(!status.success(), "{name}: resumed from a bad checkpoint");
+        let out = output_within(c, LINE_LIMIT, name);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success(),
+            "{name}: resumed from a bad checkpoint"
+        );
         assert!(
             stderr.contains("checkpoint.bin") && stderr.contains(says),
             "{name}: {stderr}"
@@ -157,19 +171,12 @@ fn a_run_killed_mid_generation_resumes_to_the_same_result() {
     finish(c, |_| {});
 
     let dir = tmp.path().join("killed");
-    let every = ["--checkpoint-every".as_ref(), "0".as_ref()];
-    let args = [
-        &[
-            "--job".as_ref(),
-            file.as_os_str(),
-            "--out".as_ref(),
-            dir.as_os_str(),
-        ][..],
-        &every[..],
-    ]
-    .concat();
-    let (mut c, port) = coordinator_with(0, &args, 2);
-    let _w = [worker(port, "ka"), worker(port, "kb")];
+    let mut args = job_args(&file, &dir).to_vec();
+    args.extend(["--checkpoint-every", "0"].map(std::ffi::OsStr::new));
+    let endpoint = hold_port();
+    let (mut c, port) = coordinator_with(&args, 2);
+    endpoint.relay_to(port);
+    let _w = [worker(endpoint.port, "ka"), worker(endpoint.port, "kb")];
     let mid = |d: &std::path::Path| {
         Checkpoint::load(d).ok().filter(|s| {
             let n = s.evolution.recorded();
@@ -197,8 +204,7 @@ fn a_run_killed_mid_generation_resumes_to_the_same_result() {
     };
     c.signal("KILL");
     let _ = c.child.wait();
-    let (resumed, _) = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
-    finish(resumed, |_| {});
+    resume_on(&endpoint, &dir, &[]);
     assert_eq!(
         read(&dir, "generations.csv"),
         read(&quiet, "generations.csv")

@@ -47,10 +47,6 @@ fn logged_worker(port: u16) -> (Proc, Receiver<String>) {
     spawn_logged(&args, "info")
 }
 
-fn wait_for(rx: &Receiver<String>, needle: &str) -> String {
-    wait_line(rx, needle, &mut Vec::new())
-}
-
 /// Sends `payload` to `key` and returns the decoded replies (within 20 s).
 async fn ask(session: &zenoh::Session, key: String, payload: Vec<u8>) -> Vec<Message> {
     let replies = session
@@ -114,7 +110,7 @@ fn a_worker_refuses_a_foreign_job_a_non_evaluation_and_garbage_and_says_why() {
         .unwrap();
         let hello = ask(&session, keys::worker_hello(WORKER), foreign).await;
         assert!(matches!(hello.as_slice(), [Message::Hello(h)] if h.worker_id == WORKER));
-        let line = wait_for(&log, "runs another simulator build");
+        let line = line_with(&log, "runs another simulator build");
         assert!(line.contains("another-physics-build"), "{line}");
 
         // A job served under a digest its text does not have.

@@ -9,7 +9,7 @@ use support::*;
 /// `scenarios/<name>.toml` with `edits` (text replacements) applied, written into `dir` beside a
 /// copy of the scenario robots.
 fn edited_scenario(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
-    let scenarios = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let scenarios = repo().join("scenarios");
     let mut text = std::fs::read_to_string(scenarios.join(format!("{name}.toml"))).unwrap();
     for (from, to) in edits {
         assert!(text.contains(from), "{name}.toml has no `{from}`");
@@ -23,14 +23,6 @@ fn edited_scenario(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
     let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, text).unwrap();
     path
-}
-
-/// The `best` column of `generations.csv`, one value per generation.
-fn bests(csv: &str) -> Vec<f64> {
-    csv.lines()
-        .skip(1)
-        .map(|row| row.split(',').nth(2).unwrap().parse().unwrap())
-        .collect()
 }
 
 /// The tied a5/a7 of `tunnel-arm-guided` (the layout's tie is checked in
@@ -50,7 +42,7 @@ fn a_short_guided_tunnel_arm_run_improves_on_its_generation_0() {
     );
     let out = tmp.path().join("run");
     run_in_process(&job, &out);
-    let best = bests(&read(&out, "generations.csv"));
+    let best = column(&read(&out, "generations.csv"), "best");
     assert_eq!(best.len(), 8);
     assert!(
         best[7] < best[0],

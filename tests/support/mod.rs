@@ -1,5 +1,6 @@
 //! Shared by the cluster tests: start real coordinator and worker processes, wait for a run
-//! with a bound, read its run directory.
+//! or a log line with a bound, read its run directory, and skip (or, where the test command
+//! installed it, fail) a test whose tool is missing.
 
 #![allow(dead_code)]
 
@@ -15,10 +16,14 @@ pub const RUN_LIMIT: Duration = Duration::from_secs(240);
 /// No test waits longer than this for a log line.
 pub const LINE_LIMIT: Duration = Duration::from_secs(30);
 
+/// The repository's root (the workspace, one above the coordinator's package).
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A job file of tests/jobs.
 pub fn job(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../tests/jobs")
-        .join(name)
+    repo().join("tests/jobs").join(name)
 }
 
 /// A child process killed when dropped, so a failing test leaves nothing running. When its
@@ -128,20 +133,17 @@ pub fn coordinator_plain(args: &[&std::ffi::OsStr]) -> Proc {
     Proc::piped(child)
 }
 
-/// A coordinator listening on loopback port `port` (0: one the OS picks when it binds) that
-/// waits for `min_workers` workers; returns it and the port it says it bound. `args` select the
-/// job (`--job FILE --out DIR`) or the run to resume (`--resume DIR`). Its workers are the
-/// test's, trusted as a cluster of its own machines (`--verify 0`) unless `args` say
-/// otherwise; `--local-workers 0` unless `args` say how many.
-pub fn coordinator_with(port: u16, args: &[&std::ffi::OsStr], min_workers: usize) -> (Proc, u16) {
-    let listen = format!("tcp/127.0.0.1:{port}");
-    let min_workers = min_workers.to_string();
+/// The coordinator's arguments: `args` (the job, `--job FILE --out DIR`, or the run to
+/// resume, `--resume DIR`) and a loopback port it binds itself, waiting for `min_workers`
+/// workers. Its workers are the test's, trusted as a cluster of its own machines (`--verify 0`)
+/// unless `args` say otherwise; `--local-workers 0` unless `args` say how many.
+fn bus_args<'a>(args: &[&'a std::ffi::OsStr], min_workers: &'a str) -> Vec<&'a std::ffi::OsStr> {
     let has = |flag: &str| args.iter().any(|a| *a == flag);
     let mut bus = vec![
         "--listen",
-        &listen,
+        "tcp/127.0.0.1:0",
         "--min-workers",
-        &min_workers,
+        min_workers,
         "--no-progress",
         "--eval-timeout",
         "10",
@@ -152,32 +154,45 @@ pub fn coordinator_with(port: u16, args: &[&std::ffi::OsStr], min_workers: usize
     if !has("--local-workers") {
         bus.extend(["--local-workers", "0"]);
     }
-    let all: Vec<&std::ffi::OsStr> = args
-        .iter()
+    args.iter()
         .copied()
-        .chain(bus.iter().map(|a| a.as_ref()))
-        .collect();
-    let mut c = coordinator_plain(&all);
+        .chain(bus.into_iter().map(std::ffi::OsStr::new))
+        .collect()
+}
+
+/// A coordinator of `args` ([`bus_args`]); returns it and the port it says it bound.
+pub fn coordinator_with(args: &[&std::ffi::OsStr], min_workers: usize) -> (Proc, u16) {
+    let min_workers = min_workers.to_string();
+    let mut c = coordinator_plain(&bus_args(args, &min_workers));
     let bound = c.bound_port();
-    assert!(
-        port == 0 || bound == port,
-        "asked for port {port}, bound {bound}"
-    );
     (c, bound)
+}
+
+/// [`coordinator_with`] whose log (filter `log`) arrives line by line on the receiver.
+pub fn logged_coordinator(
+    args: &[&std::ffi::OsStr],
+    min_workers: usize,
+    log: &str,
+) -> (Proc, u16, Receiver<String>) {
+    let min_workers = min_workers.to_string();
+    let (mut c, rx) = spawn_logged(&bus_args(args, &min_workers), log);
+    let bound = c.bound_port();
+    (c, bound, rx)
+}
+
+/// `--job JOB --out OUT`.
+pub fn job_args<'a>(job: &'a Path, out: &'a Path) -> [&'a std::ffi::OsStr; 4] {
+    [
+        "--job".as_ref(),
+        job.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]
 }
 
 /// A coordinator of `job` into `out` on a port it binds itself; returns it and that port.
 pub fn coordinator(job: &Path, out: &Path, min_workers: usize) -> (Proc, u16) {
-    coordinator_with(
-        0,
-        &[
-            "--job".as_ref(),
-            job.as_os_str(),
-            "--out".as_ref(),
-            out.as_os_str(),
-        ],
-        min_workers,
-    )
+    coordinator_with(&job_args(job, out), min_workers)
 }
 
 /// Reads the coordinator's stdout until it exits (within [`RUN_LIMIT`]); `on_line` sees each
@@ -218,14 +233,7 @@ pub fn finish(mut c: Proc, mut on_line: impl FnMut(&str)) -> Vec<String> {
         on_line(l);
         true
     });
-    let deadline = Instant::now() + Duration::from_secs(30);
-    let status = loop {
-        if let Some(status) = c.child.try_wait().unwrap() {
-            break status;
-        }
-        assert!(Instant::now() < deadline, "the coordinator did not exit");
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let status = wait_exit(&mut c.child, Duration::from_secs(30), "the coordinator");
     assert!(
         status.success(),
         "coordinator failed ({status}); output: {lines:#?}"
@@ -249,9 +257,16 @@ pub fn run_in_process(job: &Path, out: &Path) -> Vec<String> {
     finish(c, |_| {})
 }
 
-/// Runs `job` with `workers` workers; returns the run directory's `generations.csv`.
+/// Runs the job file `job_file` of tests/jobs with `workers` workers; returns the run
+/// directory's `generations.csv`.
 pub fn run_with_workers(job_file: &str, workers: usize, dir: &Path) -> String {
-    let (c, port) = coordinator(&job(job_file), dir, workers);
+    run_job_with_workers(&job(job_file), workers, dir)
+}
+
+/// Runs the job file `job` with `workers` workers; returns the run directory's
+/// `generations.csv`.
+pub fn run_job_with_workers(job: &Path, workers: usize, dir: &Path) -> String {
+    let (c, port) = coordinator(job, dir, workers);
     let _ws: Vec<Proc> = (0..workers)
         .map(|i| worker(port, &format!("w{i}-{port}")))
         .collect();
@@ -265,8 +280,10 @@ pub fn run_with_workers(job_file: &str, workers: usize, dir: &Path) -> String {
 /// returns the resumed run's stdout lines and the checkpoint's generation (where the resumed
 /// run must start).
 pub fn killed_and_resumed(job_file: &str, dir: &Path, generation: u32) -> (Vec<String>, u32) {
+    let endpoint = hold_port();
     let (mut c, port) = coordinator(&job(job_file), dir, 2);
-    let _w = [worker(port, "a"), worker(port, "b")];
+    endpoint.relay_to(port);
+    let _w = [worker(endpoint.port, "a"), worker(endpoint.port, "b")];
     let line = format!("gen {generation} ");
     let seen = follow(&mut c, |l| !l.starts_with(&line));
     assert!(
@@ -280,9 +297,17 @@ pub fn killed_and_resumed(job_file: &str, dir: &Path, generation: u32) -> (Vec<S
         .generation();
     c.signal("KILL");
     let _ = c.child.wait();
-    // The workers reconnect to the resumed coordinator on the same endpoint.
-    let (resumed, _) = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 2);
-    (finish(resumed, |_| {}), at)
+    (resume_on(&endpoint, dir, &[]), at)
+}
+
+/// Resumes the run in `dir` (with `extra` arguments) on a port of its own, relays `endpoint`
+/// (where the run's workers are connected) to it, and follows it to its end.
+pub fn resume_on(endpoint: &HeldPort, dir: &Path, extra: &[&std::ffi::OsStr]) -> Vec<String> {
+    let mut args = vec!["--resume".as_ref(), dir.as_os_str()];
+    args.extend_from_slice(extra);
+    let (resumed, port) = coordinator_with(&args, 2);
+    endpoint.relay_to(port);
+    finish(resumed, |_| {})
 }
 
 /// The generation of the first `gen N …` line.
@@ -295,30 +320,49 @@ pub fn first_generation(lines: &[String]) -> u32 {
         .unwrap_or_else(|| panic!("no generation line: {lines:#?}"))
 }
 
-/// Replays the run's `best.toml` with `coordinator replay` into `<run>/episode.csv`, checks
-/// that the replay reproduces the fitness `best.toml` recorded, and returns that fitness.
-pub fn replay_reproduces_best(job_file: &str, run: &Path) -> f64 {
-    let recorded: f64 = read(run, "best.toml")
+/// The fitness a run's `best.toml` recorded.
+pub fn recorded_fitness(run: &Path) -> f64 {
+    read(run, "best.toml")
         .lines()
         .find_map(|l| l.strip_prefix("fitness = "))
         .expect("best.toml has a fitness")
         .parse()
-        .unwrap();
-    let replay = Command::new(COORDINATOR)
+        .unwrap()
+}
+
+/// `coordinator replay --job JOB --best RUN/best.toml --out RUN/episode.csv` with `extra`
+/// arguments (e.g. `--seconds 20`), within [`LINE_LIMIT`]; checks that it succeeded and returns
+/// what it printed.
+pub fn replay(job: &Path, run: &Path, extra: &[&str]) -> String {
+    let child = Command::new(COORDINATOR)
         .args(["replay", "--job"])
-        .arg(job(job_file))
+        .arg(job)
         .arg("--best")
         .arg(run.join("best.toml"))
         .arg("--out")
         .arg(run.join("episode.csv"))
-        .output()
-        .unwrap();
+        .args(extra)
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("replay starts");
+    let out = output_within(child, LINE_LIMIT, "coordinator replay");
     assert!(
-        replay.status.success(),
+        out.status.success(),
         "{}",
-        String::from_utf8_lossy(&replay.stderr)
+        String::from_utf8_lossy(&out.stderr)
     );
-    let said = String::from_utf8_lossy(&replay.stdout);
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Replays the run's `best.toml` with `coordinator replay` into `<run>/episode.csv`, checks
+/// that the replay reproduces the fitness `best.toml` recorded, and returns that fitness and
+/// what the replay printed.
+pub fn replay_reproduces_best(job: &Path, run: &Path) -> (f64, String) {
+    let recorded = recorded_fitness(run);
+    let said = replay(job, run, &[]);
     // "replayed N steps, fitness F: PATH": F itself, not a number that starts like it.
     let replayed: f64 = said
         .split_once("fitness ")
@@ -330,7 +374,7 @@ pub fn replay_reproduces_best(job_file: &str, run: &Path) -> f64 {
         recorded.to_bits(),
         "replay said {said}, best.toml has {recorded}"
     );
-    recorded
+    (recorded, said)
 }
 
 /// The text of a file of a run directory.
@@ -339,8 +383,11 @@ pub fn read(dir: &Path, file: &str) -> String {
         .unwrap_or_else(|e| panic!("{}: {e}", dir.join(file).display()))
 }
 
-/// A counter of the run's `summary.toml`, e.g. `redispatched`.
-pub fn counter(dir: &Path, name: &str) -> u64 {
+/// A value of the run's `summary.toml`, e.g. `best_fitness`.
+pub fn summary_value<T: std::str::FromStr>(dir: &Path, name: &str) -> T
+where
+    T::Err: std::fmt::Debug,
+{
     let summary = read(dir, "summary.toml");
     summary
         .lines()
@@ -348,6 +395,74 @@ pub fn counter(dir: &Path, name: &str) -> u64 {
         .unwrap_or_else(|| panic!("no {name} in {summary}"))
         .parse()
         .unwrap()
+}
+
+/// A counter of the run's `summary.toml`, e.g. `redispatched`.
+pub fn counter(dir: &Path, name: &str) -> u64 {
+    summary_value(dir, name)
+}
+
+/// The column `name` of a CSV text with a header row (`generations.csv`, `replay.csv`), one
+/// number per row.
+pub fn column(csv: &str, name: &str) -> Vec<f64> {
+    let mut rows = csv.lines();
+    let header = rows.next().unwrap_or_default();
+    let at = header
+        .split(',')
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name} in {header}"));
+    rows.map(|row| {
+        row.split(',')
+            .nth(at)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("no number in column {name} of {row}"))
+    })
+    .collect()
+}
+
+/// Every row of a CSV text after its header, as numbers.
+pub fn numbers(csv: &str) -> Vec<Vec<f64>> {
+    csv.lines()
+        .skip(1)
+        .map(|row| row.split(',').map(|c| c.parse().unwrap()).collect())
+        .collect()
+}
+
+/// Waits for `child` to exit, at most `limit`; kills it and fails, naming `what`, past that.
+pub fn wait_exit(child: &mut Child, limit: Duration, what: &str) -> std::process::ExitStatus {
+    let deadline = Instant::now() + limit;
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            return status;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{what} did not exit within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The output of `child` (stdout and stderr piped), which must exit within `limit`.
+pub fn output_within(mut child: Child, limit: Duration, what: &str) -> std::process::Output {
+    let read_all = |r: Option<Box<dyn std::io::Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut buf = Vec::new();
+            if let Some(mut r) = r {
+                let _ = std::io::Read::read_to_end(&mut r, &mut buf);
+            }
+            buf
+        })
+    };
+    let stdout = read_all(child.stdout.take().map(|r| Box::new(r) as _));
+    let stderr = read_all(child.stderr.take().map(|r| Box::new(r) as _));
+    let status = wait_exit(&mut child, limit, what);
+    std::process::Output {
+        status,
+        stdout: stdout.join().unwrap(),
+        stderr: stderr.join().unwrap(),
+    }
 }
 
 /// The lines of `reader` (a child's stdout or stderr) as they come, read on a thread of their own.
@@ -378,6 +493,11 @@ pub fn spawn_logged<S: AsRef<std::ffi::OsStr>>(args: &[S], log: &str) -> (Proc, 
     (Proc::piped(child), rx)
 }
 
+/// The first line containing `needle` (within [`LINE_LIMIT`]).
+pub fn line_with(rx: &Receiver<String>, needle: &str) -> String {
+    wait_line(rx, needle, &mut Vec::new())
+}
+
 /// The first line containing `needle` (within [`LINE_LIMIT`]), keeping the ones read before it.
 pub fn wait_line(rx: &Receiver<String>, needle: &str, seen: &mut Vec<String>) -> String {
     let deadline = Instant::now() + LINE_LIMIT;
@@ -390,4 +510,122 @@ pub fn wait_line(rx: &Receiver<String>, needle: &str, seen: &mut Vec<String>) ->
         }
     }
     panic!("no line with {needle:?} within {LINE_LIMIT:?}; lines: {seen:#?}");
+}
+
+/// Whether this run must have the piece `var` names: `GGE_CI=1` (.ci/run sets it: every piece)
+/// or `var=1` (scripts/test sets `GGE_REQUIRE_BROWSER`, `GGE_REQUIRE_ZENOHD` once it has
+/// installed or found the tool).
+pub fn required(var: &str) -> bool {
+    ["GGE_CI", var]
+        .iter()
+        .any(|v| std::env::var(v).is_ok_and(|v| v == "1"))
+}
+
+/// A test whose tool is missing (`why`): fails when the run requires it ([`required`]);
+/// otherwise says `SKIPPED <test>: <why>` on the terminal, past the harness's capture of a
+/// passing test's output (which would hide it), and returns: the caller then returns too.
+pub fn skip(var: &str, test: &str, why: &str) {
+    assert!(
+        !required(var),
+        "{test}: {why}, and this run requires it ({var}=1 or GGE_CI=1; scripts/test installs it)"
+    );
+    let line = format!("\nSKIPPED {test}: {why} (not required: neither {var}=1 nor GGE_CI=1)\n");
+    let _ = std::io::Write::write_all(&mut std::io::stderr(), line.as_bytes());
+}
+
+/// A loopback port the test holds from start to end, so that no other process can take it in
+/// between: first bound but not listening (a connection to it is refused, as to a port nothing
+/// listens on: "the endpoint is down"), then, once [`HeldPort::relay_to`] has named a
+/// coordinator's port, listening and relaying every connection to it. Workers connect to the
+/// held port; a coordinator killed and resumed binds a port of its own, and the relay is pointed
+/// at that one: the workers find the resumed run on the endpoint they knew.
+pub struct HeldPort {
+    pub port: u16,
+    socket: std::sync::Mutex<Option<std::os::fd::OwnedFd>>,
+    target: std::sync::Arc<std::sync::atomic::AtomicU16>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+/// Binds a TCP socket to 127.0.0.1:0 without listening on it.
+pub fn hold_port() -> HeldPort {
+    use std::os::fd::FromRawFd;
+    // SAFETY: plain socket calls on a descriptor this function owns; the address structures
+    // are initialised and sized as the calls expect.
+    let (fd, port) = unsafe {
+        let fd = libc::socket(libc::AF_INET, libc::SOCK_STREAM | libc::SOCK_CLOEXEC, 0);
+        assert!(fd >= 0, "socket: {}", std::io::Error::last_os_error());
+        let fd = std::os::fd::OwnedFd::from_raw_fd(fd);
+        let mut addr: libc::sockaddr_in = std::mem::zeroed();
+        addr.sin_family = libc::AF_INET as libc::sa_family_t;
+        addr.sin_addr.s_addr = u32::from_ne_bytes([127, 0, 0, 1]);
+        let mut len = std::mem::size_of::<libc::sockaddr_in>() as libc::socklen_t;
+        let raw = std::os::fd::AsRawFd::as_raw_fd(&fd);
+        let at = &mut addr as *mut libc::sockaddr_in as *mut libc::sockaddr;
+        assert_eq!(
+            libc::bind(raw, at, len),
+            0,
+            "bind: {}",
+            std::io::Error::last_os_error()
+        );
+        assert_eq!(libc::getsockname(raw, at, &mut len), 0, "getsockname");
+        (fd, u16::from_be(addr.sin_port))
+    };
+    HeldPort {
+        port,
+        socket: std::sync::Mutex::new(Some(fd)),
+        target: Default::default(),
+        stop: Default::default(),
+    }
+}
+
+impl HeldPort {
+    /// From now on connections to the held port are relayed to 127.0.0.1:`target` (the first
+    /// call starts listening); one that cannot reach it is closed, and its peer tries again.
+    pub fn relay_to(&self, target: u16) {
+        use std::sync::atomic::Ordering;
+        self.target.store(target, Ordering::SeqCst);
+        let Some(fd) = self.socket.lock().unwrap().take() else {
+            return;
+        };
+        let raw = std::os::fd::AsRawFd::as_raw_fd(&fd);
+        // SAFETY: `fd` is a bound TCP socket this value owns.
+        assert_eq!(unsafe { libc::listen(raw, 64) }, 0, "listen");
+        let listener = std::net::TcpListener::from(fd);
+        listener.set_nonblocking(true).unwrap();
+        let (target, stop) = (self.target.clone(), self.stop.clone());
+        std::thread::spawn(move || {
+            // Bounded: the test ends (and drops this port) within its own limits.
+            let deadline = Instant::now() + 4 * RUN_LIMIT;
+            while !stop.load(Ordering::SeqCst) && Instant::now() < deadline {
+                match listener.accept() {
+                    Ok((from, _)) => relay(from, target.load(Ordering::SeqCst)),
+                    Err(_) => std::thread::sleep(Duration::from_millis(10)),
+                }
+            }
+        });
+    }
+}
+
+impl Drop for HeldPort {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+
+/// Copies bytes both ways between `from` and 127.0.0.1:`port` until either side closes.
+fn relay(from: std::net::TcpStream, port: u16) {
+    let to = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+    let Ok(to) = std::net::TcpStream::connect_timeout(&to, Duration::from_secs(1)) else {
+        return; // dropping `from` closes it
+    };
+    from.set_nonblocking(false).unwrap();
+    let pump = |mut a: std::net::TcpStream, mut b: std::net::TcpStream| {
+        std::thread::spawn(move || {
+            let _ = std::io::copy(&mut a, &mut b);
+            let _ = b.shutdown(std::net::Shutdown::Both);
+            let _ = a.shutdown(std::net::Shutdown::Both);
+        });
+    };
+    pump(from.try_clone().unwrap(), to.try_clone().unwrap());
+    pump(to, from);
 }
