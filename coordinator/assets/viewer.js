@@ -3,7 +3,7 @@
 (function () {
   const D = JSON.parse(document.getElementById('replay-data').textContent);
   const canvas = document.getElementById('view');
-  const status = { frames: D.frames.length, drawn: 0, canvasPixels: 0 };
+  const status = { frames: D.frames.length, drawn: 0 };
   const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
   renderer.setSize(canvas.width, canvas.height, false);
   const scene = new THREE.Scene();
@@ -88,18 +88,16 @@
     status.drawn += 1;
   }
 
-  // How many pixels of the canvas differ from the background: the page's own check that the
-  // 3-D view drew something (read by the browser test).
-  function countPixels() {
-    const gl = renderer.getContext();
-    const px = new Uint8Array(canvas.width * canvas.height * 4);
-    gl.readPixels(0, 0, canvas.width, canvas.height, gl.RGBA, gl.UNSIGNED_BYTE, px);
-    const bg = [px[0], px[1], px[2]];
-    let n = 0;
-    for (let i = 0; i < px.length; i += 4) {
-      if (Math.abs(px[i] - bg[0]) + Math.abs(px[i + 1] - bg[1]) + Math.abs(px[i + 2] - bg[2]) > 30) n++;
-    }
-    return n;
+  // What the 3-D view shows, for the browser test to find each body in a screenshot: the
+  // frame drawn (its time and index), the box of the canvas's picture on the page (CSS pixels,
+  // inside its border) and the camera's projection x view matrix (column-major), which takes a
+  // point of the replay's world to clip space.
+  function view() {
+    const r = canvas.getBoundingClientRect();
+    const m = new THREE.Matrix4().multiplyMatrices(camera.projectionMatrix, camera.matrixWorldInverse);
+    const box = [r.left + scrollX + canvas.clientLeft, r.top + scrollY + canvas.clientTop,
+      canvas.clientWidth, canvas.clientHeight];
+    return { t: D.frames[index].t, index, box, matrix: m.elements };
   }
 
   function tick(now) {
@@ -116,7 +114,18 @@
     requestAnimationFrame(tick);
   }
   draw();
-  status.canvasPixels = countPixels();
+  // A link to a moment: `report.html#t=SECONDS` opens the replay paused at the last frame at or
+  // before that time, set on the slider as a person would set it.
+  const moment = /(?:^#|&)t=([0-9.]+)/.exec(location.hash);
+  if (moment) {
+    playing = false;
+    play.textContent = 'Play';
+    let i = 0;
+    while (i + 1 < D.frames.length && D.frames[i + 1].t <= +moment[1] + 1e-9) i++;
+    scrub.value = i;
+    scrub.dispatchEvent(new Event('input'));
+  }
+  status.view = view();
   status.plotPaths = document.querySelectorAll('#plot svg path, #plot svg polyline, #plot svg line').length;
   status.networkNodes = document.querySelectorAll('#network svg rect, #network svg ellipse, #network svg circle').length;
   status.errors = window.reportErrors;
