@@ -1,6 +1,7 @@
-//! The biped job end to end: scenarios/biped.toml cut down to its first two phases (b1, then b2
-//! with b1 frozen) and a small budget, through the real coordinator with two real workers and
-//! in process: the same `generations.csv`, and the champion replays to its recorded fitness.
+//! The biped job end to end. scenarios/biped.toml cut down to its first two phases (b1, then b2
+//! with b1 frozen) and a small budget, through the real coordinator with two real workers and in
+//! process: the same `generations.csv`, and the champion replays to its recorded fitness. And the
+//! whole job, stepping phase included, on a small budget: its champion walks.
 
 mod support;
 
@@ -10,13 +11,15 @@ use support::*;
 /// scenarios/biped.toml with 6 individuals, 2 generations of b1 (60 steps) and 2 of b2 (90
 /// steps), written into `dir` beside a copy of its robot.
 fn short_biped(dir: &Path) -> PathBuf {
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let text = std::fs::read_to_string(repo.join("scenarios/biped.toml")).unwrap();
+    let text = scenario_text(
+        "biped",
+        &[
+            ("population = 50", "population = 6"),
+            ("generations = 150", "generations = 4"),
+        ],
+    );
     let (head, rest) = text.split_once("\n[[phases]]").unwrap();
     let network = &rest[rest.find("\n[network]").unwrap()..];
-    let head = head
-        .replace("population = 50", "population = 6")
-        .replace("generations = 150", "generations = 4");
     let phases = r#"
 [[phases]]
 name = "b1"
@@ -34,15 +37,7 @@ formula = "-sqrt(c2_x^2 + c2_y^2)^5 - sqrt(f2_x^2 + f2_y^2)^5"
 earlier = "freeze"
 new_genes = "draw"
 "#;
-    std::fs::create_dir_all(dir.join("robots")).unwrap();
-    std::fs::copy(
-        repo.join("scenarios/robots/biped.toml"),
-        dir.join("robots/biped.toml"),
-    )
-    .unwrap();
-    let path = dir.join("biped-short.toml");
-    std::fs::write(&path, format!("{head}\n{phases}{network}")).unwrap();
-    path
+    beside_scenario_robots(dir, "biped-short", &format!("{head}\n{phases}{network}"))
 }
 
 #[test]
@@ -67,42 +62,93 @@ fn a_two_phase_biped_run_is_the_same_on_two_workers_and_in_process() {
     assert_eq!(phases, ["b1", "b1", "b2", "b2"]);
     // b1's fitness is the balanced steps plus the shift reward: 60 steps of a biped that does
     // not fall, and a positive shift to the right from the guided start.
-    let b1_best: f64 = rows[1].split(',').nth(2).unwrap().parse().unwrap();
-    assert!(b1_best > 60.0, "{csv}");
+    assert!(column(&csv, "best")[0] > 60.0, "{csv}");
     // The champion (of b2) replays to its recorded fitness, and the run directory keeps it.
     let best = read(&bus, "best.toml");
     assert!(best.contains("\nphase = 1\n"), "{best}");
     assert!(bus.join("replay.csv").exists());
-    let recorded: f64 = best
-        .lines()
-        .find_map(|l| l.strip_prefix("fitness = "))
-        .unwrap()
-        .parse()
-        .unwrap();
-    let out = tmp.path().join("replay.csv");
-    let replay = std::process::Command::new(COORDINATOR)
-        .args(["replay", "--job"])
-        .arg(&job)
-        .arg("--best")
-        .arg(bus.join("best.toml"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(replay.status.success(), "{replay:?}");
-    let stdout = String::from_utf8(replay.stdout).unwrap();
-    let replayed: f64 = stdout
-        .split("fitness ")
-        .nth(1)
-        .and_then(|s| s.split(':').next())
-        .unwrap()
-        .parse()
-        .unwrap();
-    assert_eq!(replayed.to_bits(), recorded.to_bits(), "{stdout}");
+    let (_, said) = replay_reproduces_best(&job, &bus);
     // A gait scene ends the replay with the walked line.
-    let last = stdout.lines().last().unwrap();
+    let last = said.lines().last().unwrap();
     assert!(
         last.starts_with("walked ") && last.ends_with("fell: no"),
-        "{stdout}"
+        "{said}"
     );
+}
+
+/// What the walked line of a gait replay says: `walked D m in T s, N steps, fell: yes|no`.
+struct Walk {
+    metres: f64,
+    seconds: f64,
+    steps: u32,
+    fell: bool,
+}
+
+fn walk(line: &str) -> Walk {
+    let fields: Vec<&str> = line.split([' ', ',']).filter(|w| !w.is_empty()).collect();
+    let number = |i: usize| -> f64 {
+        fields
+            .get(i)
+            .and_then(|w| w.parse().ok())
+            .unwrap_or_else(|| panic!("not a walked line: {line}"))
+    };
+    // walked D m in T s N steps fell: no
+    assert!(line.starts_with("walked ") && fields.len() == 10, "{line}");
+    Walk {
+        metres: number(1),
+        seconds: number(4),
+        steps: number(6) as u32,
+        fell: fields[9] == "yes",
+    }
+}
+
+/// scenarios/biped.toml as it is, its three phases (b1 weight shift, b2 leg preparation, then
+/// the stepping cycle, each with its own formula, earlier phases frozen) on a budget of 12
+/// individuals and 3 generations each: 108 evaluations, about 25 s on two cores. A random
+/// stepping genome in the guided ranges walks one time in nine (scenarios/README.md, "Biped"),
+/// so 36 stepping evaluations find walkers; the seed fixes which. The stepping champion,
+/// replayed for the phase's 20 s, must walk: forward at least 30 cm in at least five
+/// alternating footsteps, without falling. A biped that stands (no stepping actions, or a
+/// formula that pays for standing) walks 0 m in 0 steps.
+#[test]
+fn the_stepping_phase_evolves_a_biped_that_walks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let job = edited_scenario(
+        tmp.path(),
+        "biped",
+        &[
+            ("population = 50", "population = 12"),
+            ("generations = 150", "generations = 9"),
+            ("generations = 50", "generations = 3"),
+        ],
+    );
+    let out = tmp.path().join("run");
+    let started = std::time::Instant::now();
+    let lines = run_in_process(&job, &out);
+    eprintln!(
+        "3 x 3 generations of 12: {:.1} s",
+        started.elapsed().as_secs_f64()
+    );
+    let phases: Vec<&str> = lines
+        .iter()
+        .filter_map(|l| l.strip_prefix("gen "))
+        .map(|l| l.rsplit("  phase ").next().unwrap())
+        .collect();
+    assert_eq!(phases, [["b1"; 3], ["b2"; 3], ["stepping"; 3]].concat());
+    let best = read(&out, "best.toml");
+    assert!(
+        best.contains("\nphase = 2\n"),
+        "not a stepping champion: {best}"
+    );
+    // Replayed at the stepping phase's length (600 steps, 20 s), to its recorded fitness.
+    let (_, said) = replay_reproduces_best(&job, &out);
+    let line = said.lines().last().unwrap();
+    let w = walk(line);
+    assert_eq!(w.seconds, 20.0, "{said}");
+    assert!(!w.fell, "the champion fell: {line}");
+    assert!(w.metres >= 0.3, "the champion walked too little: {line}");
+    assert!(w.steps >= 5, "the champion took too few steps: {line}");
+    // The run printed and kept the same walk.
+    let summary = read(&out, "summary.toml");
+    assert!(summary.contains(line), "{summary}");
 }

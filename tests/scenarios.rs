@@ -3,27 +3,7 @@
 
 mod support;
 
-use std::path::{Path, PathBuf};
 use support::*;
-
-/// `scenarios/<name>.toml` with `edits` (text replacements) applied, written into `dir` beside a
-/// copy of the scenario robots.
-fn edited_scenario(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
-    let scenarios = repo().join("scenarios");
-    let mut text = std::fs::read_to_string(scenarios.join(format!("{name}.toml"))).unwrap();
-    for (from, to) in edits {
-        assert!(text.contains(from), "{name}.toml has no `{from}`");
-        text = text.replace(from, to);
-    }
-    std::fs::create_dir_all(dir.join("robots")).unwrap();
-    for robot in std::fs::read_dir(scenarios.join("robots")).unwrap() {
-        let robot = robot.unwrap().path();
-        std::fs::copy(&robot, dir.join("robots").join(robot.file_name().unwrap())).unwrap();
-    }
-    let path = dir.join(format!("{name}.toml"));
-    std::fs::write(&path, text).unwrap();
-    path
-}
 
 /// The tied a5/a7 of `tunnel-arm-guided` (the layout's tie is checked in
 /// protocol/tests/job_files.rs): 30 individuals, 4 generations of b1 and 4 of b1+b2, and the

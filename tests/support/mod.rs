@@ -26,6 +26,37 @@ pub fn job(name: &str) -> PathBuf {
     repo().join("tests/jobs").join(name)
 }
 
+/// The text of `scenarios/<name>.toml` with `edits` (text replacements, each of which must
+/// apply).
+pub fn scenario_text(name: &str, edits: &[(&str, &str)]) -> String {
+    let file = repo().join("scenarios").join(format!("{name}.toml"));
+    let mut text = std::fs::read_to_string(file).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "{name}.toml has no `{from}`");
+        text = text.replace(from, to);
+    }
+    text
+}
+
+/// The job `text` written into `dir` as `<name>.toml` beside a copy of the scenario robots (the
+/// robot paths of scenarios/*.toml are relative); its path.
+pub fn beside_scenario_robots(dir: &Path, name: &str, text: &str) -> PathBuf {
+    std::fs::create_dir_all(dir.join("robots")).unwrap();
+    for robot in std::fs::read_dir(repo().join("scenarios/robots")).unwrap() {
+        let robot = robot.unwrap().path();
+        std::fs::copy(&robot, dir.join("robots").join(robot.file_name().unwrap())).unwrap();
+    }
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `scenarios/<name>.toml` with `edits` applied ([`scenario_text`]), written into `dir` beside
+/// a copy of the scenario robots; its path.
+pub fn edited_scenario(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    beside_scenario_robots(dir, name, &scenario_text(name, edits))
+}
+
 /// A child process killed when dropped, so a failing test leaves nothing running. When its
 /// stdout is piped its lines arrive on `stdout`; lines read before [`follow`] wait in `early`.
 pub struct Proc {
