@@ -14,7 +14,10 @@
 # own local worker; the run is undisturbed). The runs use user-password authentication over TCP:
 # zenoh 1.10.2's TLS link can abort a process when a link is cut (eclipse-zenoh/zenoh#2557);
 # mutual TLS is tested without cuts in tests/lab.rs.
-# Exits 0 only if no case failed; where namespaces cannot be made it says why and exits 0.
+# Exits 0 only if no case failed. Where namespaces cannot be made it says SKIPPED and why and
+# exits 0, and without zenohd the router case says SKIPPED; but where the run requires the lab
+# (GGE_CI=1, which .ci/run sets, or GGE_REQUIRE_NETNS=1) or zenohd (GGE_CI=1, or
+# GGE_REQUIRE_ZENOHD=1, which scripts/test sets once it has installed it), either is a failure.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 bin=${GGE_BIN_DIR:-$repo/target/release}
@@ -22,10 +25,19 @@ generations=${MULTIHOST_GENERATIONS:-200}
 tag=g$$
 work=$(mktemp -d -t gge-multihost.XXXXXX)   # under $TMPDIR
 declare -A addr=([coord]=10.77.0.1 [router]=10.77.0.2 [w1]=10.77.0.11 [w2]=10.77.0.12 [rogue]=10.77.0.13)
-pids=() failed=0 bridge="$tag-br"
+pids=() failed=0 router_skipped=0 bridge="$tag-br"
 
 say() { echo "multihost-test: $*"; }
-skip() { say "SKIPPED: $*"; exit 0; }
+# required VAR: whether this run must have the piece VAR names (GGE_CI=1 requires every piece).
+required() { [ "${GGE_CI:-}" = 1 ] || [ "${!1:-}" = 1 ]; }
+skip() {
+  if required GGE_REQUIRE_NETNS; then
+    say "FAIL: $* (GGE_CI=1 or GGE_REQUIRE_NETNS=1: this run requires the lab)"
+    exit 1
+  fi
+  say "SKIPPED: $*"
+  exit 0
+}
 ns() { echo "$tag-$1"; }
 
 cleanup() {
@@ -200,7 +212,13 @@ case_router() {
   local zenohd
   zenohd=$(command -v zenohd || ls "$repo/.tools/bin/zenohd" 2> /dev/null)
   if [ -z "$zenohd" ]; then
-    say "SKIP [router]: no zenohd (cargo install zenohd --version 1.10.2 --locked --root $repo/.tools)"
+    local why="no zenohd (cargo install zenohd --version 1.10.2 --locked --root $repo/.tools)"
+    if required GGE_REQUIRE_ZENOHD; then
+      say "FAIL [router]: $why, and this run requires it (GGE_CI=1 or GGE_REQUIRE_ZENOHD=1)"
+      return 1
+    fi
+    say "SKIPPED [router]: $why"
+    router_skipped=1
     return 0
   fi
   local c line; c=$(creds router); line=$(head -n1 "$c/usrpwd")
@@ -223,5 +241,7 @@ case_router || failed=1
 stop_all
 case_lying || failed=1
 stop_all
-say "$( [ $failed = 0 ] && echo "all cases passed" || echo "some case FAILED (KEEP=1 keeps $work)") in $((SECONDS - t0)) s"
+passed="all cases passed"
+[ $router_skipped = 0 ] || passed="the other cases passed, the router case was SKIPPED"
+say "$( [ $failed = 0 ] && echo "$passed" || echo "some case FAILED (KEEP=1 keeps $work)") in $((SECONDS - t0)) s"
 exit $failed

@@ -558,7 +558,7 @@ pub fn required(var: &str) -> bool {
 pub fn skip(var: &str, test: &str, why: &str) {
     assert!(
         !required(var),
-        "{test}: {why}, and this run requires it ({var}=1 or GGE_CI=1; scripts/test installs it)"
+        "{test}: {why}, and this run requires it ({var}=1 or GGE_CI=1)"
     );
     let line = format!("\nSKIPPED {test}: {why} (not required: neither {var}=1 nor GGE_CI=1)\n");
     let _ = std::io::Write::write_all(&mut std::io::stderr(), line.as_bytes());
