@@ -187,15 +187,10 @@ async fn fake_workers(
 /// frames, fake workers, and bad queries and puts at every key our processes use; `ready` once
 /// all of it is declared.
 async fn flood(port: u16, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender<()>) {
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", r#""peer""#).unwrap();
-    config
-        .insert_json5("connect/endpoints", &format!(r#"["tcp/127.0.0.1:{port}"]"#))
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let session = zenoh::open(peer_config("connect/endpoints", &[&endpoint]))
+        .await
         .unwrap();
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    let session = zenoh::open(config).await.unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
     // Answer every evaluation request of every worker with bad frames. Declared before the fake
     // workers: a peer's declarations arrive in order, so a coordinator that has seen (and

@@ -29,22 +29,22 @@ fn worker_args<'a>(endpoint: &'a str, id: &'a str, extra: &[&'a str]) -> Vec<&'a
     args
 }
 
+/// `--job JOB --out OUT` of a coordinator with no local workers that waits for `workers`; the
+/// bus options are each test's own (TLS, a router).
 fn coordinator_args<'a>(
     job: &'a Path,
     out: &'a Path,
     workers: &'a str,
 ) -> Vec<&'a std::ffi::OsStr> {
-    let mut args: Vec<&std::ffi::OsStr> = vec!["--job".as_ref(), job.as_os_str()];
-    args.extend(["--out".as_ref(), out.as_os_str()]);
-    for a in [
+    let mut args = job_args(job, out).to_vec();
+    let wait = [
         "--local-workers",
         "0",
         "--min-workers",
         workers,
         "--no-progress",
-    ] {
-        args.push(a.as_ref());
-    }
+    ];
+    args.extend(wait.map(std::ffi::OsStr::new));
     args
 }
 
@@ -119,10 +119,9 @@ fn a_worker_whose_endpoint_is_down_says_so_and_joins_once_it_is_up() {
 /// or CI: `GGE_CI=1`).
 fn zenohd(test: &str) -> Option<PathBuf> {
     let local = repo().join(".tools/bin/zenohd");
-    let on_path = std::env::split_paths(&std::env::var_os("PATH").unwrap_or_default())
-        .map(|d| d.join("zenohd"))
-        .find(|p| p.is_file());
-    let found = Some(local).filter(|p| p.is_file()).or(on_path);
+    let found = Some(local)
+        .filter(|p| p.is_file())
+        .or_else(|| on_path("zenohd"));
     if found.is_none() {
         let why = "no zenohd in .tools/bin or on PATH (scripts/test installs it: cargo install \
                    zenohd --version 1.10.2 --locked --root .tools)";

@@ -65,13 +65,8 @@ fn replay_writes_a_gif_and_a_filmstrip() {
 /// `GGE_SKIP_BROWSER=1` where the run does not require it; a failure naming the package
 /// otherwise.
 fn chromium(test: &str) -> Option<PathBuf> {
-    for name in ["chromium", "chromium-browser"] {
-        for dir in std::env::split_paths(&std::env::var_os("PATH").unwrap_or_default()) {
-            let path = dir.join(name);
-            if path.is_file() {
-                return Some(path);
-            }
-        }
+    if let Some(path) = on_path("chromium").or_else(|| on_path("chromium-browser")) {
+        return Some(path);
     }
     let install = "install Debian's package `chromium` (scripts/test does)";
     if std::env::var("GGE_SKIP_BROWSER").is_ok_and(|v| v == "1") {

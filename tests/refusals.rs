@@ -16,13 +16,7 @@ const WORKER: &str = "refuser";
 
 /// A peer session listening on a loopback port it binds; the port.
 async fn session() -> (zenoh::Session, u16) {
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", r#""peer""#).unwrap();
-    let listen = r#"["tcp/127.0.0.1:0"]"#;
-    config.insert_json5("listen/endpoints", listen).unwrap();
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
+    let config = peer_config("listen/endpoints", &["tcp/127.0.0.1:0"]);
     let session = zenoh::open(config).await.unwrap();
     let locators = session.info().locators().await;
     let port = locators

@@ -26,6 +26,29 @@ pub fn job(name: &str) -> PathBuf {
     repo().join("tests/jobs").join(name)
 }
 
+/// The first file `name` in a directory of PATH.
+pub fn on_path(name: &str) -> Option<PathBuf> {
+    std::env::split_paths(&std::env::var_os("PATH").unwrap_or_default())
+        .map(|dir| dir.join(name))
+        .find(|p| p.is_file())
+}
+
+/// A Zenoh peer's configuration for a test's own session: multicast scouting off, and
+/// `endpoints` (e.g. `tcp/127.0.0.1:0`) under `key` (`listen/endpoints` or
+/// `connect/endpoints`).
+pub fn peer_config(key: &str, endpoints: &[&str]) -> zenoh::Config {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", r#""peer""#).unwrap();
+    let list: Vec<String> = endpoints.iter().map(|e| format!("{e:?}")).collect();
+    config
+        .insert_json5(key, &format!("[{}]", list.join(", ")))
+        .unwrap();
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    config
+}
+
 /// The text of `scenarios/<name>.toml` with `edits` (text replacements, each of which must
 /// apply).
 pub fn scenario_text(name: &str, edits: &[(&str, &str)]) -> String {
