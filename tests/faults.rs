@@ -35,10 +35,7 @@ fn a_stopped_worker_is_worked_around_and_its_return_changes_nothing() {
         }
     });
     assert!(stopped_at.is_some());
-    assert_eq!(
-        std::fs::read_to_string(dir.join("generations.csv")).unwrap(),
-        undisturbed
-    );
+    assert_eq!(read(&dir, "generations.csv"), undisturbed);
     // Its evaluations were taken over: duplicated by the idle worker, or sent again after their lease.
     assert!(counter(&dir, "straggler_duplicates") + counter(&dir, "timeouts") >= 1);
 }
@@ -69,10 +66,7 @@ fn a_worker_joining_half_way_takes_work_and_changes_nothing() {
             .any(|l| l.starts_with("gen ") && l.ends_with("workers 3")),
         "{lines:#?}"
     );
-    assert_eq!(
-        std::fs::read_to_string(dir.join("generations.csv")).unwrap(),
-        undisturbed
-    );
+    assert_eq!(read(&dir, "generations.csv"), undisturbed);
 }
 
 #[test]
@@ -268,11 +262,8 @@ fn a_flood_of_bad_messages_changes_nothing_and_is_counted() {
             .all(|l| l.ends_with("workers 2")),
         "{lines:#?}"
     );
-    assert_eq!(
-        std::fs::read_to_string(dir.join("generations.csv")).unwrap(),
-        undisturbed
-    );
-    let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
+    assert_eq!(read(&dir, "generations.csv"), undisturbed);
+    let summary = read(&dir, "summary.toml");
     assert!(
         counter(&dir, "refused_workers") >= 3,
         "the three fake workers were refused: {summary}"
@@ -300,16 +291,10 @@ fn non_finite_fitness_and_exploding_simulations_are_reported() {
                 .any(|l| l.starts_with("gen ") && l.contains(flag)),
             "{job_file}: {lines:#?}"
         );
-        let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
-        let count: u64 = summary
-            .lines()
-            .find_map(|l| l.strip_prefix(&format!("{name} = ")))
-            .unwrap()
-            .parse()
-            .unwrap();
-        assert!(count >= 1, "{job_file}: {summary}");
+        let summary = read(&dir, "summary.toml");
+        assert!(counter(&dir, name) >= 1, "{job_file}: {summary}");
         // The run went on: every generation is there, with finite statistics.
-        let csv = std::fs::read_to_string(dir.join("generations.csv")).unwrap();
+        let csv = read(&dir, "generations.csv");
         assert_eq!(csv.lines().count(), 9, "{csv}");
         assert!(!csv.contains("NaN") && !csv.contains("inf"), "{csv}");
     }
@@ -340,12 +325,6 @@ fn two_runs_share_one_network_and_its_workers_without_seeing_each_other() {
     let b = std::thread::spawn(move || finish(b, |_| {}));
     finish(a, |_| {});
     b.join().unwrap();
-    assert_eq!(
-        std::fs::read_to_string(dir_a.join("generations.csv")).unwrap(),
-        quiet_a
-    );
-    assert_eq!(
-        std::fs::read_to_string(dir_b.join("generations.csv")).unwrap(),
-        quiet_b
-    );
+    assert_eq!(read(&dir_a, "generations.csv"), quiet_a);
+    assert_eq!(read(&dir_b, "generations.csv"), quiet_b);
 }

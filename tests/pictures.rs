@@ -123,7 +123,7 @@ fn the_run_report_draws_in_a_browser() {
     let tmp = tempfile::tempdir().unwrap();
     let run = short_run(tmp.path());
     let page = run.join("report.html");
-    let html = std::fs::read_to_string(&page).expect("the run wrote report.html");
+    let html = read(&run, "report.html");
     for id in ["plot", "network", "filmstrip", "replay", "job"] {
         assert!(
             html.contains(&format!("<section id=\"{id}\"")),
