@@ -74,7 +74,7 @@ fn a_run_killed_before_its_phase_boundary_resumes_to_the_same_result() {
     let mut args = job_args(&file, &dir).to_vec();
     args.extend(["--verify", "1", "--probation", "1"].map(std::ffi::OsStr::new));
     let endpoint = hold_port();
-    let (mut c, port) = coordinator_with(&args, 2);
+    let (mut c, port) = coordinator_with(0, &args, 2);
     endpoint.relay_to(port);
     let honest = worker(endpoint.port, "honest");
     let liar = lying_worker(endpoint.port, "liar", 1e12, 24);
@@ -174,7 +174,7 @@ fn a_run_killed_mid_generation_resumes_to_the_same_result() {
     let mut args = job_args(&file, &dir).to_vec();
     args.extend(["--checkpoint-every", "0"].map(std::ffi::OsStr::new));
     let endpoint = hold_port();
-    let (mut c, port) = coordinator_with(&args, 2);
+    let (mut c, port) = coordinator_with(0, &args, 2);
     endpoint.relay_to(port);
     let _w = [worker(endpoint.port, "ka"), worker(endpoint.port, "kb")];
     let mid = |d: &std::path::Path| {

@@ -188,14 +188,19 @@ pub fn coordinator_plain(args: &[&std::ffi::OsStr]) -> Proc {
 }
 
 /// The coordinator's arguments: `args` (the job, `--job FILE --out DIR`, or the run to
-/// resume, `--resume DIR`) and a loopback port it binds itself, waiting for `min_workers`
-/// workers. Its workers are the test's, trusted as a cluster of its own machines (`--verify 0`)
-/// unless `args` say otherwise; `--local-workers 0` unless `args` say how many.
-fn bus_args<'a>(args: &[&'a std::ffi::OsStr], min_workers: &'a str) -> Vec<&'a std::ffi::OsStr> {
+/// resume, `--resume DIR`), listening on loopback port `port` (0: one the OS picks when it
+/// binds), waiting for `min_workers` workers. Its workers are the test's, trusted as a cluster
+/// of its own machines (`--verify 0`) unless `args` say otherwise; `--local-workers 0` unless
+/// `args` say how many.
+fn bus_args<'a>(
+    args: &[&'a std::ffi::OsStr],
+    listen: &'a str,
+    min_workers: &'a str,
+) -> Vec<&'a std::ffi::OsStr> {
     let has = |flag: &str| args.iter().any(|a| *a == flag);
     let mut bus = vec![
         "--listen",
-        "tcp/127.0.0.1:0",
+        listen,
         "--min-workers",
         min_workers,
         "--no-progress",
@@ -214,22 +219,30 @@ fn bus_args<'a>(args: &[&'a std::ffi::OsStr], min_workers: &'a str) -> Vec<&'a s
         .collect()
 }
 
-/// A coordinator of `args` ([`bus_args`]); returns it and the port it says it bound.
-pub fn coordinator_with(args: &[&std::ffi::OsStr], min_workers: usize) -> (Proc, u16) {
-    let min_workers = min_workers.to_string();
-    let mut c = coordinator_plain(&bus_args(args, &min_workers));
+/// A coordinator of `args` ([`bus_args`]) on loopback port `port`; returns it and the port it
+/// says it bound. Pass 0: a port another process just left may be taken meanwhile. Workers
+/// that must find a restarted coordinator on the endpoint they know connect to a
+/// [`HeldPort`] instead ([`resume_on`]).
+pub fn coordinator_with(port: u16, args: &[&std::ffi::OsStr], min_workers: usize) -> (Proc, u16) {
+    let (listen, min_workers) = (format!("tcp/127.0.0.1:{port}"), min_workers.to_string());
+    let mut c = coordinator_plain(&bus_args(args, &listen, &min_workers));
     let bound = c.bound_port();
+    assert!(
+        port == 0 || bound == port,
+        "asked for port {port}, bound {bound}"
+    );
     (c, bound)
 }
 
-/// [`coordinator_with`] whose log (filter `log`) arrives line by line on the receiver.
+/// [`coordinator_with`] on a port of its own, whose log (filter `log`) arrives line by line on
+/// the receiver.
 pub fn logged_coordinator(
     args: &[&std::ffi::OsStr],
     min_workers: usize,
     log: &str,
 ) -> (Proc, u16, Receiver<String>) {
     let min_workers = min_workers.to_string();
-    let (mut c, rx) = spawn_logged(&bus_args(args, &min_workers), log);
+    let (mut c, rx) = spawn_logged(&bus_args(args, "tcp/127.0.0.1:0", &min_workers), log);
     let bound = c.bound_port();
     (c, bound, rx)
 }
@@ -246,7 +259,7 @@ pub fn job_args<'a>(job: &'a Path, out: &'a Path) -> [&'a std::ffi::OsStr; 4] {
 
 /// A coordinator of `job` into `out` on a port it binds itself; returns it and that port.
 pub fn coordinator(job: &Path, out: &Path, min_workers: usize) -> (Proc, u16) {
-    coordinator_with(&job_args(job, out), min_workers)
+    coordinator_with(0, &job_args(job, out), min_workers)
 }
 
 /// Reads the coordinator's stdout until it exits (within [`RUN_LIMIT`]); `on_line` sees each
@@ -359,7 +372,7 @@ pub fn killed_and_resumed(job_file: &str, dir: &Path, generation: u32) -> (Vec<S
 pub fn resume_on(endpoint: &HeldPort, dir: &Path, extra: &[&std::ffi::OsStr]) -> Vec<String> {
     let mut args = vec!["--resume".as_ref(), dir.as_os_str()];
     args.extend_from_slice(extra);
-    let (resumed, port) = coordinator_with(&args, 2);
+    let (resumed, port) = coordinator_with(0, &args, 2);
     endpoint.relay_to(port);
     finish(resumed, |_| {})
 }

@@ -1,6 +1,4 @@
-//! The sans-IO genetic algorithm of the dissertation's §4.2 (real-coded GA: initialisation,
-//! selection, BLX-α crossover, non-uniform mutation) and §4.7 (the evolution loop): `Evolution`
-//! owns the population, its fitness slots and the seeded rng.
+//! The sans-IO genetic algorithm (§4.2, §4.7): `Evolution` owns the population, its fitness slots and the seeded rng.
 //!
 //! A caller asks for [`Evolution::population`], evaluates individuals however it likes (in any
 //! order, any number of times), [`Evolution::record`]s the first fitness of each, and calls
@@ -11,8 +9,7 @@
 //! Generation g breeds generation g + 1 with α(g) and Δ(g, ·) (g_max = `config.generations`).
 //! Elites are copied unchanged *with their fitness*, so they are not evaluated again.
 //!
-//! Phases ([`GenePhase`]; the tunnel arm of §5.4.5 and the biped of §6.5 evolve this way;
-//! docs/trigger-networks.md, "Phases"): a run is a sequence of phases, each with the genes it evolves.
+//! Phases ([`GenePhase`], §5.4.5, §6.5): a run is a sequence of phases, each with the genes it evolves.
 //! A job without phases is one phase of every gene over the whole run, and the rules below then
 //! change nothing. Crossover and mutation touch only the evolving genes of the phase of the child's
 //! generation; a child takes the others unchanged from its own parent (the first child of a pair
