@@ -35,10 +35,7 @@ fn a_stopped_worker_is_worked_around_and_its_return_changes_nothing() {
         }
     });
     assert!(stopped_at.is_some());
-    assert_eq!(
-        std::fs::read_to_string(dir.join("generations.csv")).unwrap(),
-        undisturbed
-    );
+    assert_eq!(read(&dir, "generations.csv"), undisturbed);
     // Its evaluations were taken over: duplicated by the idle worker, or sent again after their lease.
     assert!(counter(&dir, "straggler_duplicates") + counter(&dir, "timeouts") >= 1);
 }
@@ -69,10 +66,7 @@ fn a_worker_joining_half_way_takes_work_and_changes_nothing() {
             .any(|l| l.starts_with("gen ") && l.ends_with("workers 3")),
         "{lines:#?}"
     );
-    assert_eq!(
-        std::fs::read_to_string(dir.join("generations.csv")).unwrap(),
-        undisturbed
-    );
+    assert_eq!(read(&dir, "generations.csv"), undisturbed);
 }
 
 #[test]
@@ -183,21 +177,18 @@ async fn fake_workers(
     (keep, tokens)
 }
 
-/// A hostile peer on the run's network: fake workers, a queryable answering every evaluation
-/// request with bad frames, and bad queries and puts at every key our processes use.
+/// A hostile peer on the run's network: a queryable answering every evaluation request with bad
+/// frames, fake workers, and bad queries and puts at every key our processes use; `ready` once
+/// all of it is declared.
 async fn flood(port: u16, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender<()>) {
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", r#""peer""#).unwrap();
-    config
-        .insert_json5("connect/endpoints", &format!(r#"["tcp/127.0.0.1:{port}"]"#))
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let session = zenoh::open(peer_config("connect/endpoints", &[&endpoint]))
+        .await
         .unwrap();
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    let session = zenoh::open(config).await.unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
-    let (keep, tokens) = fake_workers(&session).await;
-    // Answer every evaluation request of every worker with bad frames.
+    // Answer every evaluation request of every worker with bad frames. Declared before the fake
+    // workers: a peer's declarations arrive in order, so a coordinator that has seen (and
+    // refused) the fake workers has seen this queryable too.
     let evals = session
         .declare_queryable("gge/worker/*/eval")
         .await
@@ -216,11 +207,7 @@ async fn flood(port: u16, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender<
             }
         }
     });
-    // Ready once connected to the coordinator (bounded: the test's own wait gives up after 30 s).
-    while session.info().peers_zid().await.next().is_none() {
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    let (keep, tokens) = fake_workers(&session).await;
     let _ = ready.send(());
     // Bad queries and puts at the workers' and the run's keys, until the run is over.
     while !stop.load(Ordering::Relaxed) {
@@ -247,15 +234,21 @@ fn a_flood_of_bad_messages_changes_nothing_and_is_counted() {
     let tmp = tempfile::tempdir().unwrap();
     let undisturbed = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
     let dir = tmp.path().join("flooded");
-    let (c, port) = coordinator(&job(JOB), &dir, 2);
+    let (job, out) = (job(JOB), dir.clone());
+    let (c, port, log) = logged_coordinator(&job_args(&job, &out), 2, "warn");
     let stop = Arc::new(AtomicBool::new(false));
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (ready_tx, ready) = std::sync::mpsc::channel();
     let flooder = runtime.spawn(flood(port, stop.clone(), ready_tx));
-    // The flood is on the network before the first real worker joins.
     ready
         .recv_timeout(Duration::from_secs(30))
         .expect("the flood peer is up");
+    // The flood is on the network before the first real worker joins: the coordinator has
+    // refused its three fake workers (and so has seen its evaluation queryable, declared first).
+    let mut seen = Vec::new();
+    for _ in 0..3 {
+        wait_line(&log, "refusing worker", &mut seen);
+    }
     let _w = [worker(port, "a"), worker(port, "b")];
     let lines = finish(c, |_| {});
     stop.store(true, Ordering::Relaxed);
@@ -269,11 +262,8 @@ fn a_flood_of_bad_messages_changes_nothing_and_is_counted() {
             .all(|l| l.ends_with("workers 2")),
         "{lines:#?}"
     );
-    assert_eq!(
-        std::fs::read_to_string(dir.join("generations.csv")).unwrap(),
-        undisturbed
-    );
-    let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
+    assert_eq!(read(&dir, "generations.csv"), undisturbed);
+    let summary = read(&dir, "summary.toml");
     assert!(
         counter(&dir, "refused_workers") >= 3,
         "the three fake workers were refused: {summary}"
@@ -301,16 +291,10 @@ fn non_finite_fitness_and_exploding_simulations_are_reported() {
                 .any(|l| l.starts_with("gen ") && l.contains(flag)),
             "{job_file}: {lines:#?}"
         );
-        let summary = std::fs::read_to_string(dir.join("summary.toml")).unwrap();
-        let count: u64 = summary
-            .lines()
-            .find_map(|l| l.strip_prefix(&format!("{name} = ")))
-            .unwrap()
-            .parse()
-            .unwrap();
-        assert!(count >= 1, "{job_file}: {summary}");
+        let summary = read(&dir, "summary.toml");
+        assert!(counter(&dir, name) >= 1, "{job_file}: {summary}");
         // The run went on: every generation is there, with finite statistics.
-        let csv = std::fs::read_to_string(dir.join("generations.csv")).unwrap();
+        let csv = read(&dir, "generations.csv");
         assert_eq!(csv.lines().count(), 9, "{csv}");
         assert!(!csv.contains("NaN") && !csv.contains("inf"), "{csv}");
     }
@@ -341,12 +325,6 @@ fn two_runs_share_one_network_and_its_workers_without_seeing_each_other() {
     let b = std::thread::spawn(move || finish(b, |_| {}));
     finish(a, |_| {});
     b.join().unwrap();
-    assert_eq!(
-        std::fs::read_to_string(dir_a.join("generations.csv")).unwrap(),
-        quiet_a
-    );
-    assert_eq!(
-        std::fs::read_to_string(dir_b.join("generations.csv")).unwrap(),
-        quiet_b
-    );
+    assert_eq!(read(&dir_a, "generations.csv"), quiet_a);
+    assert_eq!(read(&dir_b, "generations.csv"), quiet_b);
 }

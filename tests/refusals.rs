@@ -16,13 +16,7 @@ const WORKER: &str = "refuser";
 
 /// A peer session listening on a loopback port it binds; the port.
 async fn session() -> (zenoh::Session, u16) {
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", r#""peer""#).unwrap();
-    let listen = r#"["tcp/127.0.0.1:0"]"#;
-    config.insert_json5("listen/endpoints", listen).unwrap();
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
+    let config = peer_config("listen/endpoints", &["tcp/127.0.0.1:0"]);
     let session = zenoh::open(config).await.unwrap();
     let locators = session.info().locators().await;
     let port = locators
@@ -45,10 +39,6 @@ fn logged_worker(port: u16) -> (Proc, Receiver<String>) {
         &connect,
     ];
     spawn_logged(&args, "info")
-}
-
-fn wait_for(rx: &Receiver<String>, needle: &str) -> String {
-    wait_line(rx, needle, &mut Vec::new())
 }
 
 /// Sends `payload` to `key` and returns the decoded replies (within 20 s).
@@ -114,7 +104,7 @@ fn a_worker_refuses_a_foreign_job_a_non_evaluation_and_garbage_and_says_why() {
         .unwrap();
         let hello = ask(&session, keys::worker_hello(WORKER), foreign).await;
         assert!(matches!(hello.as_slice(), [Message::Hello(h)] if h.worker_id == WORKER));
-        let line = wait_for(&log, "runs another simulator build");
+        let line = line_with(&log, "runs another simulator build");
         assert!(line.contains("another-physics-build"), "{line}");
 
         // A job served under a digest its text does not have.
