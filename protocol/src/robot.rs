@@ -27,7 +27,8 @@ fn default_max_torque() -> f64 {
     10.0
 }
 
-/// The ground: a plane at `z = height`.
+/// The ground: a plane through the point `(0, 0, height)`, level, or tilted by `slope` degrees
+/// so that it descends towards `downhill` (degrees from +x towards +y).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Ground {
@@ -37,6 +38,12 @@ pub struct Ground {
     pub height: f64,
     #[serde(default = "default_friction")]
     pub friction: f64,
+    /// Degrees from level, in [0, 45).
+    #[serde(default)]
+    pub slope: f64,
+    /// The direction the tilted ground descends in, degrees from +x towards +y.
+    #[serde(default)]
+    pub downhill: f64,
 }
 
 impl Default for Ground {
@@ -45,7 +52,32 @@ impl Default for Ground {
             enabled: true,
             height: 0.0,
             friction: default_friction(),
+            slope: 0.0,
+            downhill: 0.0,
         }
+    }
+}
+
+impl Ground {
+    /// The ground plane's upward unit normal (world): z tilted by `slope` towards `downhill`.
+    pub fn normal(&self) -> [f64; 3] {
+        let (a, d) = (self.slope.to_radians(), self.downhill.to_radians());
+        [a.sin() * d.cos(), a.sin() * d.sin(), a.cos()]
+    }
+
+    /// Height, friction, slope and downhill are finite, friction >= 0, slope in [0, 45).
+    fn check(&self) -> Result<(), RobotProblem> {
+        let values = [self.height, self.friction, self.slope, self.downhill];
+        if !finite(&values) || self.friction < 0.0 || !(0.0..45.0).contains(&self.slope) {
+            return Err(problem(
+                "[ground]",
+                format!(
+                    "[ground]: height, friction, slope and downhill must be finite, friction >= 0 and slope in [0, 45) degrees, found height {}, friction {}, slope {}, downhill {}",
+                    self.height, self.friction, self.slope, self.downhill
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -398,6 +430,7 @@ impl Robot {
             ));
         }
         self.check_names()?;
+        self.ground.check()?;
         self.bodies.iter().try_for_each(check_body)?;
         let parent_of = self.check_joint_tree()?;
         for j in &self.joints {
@@ -603,7 +636,8 @@ impl Robot {
 
     /// Every sensor, in the order a simulation reports them:
     /// - per body: `<b>.x .y .z` (centre), `.vx .vy .vz`, `.roll .pitch .yaw`, `.wx .wy .wz`,
-    ///   `.tilt` (angle between the body's z and the world's z);
+    ///   `.tilt` (angle between the body's z and the world's z), `.clearance` (the height of the
+    ///   lowest point of the body's shape above the ground's plane, negative when it sinks in);
     /// - per joint axis: `<j>.axis<k>.angle`, `<j>.axis<k>.rate` (rad, rad/s; m, m/s prismatic);
     /// - `com.x .y .z`: the robot's centre of mass;
     /// - per probe: `<p>.x .y .z .distance .vx .vy .vz`;
@@ -660,8 +694,21 @@ impl Robot {
 }
 
 /// Per-body sensor suffixes, in reporting order.
-pub const BODY_SENSORS: [&str; 13] = [
-    "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "wx", "wy", "wz", "tilt",
+pub const BODY_SENSORS: [&str; 14] = [
+    "x",
+    "y",
+    "z",
+    "vx",
+    "vy",
+    "vz",
+    "roll",
+    "pitch",
+    "yaw",
+    "wx",
+    "wy",
+    "wz",
+    "tilt",
+    "clearance",
 ];
 /// Per-probe sensor suffixes, in reporting order.
 pub const PROBE_SENSORS: [&str; 7] = ["x", "y", "z", "distance", "vx", "vy", "vz"];
@@ -797,6 +844,7 @@ position = [1, 0, 0.5]
         for name in [
             "base.x",
             "link.tilt",
+            "link.clearance",
             "j1.axis1.angle",
             "j1.axis2.rate",
             "com.z",
@@ -806,7 +854,7 @@ position = [1, 0, 0.5]
         ] {
             assert!(s.iter().any(|n| n == name), "{name} missing from {s:?}");
         }
-        assert_eq!(s.len(), 2 * 13 + 4 + 3 + 7 + 2 * 3);
+        assert_eq!(s.len(), 2 * 14 + 4 + 3 + 7 + 2 * 3);
         let c = r.channels();
         assert_eq!(c.len(), 6);
         assert_eq!(c[0], ("j1.axis1".to_string(), ChannelKind::Target));

@@ -255,8 +255,18 @@ fn default_airborne() -> f64 {
     0.1
 }
 
+fn default_lift() -> f64 {
+    0.01
+}
+fn default_advance() -> f64 {
+    0.01
+}
+
 /// Walking measurements (`[scene.gait]`): `distance` and `drift` of `body` (its x and y at the
-/// end minus at the start), and `footsteps`, the alternating touch-downs of the two `feet`.
+/// end minus at the start); `footsteps`, the alternating steps of the two `feet` (a foot off the
+/// ground for `airborne` s whose sole rose at least `lift` m and that landed at least `advance` m
+/// ahead, +x, of where it left); `step_length` and `clearance`, the counted steps' mean advance
+/// and mean highest sole clearance (docs/robots.md, "Gaits").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Gait {
@@ -266,6 +276,14 @@ pub struct Gait {
     /// Seconds a foot must have been off the ground before a contact is a touch-down.
     #[serde(default = "default_airborne")]
     pub airborne: f64,
+    /// Metres the foot's sole must rise above the ground while off it for its touch-down to be
+    /// a step.
+    #[serde(default = "default_lift")]
+    pub lift: f64,
+    /// Metres ahead (+x) of where it left the ground the foot must land for its touch-down to
+    /// be a step.
+    #[serde(default = "default_advance")]
+    pub advance: f64,
 }
 
 fn default_substeps() -> u32 {
@@ -314,14 +332,15 @@ pub struct RobotSceneSpec {
     #[serde(default)]
     pub hold_profile: HoldProfile,
     pub fall: Option<Fall>,
-    /// Walking measurements: `distance`, `drift`, `footsteps` (see [`Gait`]).
+    /// Walking measurements: `distance`, `drift`, `footsteps`, `step_length`, `clearance` (see
+    /// [`Gait`]).
     #[serde(default)]
     pub gait: Option<Gait>,
     /// End the episode when a body touches one of these (ground, obstacles, free bodies), e.g. a wall.
     #[serde(default)]
     pub stop_on_touch: Vec<String>,
     /// Named measurements for the fitness formula, besides `time`, `steps`, `fallen`,
-    /// `fall_time`, `touched` and, with a gait, `distance`, `drift` and `footsteps`.
+    /// `fall_time`, `touched` and, with a gait, the [`GAIT_MEASUREMENTS`].
     #[serde(default)]
     pub measurements: BTreeMap<String, MeasurementSpec>,
 }
@@ -342,7 +361,8 @@ pub struct RobotScene {
 pub const ROBOT_MEASUREMENTS: [&str; 5] = ["time", "steps", "fallen", "fall_time", "touched"];
 
 /// Measurements a robot scene with a `[scene.gait]` reports, after [`ROBOT_MEASUREMENTS`].
-pub const GAIT_MEASUREMENTS: [&str; 3] = ["distance", "drift", "footsteps"];
+pub const GAIT_MEASUREMENTS: [&str; 5] =
+    ["distance", "drift", "footsteps", "step_length", "clearance"];
 
 /// `name` is a body of `model`, or the error `what` names it with the bodies there are.
 fn check_body(model: &Robot, what: &str, name: &str) -> Result<(), String> {
@@ -399,6 +419,13 @@ impl Gait {
                 "scene.gait.airborne must be a number of seconds >= 0, found {}",
                 self.airborne
             ));
+        }
+        for (key, v) in [("lift", self.lift), ("advance", self.advance)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!(
+                    "scene.gait.{key} must be a number of metres >= 0, found {v}"
+                ));
+            }
         }
         check_ground(model, "scene.gait")
     }

@@ -303,7 +303,7 @@ fn gait_measurement_names_are_built_in_only_with_a_gait() {
         |r| r,
     );
     assert!(
-        err.ends_with("measurement `distance` is built in (time, steps, fallen, fall_time, touched, distance, drift, footsteps); choose another name"),
+        err.ends_with("measurement `distance` is built in (time, steps, fallen, fall_time, touched, distance, drift, footsteps, step_length, clearance); choose another name"),
         "{err}"
     );
     let err = edited(
@@ -328,6 +328,8 @@ fn gait_measurement_names_are_built_in_only_with_a_gait() {
             "distance",
             "drift",
             "footsteps",
+            "step_length",
+            "clearance",
             "theta",
             "tilt_high",
             "x",

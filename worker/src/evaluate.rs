@@ -5,6 +5,7 @@ use crate::cartpole::{failed, CartPoleSim, State};
 use crate::executor::{Executor, NetworkError};
 use crate::measure::Meters;
 use crate::robot::RobotSim;
+use crate::trials::{Conditions, Perturbations};
 use protocol::message::Evaluation;
 use protocol::scene::{CartPole, RobotScene, Scene};
 use protocol::{FormulaError, Job, LayoutError, Network};
@@ -16,7 +17,7 @@ use rand_chacha::ChaCha8Rng;
 /// The last part is our own physics revision: bump it with every change that alters an episode
 /// (scene building, motors, solver settings, the executor's rules), so workers of two builds
 /// never mix in one run.
-pub const SIMULATOR: &str = "rapier3d-0.36.1/f32/enhanced-determinism/gge-physics-5";
+pub const SIMULATOR: &str = "rapier3d-0.36.1/f32/enhanced-determinism/gge-physics-6";
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum EvalError {
@@ -116,25 +117,47 @@ pub fn initial_state(scene: &CartPole, seed: u64) -> State {
     }))
 }
 
-/// Runs the episode: up to `max_steps` steps, stopping at the first failed state.
-///
-/// Measurements: `steps` balanced (steps after which the state has not failed), `time` =
-/// steps·dt, `max_steps`, `final_x`/`final_theta` of the last state (the failing one, if it
-/// failed; the last finite one, if it blew up), `mean_abs_x`/`mean_abs_theta` over the states
-/// after each step taken (the initial state if none was).
+/// Runs the episode of `network` for at most `max_steps` control steps, under the conditions
+/// `seed` draws when the job has `[trials]` (`trials.rs`), recording each step's row into
+/// `record`.
 fn run(
     job: &Job,
     network: &Network,
     seed: u64,
     max_steps: u32,
-    mut record: Option<&mut Vec<Vec<f64>>>,
+    record: Option<&mut Vec<Vec<f64>>>,
 ) -> Result<Evaluation, EvalError> {
-    let scene = &job.scene();
-    let cp = match scene {
-        Scene::CartPole(cp) => cp,
-        Scene::Robot(r) => return run_robot(job, r, network, max_steps, record),
-        Scene::Channels(_) => return Err(EvalError::NoDynamics(scene.kind())),
-    };
+    let scene = job.scene();
+    let trial = job.trials().map(|spec| {
+        let conditions = Conditions::draw(spec, job, seed);
+        let perturbations = Perturbations::new(spec, job, &conditions, seed);
+        (conditions, perturbations)
+    });
+    match scene {
+        Scene::CartPole(cp) => run_cart_pole(job, cp, network, seed, max_steps, record, trial),
+        Scene::Robot(r) => run_robot(job, r, network, max_steps, record, trial),
+        Scene::Channels(_) => Err(EvalError::NoDynamics(scene.kind())),
+    }
+}
+
+/// A cart-pole episode: up to `max_steps` steps, stopping at the first failed state.
+///
+/// Measurements: `steps` balanced (steps after which the state has not failed), `time` =
+/// steps·dt, `max_steps`, `final_x`/`final_theta` of the last state (the failing one, if it
+/// failed; the last finite one, if it blew up), `mean_abs_x`/`mean_abs_theta` over the states
+/// after each step taken (the initial state if none was). Under trial conditions the masses
+/// are scaled, and the controller reads noisy, delayed sensors and drives a noisy force; the
+/// measurements and the recorded rows are the true state and the force applied.
+fn run_cart_pole(
+    job: &Job,
+    cp: &CartPole,
+    network: &Network,
+    seed: u64,
+    max_steps: u32,
+    mut record: Option<&mut Vec<Vec<f64>>>,
+    trial: Option<(Conditions, Perturbations)>,
+) -> Result<Evaluation, EvalError> {
+    let scene = job.scene();
     let dt = job.dt();
     let mut executor = Executor::new(network, &scene.sensors(), &scene.channels())?;
     let force_channel = scene
@@ -142,9 +165,11 @@ fn run(
         .iter()
         .position(|(c, _)| *c == "cart.force")
         .expect("cart-pole has cart.force");
-
     let mut state = initial_state(cp, seed);
-    let mut sim = CartPoleSim::new(cp, dt, state);
+    let (mut sim, mut perturbations) = match trial {
+        Some((c, p)) => (CartPoleSim::new(&c.cart_pole(cp), dt, state), Some(p)),
+        None => (CartPoleSim::new(cp, dt, state), None),
+    };
     let (mut balanced, mut taken) = (0u32, 0u32);
     let (mut sum_x, mut sum_theta) = (0.0, 0.0);
     let mut exploded = false;
@@ -152,7 +177,14 @@ fn run(
     while !down && balanced < max_steps {
         let t = f64::from(taken) * dt;
         let sensors = state.to_array();
-        let force = executor.step(t, dt, &sensors)[force_channel].effort();
+        let outputs = match perturbations.as_mut() {
+            None => executor.step(t, dt, &sensors),
+            Some(p) => {
+                executor.step(t, dt, p.sense(&sensors));
+                p.actuate(executor.outputs(), executor.driven())
+            }
+        };
+        let force = outputs[force_channel].effort();
         if let Some(rows) = record.as_deref_mut() {
             rows.push([&[t][..], &sensors, &[force]].concat());
         }
@@ -177,7 +209,7 @@ fn run(
     } else {
         (sum_x / f64::from(taken), sum_theta / f64::from(taken))
     };
-    let measurements: Vec<(String, f64)> = [
+    let measurements = [
         ("steps", f64::from(balanced)),
         ("time", f64::from(balanced) * dt),
         ("max_steps", f64::from(max_steps)),
@@ -185,10 +217,8 @@ fn run(
         ("final_theta", state.theta),
         ("mean_abs_x", mean_abs_x),
         ("mean_abs_theta", mean_abs_theta),
-    ]
-    .into_iter()
-    .map(|(n, v)| (n.to_string(), v))
-    .collect();
+    ];
+    let measurements = measurements.map(|(n, v)| (n.to_string(), v)).to_vec();
     fitness_of(job, measurements, exploded, taken)
 }
 
@@ -221,24 +251,26 @@ fn fitness_of(
 ///
 /// Measurements (`measure.rs`): `time` and `steps` simulated, `fallen` (0/1), `fall_time` (s
 /// until the fall; the episode's length if none), `touched` (1 if a `stop_on_touch` contact
-/// ended it), with a gait `distance`, `drift` and `footsteps`, and the scene's named ones. The
-/// evaluation seed is not used: robot episodes have no noise yet.
+/// ended it), with a gait the `GAIT_MEASUREMENTS`, and the scene's named ones. Under trial
+/// conditions the robot, its ground and its motors are varied, it may be pushed, and the
+/// controller reads noisy, delayed sensors and drives noisy commands; the measurements and the
+/// recorded rows are the true episode's.
 fn run_robot(
     job: &Job,
     scene: &RobotScene,
     network: &Network,
     steps: u32,
     mut record: Option<&mut Vec<Vec<f64>>>,
+    trial: Option<(Conditions, Perturbations)>,
 ) -> Result<Evaluation, EvalError> {
-    let model = &scene.robot;
     let names = job.scene().sensors();
     let dt = job.dt();
     let mut executor = Executor::new(network, &names, &job.scene().channels())?;
-    let mut sim = RobotSim::new(model, scene, dt);
+    let (mut sim, mut perturbations) = robot_sim(scene, dt, trial);
     let mut values = Vec::with_capacity(names.len());
     sim.sensors(&mut values);
-    let mut meters = Meters::new(scene, model, &names, dt, &values);
-    let surroundings = model.surroundings();
+    let mut meters = Meters::new(scene, &scene.robot, &names, dt, &values);
+    let surroundings = scene.robot.surroundings();
     let stops: Vec<usize> = scene
         .spec
         .stop_on_touch
@@ -248,7 +280,16 @@ fn run_robot(
     let (mut taken, mut exploded, mut touched) = (0u32, false, false);
     while taken < steps {
         let t = f64::from(taken) * dt;
-        let outputs = executor.step(t, dt, &values);
+        let outputs = match perturbations.as_mut() {
+            None => executor.step(t, dt, &values),
+            Some(p) => {
+                if let Some((body, force)) = p.push(taken) {
+                    sim.push(body, force);
+                }
+                executor.step(t, dt, p.sense(&values));
+                p.actuate(executor.outputs(), executor.driven())
+            }
+        };
         if let Some(rows) = record.as_deref_mut() {
             rows.push([&[t][..], &values].concat());
         }
@@ -271,4 +312,24 @@ fn run_robot(
     }
     let measurements = meters.measurements(&values, taken, dt, touched);
     fitness_of(job, measurements, exploded, taken)
+}
+
+/// The robot's world, varied by the trial's conditions if it has any (masses, ground, start
+/// angles, motor strength), and the trial's per-step perturbations.
+fn robot_sim(
+    scene: &RobotScene,
+    dt: f64,
+    trial: Option<(Conditions, Perturbations)>,
+) -> (RobotSim, Option<Perturbations>) {
+    let Some((conditions, perturbations)) = trial else {
+        return (RobotSim::new(&scene.robot, scene, dt), None);
+    };
+    let mut sim = RobotSim::new(&conditions.robot(&scene.robot), scene, dt);
+    for (i, angle) in conditions.start.iter().enumerate() {
+        sim.start_at(i, *angle);
+    }
+    for (i, scale) in conditions.motor.iter().enumerate() {
+        sim.scale_torque(i, *scale);
+    }
+    (sim, Some(perturbations))
 }

@@ -391,6 +391,8 @@ pub struct Executor {
     standing: Vec<Standing>,
     /// Per channel, this step's effort sum.
     effort: Vec<f64>,
+    /// Per channel: an effort channel a running action contributed to this step.
+    driven: Vec<bool>,
     out: Vec<Output>,
 }
 
@@ -538,6 +540,7 @@ impl Executor {
             out: kinds.iter().map(|_| Output::Effort(0.0)).collect(),
             standing: vec![Standing::Free; kinds.len()],
             effort: vec![0.0; kinds.len()],
+            driven: vec![false; kinds.len()],
             kinds,
         };
         executor.begin(0, 0.0);
@@ -572,6 +575,7 @@ impl Executor {
         }
         self.previous_step = Some(t);
         self.effort.fill(0.0);
+        self.driven.fill(false);
         for run in &mut self.runs {
             let Some(start) = self.starts[run.node] else {
                 continue;
@@ -597,7 +601,10 @@ impl Executor {
                     }
                 }
                 Law::Free => self.standing[run.channel] = Standing::Free,
-                _ => self.effort[run.channel] += run.law.output(sensors, dt),
+                _ => {
+                    self.effort[run.channel] += run.law.output(sensors, dt);
+                    self.driven[run.channel] = true;
+                }
             }
         }
         for (c, out) in self.out.iter_mut().enumerate() {
@@ -619,5 +626,16 @@ impl Executor {
             };
         }
         &self.out
+    }
+
+    /// The outputs of the last [`Self::step`] (before the first: every channel 0 or free).
+    pub fn outputs(&self) -> &[Output] {
+        &self.out
+    }
+
+    /// Per channel, whether an action contributed to it at the last [`Self::step`]: the effort
+    /// channels an action drives (a target channel is never marked; its command is its output).
+    pub fn driven(&self) -> &[bool] {
+        &self.driven
     }
 }

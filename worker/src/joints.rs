@@ -38,6 +38,8 @@ pub(crate) struct Axis {
     pub stiffness: f32,
     pub damping: f32,
     pub max_torque: f32,
+    /// Scales the torque bound an action's `hold` gives (a trial's motor strength; 1 without).
+    pub torque_scale: f32,
     /// The motor's current set point, and whether the motor is on.
     pub setpoint: f32,
     pub on: bool,
@@ -67,6 +69,7 @@ impl Axis {
             stiffness: j.stiffness as f32,
             damping: j.motor_damping as f32,
             max_torque: j.max_torque as f32,
+            torque_scale: 1.0,
             setpoint: 0.0,
             on: j.start == StartMode::Hold,
             commanded: false,

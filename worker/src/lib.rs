@@ -8,6 +8,7 @@ pub mod executor;
 mod joints;
 pub mod measure;
 pub mod robot;
+pub mod trials;
 
 pub use answer::answer;
 pub use evaluate::{evaluate, record, Episode, EvalError, SIMULATOR};

@@ -1,5 +1,6 @@
 //! What a robot episode measures as it runs: the named reductions, the fall check and the gait
-//! (distance, drift, footsteps), each resolved to sensor indices once and updated per step.
+//! (distance, drift, footsteps, step length, clearance), each resolved to sensor indices once
+//! and updated per step.
 
 use protocol::robot::Robot;
 use protocol::scene::{Fall, Gait, MeasurementSpec, Reduce, RobotScene, GAIT_MEASUREMENTS};
@@ -228,59 +229,115 @@ impl FallCheck {
     }
 }
 
-/// Counts alternating footsteps from two feet's ground contacts, one control step at a time.
+/// One foot after one control step, as the footstep counter takes it in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Foot {
+    /// Whether it touched the ground during the step (`<foot>.touches.ground`).
+    pub touches: bool,
+    /// Its sole's height above the ground (`<foot>.clearance`, m).
+    pub clearance: f64,
+    /// Its position along the walking direction (`<foot>.x`, m).
+    pub x: f64,
+}
+
+/// Counts alternating footsteps from two feet, one control step at a time.
 ///
 /// A foot's *touch-down* is a step on which it touches the ground after at least `airborne`
 /// seconds (and at least one step) of consecutive steps without contact; a foot is airborne
-/// only once it has touched the ground, so a robot that starts in the air and lands takes no
-/// step. A touch-down counts when the other foot made the previous counted one (or none was
-/// counted yet), and at most one counts per step: both feet landing together count once.
+/// only once it has touched the ground, so a robot that starts in the air and lands has taken
+/// no step. A touch-down is a *step* when, while the foot was off the ground, its sole rose at
+/// least `lift` m above the ground (the highest clearance of the steps off it), and it lands at
+/// least `advance` m ahead (+x) of where it left (its x on the last step it touched): a heel
+/// raised on a planted toe, a shuffle, a foot lifted and put back, or one stepping back, takes
+/// none. A step counts when the
+/// other foot made the previous counted one (or none was counted yet), and at most one counts
+/// per control step: both feet landing together count once.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Footsteps {
     /// Steps without contact that make a foot airborne.
     need: u32,
+    /// The sole's rise and the advance a step needs (m).
+    lift: f64,
+    advance: f64,
     /// Per foot: consecutive steps without contact since its last contact (`None` before its first).
     off: [Option<u32>; 2],
-    /// The foot that made the last counted touch-down.
+    /// Per foot: its x when it last touched, and its highest clearance since.
+    left_at: [f64; 2],
+    highest: [f64; 2],
+    /// The foot that made the last counted step.
     last: Option<usize>,
     count: u32,
+    /// Over the counted steps: the sum of their advances and of their highest clearances.
+    advanced: f64,
+    cleared: f64,
 }
 
 impl Footsteps {
-    /// A counter for control steps of `dt` s, feet airborne after `airborne` s off the ground.
-    pub fn new(airborne: f64, dt: f64) -> Self {
+    /// A counter for control steps of `dt` s, feet airborne after `airborne` s off the ground,
+    /// a step's sole rising at least `lift` m and landing at least `advance` m ahead.
+    pub fn new(airborne: f64, lift: f64, advance: f64, dt: f64) -> Self {
         // Steps to within 1e-9 of a step, so that 0.1 s at 1/30 s is 3 steps.
         let need = (airborne / dt - 1e-9).ceil().max(1.0) as u32;
         Footsteps {
             need,
+            lift,
+            advance,
             off: [None, None],
+            left_at: [0.0; 2],
+            highest: [f64::NEG_INFINITY; 2],
             last: None,
             count: 0,
+            advanced: 0.0,
+            cleared: 0.0,
         }
     }
 
-    /// Takes in one control step: whether each foot touched the ground during it.
-    pub fn update(&mut self, contact: [bool; 2]) {
+    /// Takes in one control step: each foot during and after it.
+    pub fn update(&mut self, feet: [Foot; 2]) {
         let mut counted = false;
-        for (foot, touches) in contact.into_iter().enumerate() {
-            let off = &mut self.off[foot];
-            if !touches {
-                *off = off.map(|n| n.saturating_add(1));
+        for (i, foot) in feet.into_iter().enumerate() {
+            if !foot.touches {
+                if let Some(n) = &mut self.off[i] {
+                    *n = n.saturating_add(1);
+                    self.highest[i] = self.highest[i].max(foot.clearance);
+                }
                 continue;
             }
-            let down = off.is_some_and(|n| n >= self.need);
-            *off = Some(0);
-            if down && !counted && self.last != Some(foot) {
+            let down = self.off[i].is_some_and(|n| n >= self.need);
+            let (advance, highest) = (foot.x - self.left_at[i], self.highest[i]);
+            let step = down && highest >= self.lift && advance >= self.advance;
+            (self.off[i], self.left_at[i], self.highest[i]) = (Some(0), foot.x, f64::NEG_INFINITY);
+            if step && !counted && self.last != Some(i) {
                 self.count += 1;
-                self.last = Some(foot);
+                self.advanced += advance;
+                self.cleared += highest;
+                self.last = Some(i);
                 counted = true;
             }
         }
     }
 
-    /// The footsteps counted so far.
+    /// The steps counted so far.
     pub fn count(&self) -> u32 {
         self.count
+    }
+
+    /// The mean advance (m) of the counted steps; 0 when none.
+    pub fn step_length(&self) -> f64 {
+        self.mean(self.advanced)
+    }
+
+    /// The mean (m) of the counted steps' highest sole clearances; 0 when none.
+    pub fn clearance(&self) -> f64 {
+        self.mean(self.cleared)
+    }
+
+    fn mean(&self, sum: f64) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            sum / f64::from(self.count)
+        }
     }
 }
 
@@ -288,7 +345,8 @@ impl Footsteps {
 pub(crate) struct GaitMeter {
     x: usize,
     y: usize,
-    feet: [usize; 2],
+    /// Per foot: its `touches.ground`, `clearance` and `x` sensors.
+    feet: [[usize; 3]; 2],
     start: (f64, f64),
     steps: Footsteps,
 }
@@ -306,28 +364,38 @@ impl GaitMeter {
             sensor(format!("{}.x", gait.body)),
             sensor(format!("{}.y", gait.body)),
         );
-        let foot = |i: usize| sensor(format!("{}.touches.ground", gait.feet[i]));
+        let foot = |i: usize| {
+            let f = &gait.feet[i];
+            ["touches.ground", "clearance", "x"].map(|q| sensor(format!("{f}.{q}")))
+        };
         GaitMeter {
             x,
             y,
             feet: [foot(0), foot(1)],
             start: (values[x], values[y]),
-            steps: Footsteps::new(gait.airborne, dt),
+            steps: Footsteps::new(gait.airborne, gait.lift, gait.advance, dt),
         }
     }
 
     /// Takes in the state after a step.
     pub(crate) fn update(&mut self, values: &[f64]) {
-        self.steps.update(self.feet.map(|s| values[s] != 0.0));
+        self.steps
+            .update(self.feet.map(|[touches, clearance, x]| Foot {
+                touches: values[touches] != 0.0,
+                clearance: values[clearance],
+                x: values[x],
+            }));
     }
 
-    /// `distance`, `drift`, `footsteps`, `end` the last state's sensors.
-    pub(crate) fn measurements(&self, end: &[f64]) -> [(&'static str, f64); 3] {
-        let [distance, drift, footsteps] = GAIT_MEASUREMENTS;
+    /// The [`GAIT_MEASUREMENTS`], `end` the last state's sensors.
+    pub(crate) fn measurements(&self, end: &[f64]) -> [(&'static str, f64); 5] {
+        let [distance, drift, footsteps, step_length, clearance] = GAIT_MEASUREMENTS;
         [
             (distance, end[self.x] - self.start.0),
             (drift, end[self.y] - self.start.1),
             (footsteps, f64::from(self.steps.count())),
+            (step_length, self.steps.step_length()),
+            (clearance, self.steps.clearance()),
         ]
     }
 }

@@ -16,7 +16,7 @@
 
 use crate::executor::{AxisCommand, Output};
 use crate::joints::{self, Axis};
-use protocol::robot::{Body, JointType, Robot, Shape, WORLD};
+use protocol::robot::{Body, Ground, JointType, Robot, Shape, WORLD};
 use protocol::scene::{HoldProfile, RobotScene};
 use rapier3d::glamx::EulerRot;
 use rapier3d::prelude::*;
@@ -100,6 +100,13 @@ enum Frame {
 pub struct RobotSim {
     world: PhysicsWorld,
     bodies: Vec<RigidBodyHandle>,
+    /// Per body, its collider (for its clearance).
+    colliders: Vec<ColliderHandle>,
+    /// The ground's plane: its upward unit normal and the point on it under the origin.
+    ground_normal: Vector,
+    ground_point: Vector,
+    /// A force (N, world) on a body's centre over the next control step.
+    push: Option<(usize, Vector)>,
     masses: Vec<f32>,
     axes: Vec<Axis>,
     probes: Vec<ProbeAt>,
@@ -157,6 +164,29 @@ fn world_for(scene: &RobotScene, dt: f64) -> PhysicsWorld {
     world
 }
 
+/// The ground's plane: its upward unit normal and its point under the origin.
+fn ground_plane(ground: &Ground) -> (Vector, Vector) {
+    (
+        v3(ground.normal()),
+        Vector::new(0.0, 0.0, ground.height as f32),
+    )
+}
+
+/// The ground: a box 1 m thick and 1 km wide whose top face is the ground's plane, tilted about
+/// the point under the origin.
+fn ground_collider(ground: &Ground) -> ColliderBuilder {
+    let h = ground.height as f32;
+    let slab = ColliderBuilder::cuboid(500.0, 500.0, 0.5).friction(ground.friction as f32);
+    if ground.slope == 0.0 {
+        return slab.translation(Vector::new(0.0, 0.0, h - 0.5));
+    }
+    let (normal, point) = ground_plane(ground);
+    // Turning z onto the normal: about z × normal, by the slope.
+    let axis = Vector::Z.cross(normal).normalize();
+    let tilt = Rotation::from_axis_angle(axis, ground.slope.to_radians() as f32);
+    slab.position(Pose::from_parts(point - normal * 0.5, tilt))
+}
+
 /// The ground (if any) and the obstacles, static colliders numbered as surroundings in that
 /// order; returns how many.
 fn insert_surroundings(
@@ -166,13 +196,7 @@ fn insert_surroundings(
 ) -> usize {
     let mut surroundings = 0;
     if model.ground.enabled {
-        let h = model.ground.height as f32;
-        let c = world.insert_collider(
-            ColliderBuilder::cuboid(500.0, 500.0, 0.5)
-                .translation(Vector::new(0.0, 0.0, h - 0.5))
-                .friction(model.ground.friction as f32),
-            None,
-        );
+        let c = world.insert_collider(ground_collider(&model.ground), None);
         owners.insert(c, Owner::Surrounding(surroundings));
         surroundings += 1;
     }
@@ -200,10 +224,10 @@ fn insert_bodies(
     model: &Robot,
     owners: &mut HashMap<ColliderHandle, Owner>,
     surroundings: &mut usize,
-) -> Vec<RigidBodyHandle> {
+) -> (Vec<RigidBodyHandle>, Vec<ColliderHandle>) {
     let groups = collision_groups(model);
     let free: Vec<&str> = model.free_bodies().collect();
-    let mut bodies = Vec::new();
+    let (mut bodies, mut colliders) = (Vec::new(), Vec::new());
     for (i, b) in model.bodies.iter().enumerate() {
         let builder = if b.fixed {
             RigidBodyBuilder::fixed()
@@ -228,8 +252,9 @@ fn insert_bodies(
             owners.insert(c, Owner::Body(i));
         }
         bodies.push(h);
+        colliders.push(c);
     }
-    bodies
+    (bodies, colliders)
 }
 
 /// The joints between `bodies` (and the world), with their motors; returns the axes.
@@ -314,13 +339,18 @@ impl RobotSim {
         let mut world = world_for(scene, dt);
         let mut owners = HashMap::new();
         let mut surroundings = insert_surroundings(&mut world, model, &mut owners);
-        let bodies = insert_bodies(&mut world, model, &mut owners, &mut surroundings);
+        let (bodies, colliders) = insert_bodies(&mut world, model, &mut owners, &mut surroundings);
         let masses: Vec<f32> = model.bodies.iter().map(|b| b.mass() as f32).collect();
         let axes = insert_joints(&mut world, model, &bodies, &masses);
         let n = model.bodies.len();
+        let (ground_normal, ground_point) = ground_plane(&model.ground);
         let mut sim = RobotSim {
             world,
             bodies,
+            colliders,
+            ground_normal,
+            ground_point,
+            push: None,
             masses,
             axes,
             probes: probes_of(model),
@@ -334,6 +364,24 @@ impl RobotSim {
         };
         sim.yaw = (0..n).map(|i| sim.euler(i).2).collect();
         sim
+    }
+
+    /// Axis `i` (in the order of `Robot::axes`) starts held at `angle` instead of 0, if it
+    /// starts held.
+    pub(crate) fn start_at(&mut self, i: usize, angle: f64) {
+        self.axes[i].setpoint = angle as f32;
+    }
+
+    /// Scales axis `i`'s torque limits, the description's and those the actions give.
+    pub(crate) fn scale_torque(&mut self, i: usize, scale: f64) {
+        let a = &mut self.axes[i];
+        a.max_torque *= scale as f32;
+        a.torque_scale = scale as f32;
+    }
+
+    /// Pushes body `i`'s centre with `force` (N, world) over the next control step.
+    pub(crate) fn push(&mut self, i: usize, force: [f64; 3]) {
+        self.push = Some((i, v3(force)));
     }
 
     /// Roll, pitch, yaw of body `i`.
@@ -355,6 +403,9 @@ impl RobotSim {
         let dt = self.dt;
         for h in &self.bodies {
             self.world.bodies[*h].reset_forces(false);
+        }
+        if let Some((i, force)) = self.push.take() {
+            self.world.bodies[self.bodies[i]].add_force(force, true);
         }
         for i in 0..self.axes.len() {
             let (target, torque, adjust) = (
@@ -380,7 +431,7 @@ impl RobotSim {
                         a.on = true;
                     }
                     velocity = a.approach(angle as f32, remaining as f32, dt, self.profile);
-                    max_torque = m as f32;
+                    max_torque = m as f32 * a.torque_scale;
                 }
                 _ if a.commanded => a.on = false,
                 _ => {}
@@ -490,6 +541,7 @@ impl RobotSim {
             out.extend([p.x, p.y, p.z, v.x, v.y, v.z].map(f64::from));
             out.extend([roll, pitch, self.yaw[i]]);
             out.extend([w.x, w.y, w.z, tilt].map(f64::from));
+            out.push(f64::from(self.clearance(i)));
         }
         for a in &self.axes {
             let (q, v) = self.axis_state(a);
@@ -529,6 +581,18 @@ impl RobotSim {
                 });
             }
         }
+    }
+
+    /// The height of the lowest point of body `i`'s shape above the ground's plane (along its
+    /// normal; negative when it sinks in).
+    fn clearance(&self, i: usize) -> f32 {
+        let c = &self.world.colliders[self.colliders[i]];
+        let n = self.ground_normal;
+        let lowest = match c.shape().as_support_map() {
+            Some(shape) => shape.support_point(c.position(), -n),
+            None => c.compute_aabb().mins,
+        };
+        (lowest - self.ground_point).dot(n)
     }
 
     /// The robot's centre of mass and its velocity (world), over its bodies (gimbals excluded).

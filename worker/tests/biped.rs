@@ -9,7 +9,8 @@ use protocol::Job;
 
 mod common;
 
-use common::{measurement, repo_job as job};
+use common::{column, measurement, repo_job as job};
+use worker::measure::{Foot, Footsteps};
 
 fn robot(job: &Job) -> &Robot {
     match &job.scene() {
@@ -302,4 +303,113 @@ fn settings_for_the_standing_biped() {
             f64::from(e.steps) / per_episode
         );
     }
+}
+
+/// The seed-1 champion of scenarios/README.md ("Results"), as its table of evolved genes gives
+/// it: targets in degrees (rounded to 0.1°), PID gains as they are.
+const SEED_1_CHAMPION: [(&str, f64); 47] = [
+    ("b1_shift_l_hip_lat.target", -14.2),
+    ("b1_shift_l_hip_fwd.target", 14.4),
+    ("b1_shift_l_knee.target", 16.1),
+    ("b1_shift_l_ankle_fwd.target", -8.2),
+    ("b1_shift_l_ankle_lat.target", -14.9),
+    ("b1_shift_r_hip_lat.target", -15.3),
+    ("b1_shift_r_hip_fwd.target", 19.7),
+    ("b1_shift_r_knee.target", 39.3),
+    ("b1_shift_r_ankle_fwd.target", -18.7),
+    ("b1_shift_r_ankle_lat.target", -14.9),
+    ("a25_waist_centre.kp", -0.045),
+    ("b2_lift_l_hip_lat.target", -10.0),
+    ("b2_lift_l_hip_fwd.target", 17.3),
+    ("b2_lift_l_knee.target", 30.4),
+    ("b2_lift_l_ankle_fwd.target", -15.9),
+    ("b2_lift_l_ankle_lat.target", -15.3),
+    ("b3_swing_l_hip_lat.target", 2.3),
+    ("b3_swing_l_hip_fwd.target", 31.1),
+    ("b3_swing_l_knee.target", 49.5),
+    ("b3_swing_l_ankle_fwd.target", -18.1),
+    ("b3_swing_l_ankle_lat.target", 2.0),
+    ("b3_swing_r_hip_lat.target", -13.8),
+    ("b3_swing_r_hip_fwd.target", 21.3),
+    ("b3_swing_r_knee.target", 40.1),
+    ("b3_swing_r_ankle_fwd.target", -18.6),
+    ("b3_swing_r_ankle_lat.target", -13.6),
+    ("b3_land_l_hip_lat.target", 2.0),
+    ("b3_land_l_hip_fwd.target", 28.0),
+    ("b3_land_l_knee.target", 43.9),
+    ("b3_land_l_ankle_fwd.target", -15.2),
+    ("b3_land_l_ankle_lat.target", 1.5),
+    ("b3_a26_l_ankle_level.kp", -0.148),
+    ("b4_shift_l_hip_lat.target", 13.6),
+    ("b4_shift_l_hip_fwd.target", 20.8),
+    ("b4_shift_l_knee.target", 39.9),
+    ("b4_shift_l_ankle_fwd.target", -19.6),
+    ("b4_shift_l_ankle_lat.target", 14.2),
+    ("b4_shift_r_hip_lat.target", -1.3),
+    ("b4_shift_r_hip_fwd.target", 15.8),
+    ("b4_shift_r_knee.target", 40.7),
+    ("b4_shift_r_ankle_fwd.target", -24.6),
+    ("b4_shift_r_ankle_lat.target", -2.3),
+    ("b4_lift_r_hip_lat.target", -2.2),
+    ("b4_lift_r_hip_fwd.target", 20.8),
+    ("b4_lift_r_knee.target", 50.5),
+    ("b4_lift_r_ankle_fwd.target", -29.7),
+    ("b4_lift_r_ankle_lat.target", -1.6),
+];
+
+/// [`SEED_1_CHAMPION`] as a genome of the job, targets in radians.
+fn seed_1_champion(job: &Job) -> Vec<f64> {
+    job.layout()
+        .genes()
+        .iter()
+        .map(|g| {
+            let (_, v) = SEED_1_CHAMPION
+                .iter()
+                .find(|(name, _)| *name == g.name)
+                .unwrap_or_else(|| panic!("{} is not in the table", g.name));
+            if g.name.ends_with(".target") {
+                v.to_radians()
+            } else {
+                *v
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn the_seed_1_champion_steps_forward_and_its_shuffles_are_no_footsteps() {
+    let job = job("scenarios/biped.toml");
+    let stepping = job.phases().len() - 1;
+    let network = job.network(&seed_1_champion(&job), stepping).unwrap();
+    // Rounded to 0.1°, the champion falls at 12.7 s (it walked 20 s as evolved): its first 12 s.
+    let episode = worker::record(&job, &network, 1, stepping, 360).unwrap();
+    let e = &episode.evaluation;
+    assert_eq!(measurement(e, "fallen"), 0.0, "{:?}", e.measurements);
+    // Three steps, each foot's sole about 4 cm up: the left foot's first swing (5.5 cm), then
+    // the right's and the left's (15.7 and 15.6 cm, from 7 cm behind the other foot to 7 cm
+    // ahead of it).
+    assert_eq!(measurement(e, "footsteps"), 3.0, "{:?}", e.measurements);
+    let (length, clearance) = (measurement(e, "step_length"), measurement(e, "clearance"));
+    assert!((length - 0.123).abs() < 0.005, "{length}");
+    assert!((clearance - 0.039).abs() < 0.003, "{clearance}");
+    // Counted as before (any alternating touch-down after 0.1 s off the ground), the count is
+    // also 3, but of other touch-downs: the left foot's shuffle at 2.5 s and the right's at 5.8
+    // s (soles 1-2 mm up) took the turns of the left's first swing and the right's step.
+    let col = |name: &str| column(&episode, name);
+    let feet = ["l_foot", "r_foot"].map(|f| {
+        [
+            col(&format!("{f}.touches.ground")),
+            col(&format!("{f}.clearance")),
+        ]
+    });
+    let mut before = Footsteps::new(0.1, f64::NEG_INFINITY, f64::NEG_INFINITY, job.dt());
+    for k in 1..episode.rows.len() {
+        before.update(feet.each_ref().map(|[t, c]| Foot {
+            touches: t[k] != 0.0,
+            clearance: c[k],
+            x: k as f64,
+        }));
+    }
+    assert_eq!(before.count(), 3);
+    assert!(before.clearance() < 0.02, "{}", before.clearance());
 }

@@ -83,7 +83,9 @@ fn a_phase_with_steps_balances_for_at_most_that_many() {
 /// `steps = 30`.
 fn stepper_in_phases() -> Job {
     let read = common::read;
-    let text = read("tests/jobs/stepper-walk.toml").replace("generations = 1\n", "generations = 2\n")
+    let text = read("tests/jobs/stepper-walk.toml")
+        .replace("generations = 1\n", "generations = 2\n")
+        .replace("[scene.measurements]\n", "[scene.measurements]\nfb_top = { sensor = \"fb.z\", reduce = \"max\" }\n")
         + "\n[[phases]]\nname = \"stand\"\nsubnetworks = []\ngenerations = 1\n\n[[phases]]\nname = \"walk\"\nsubnetworks = []\ngenerations = 1\nsteps = 30\n";
     let includes = [(
         "robots/stepper.toml".to_string(),
@@ -103,17 +105,23 @@ fn a_phase_with_steps_gives_robot_episodes_of_that_length() {
     let walk = evaluate(&job, &[], 0, 1).unwrap();
     assert_eq!((walk.steps, measured(&walk, "steps")), (30, 30.0));
     assert_eq!(measured(&walk, "time"), 30.0 / 30.0);
-    // fa lifts on step 1, before any contact is recorded: its landing at about 0.6 s is its
-    // first contact, not a footstep; the stand phase's 90 steps see fa, fb, fa land after that.
-    assert_eq!(measured(&walk, "footsteps"), 0.0);
-    assert_eq!(measured(&stand, "footsteps"), 3.0);
+    // fb is lifted 10 cm from 1.2 s on: after the stand phase's 90 steps, not the walk's 30.
+    assert!(measured(&walk, "fb_top") < 0.06, "{:?}", walk.measurements);
+    assert!(
+        measured(&stand, "fb_top") > 0.14,
+        "{:?}",
+        stand.measurements
+    );
     let network = job.network(&[], 1).unwrap();
     let replayed = record(&job, &network, 0, 1, job.steps_of(1)).unwrap();
     assert_eq!(replayed.rows.len(), 31);
     assert_eq!(replayed.evaluation, walk);
     let longer = record(&job, &network, 0, 1, 120).unwrap();
     assert_eq!((longer.evaluation.steps, longer.rows.len()), (120, 121));
-    assert_eq!(measured(&longer.evaluation, "footsteps"), 3.0);
+    assert_eq!(
+        measured(&longer.evaluation, "fb_top"),
+        measured(&stand, "fb_top")
+    );
     // The first 31 rows are the phase's episode.
     assert_eq!(longer.rows[..31], replayed.rows[..]);
 }
