@@ -388,3 +388,25 @@ fn a_delay_shifts_what_the_controller_reads() {
         }
     }
 }
+
+#[test]
+fn actuator_noise_is_gaussian_from_stream_2_on_the_driven_channel() {
+    let job = pendulum("\n[trials]\ncount = 3\nactuator_noise = { effort = 0.5 }\n");
+    let seed = 9;
+    let e = episode(&job, &BALANCING, seed);
+    let network = job.network(&BALANCING, 0).unwrap();
+    let scene = job.scene();
+    let mut executor = Executor::new(&network, &scene.sensors(), &scene.channels()).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(2);
+    let dt = job.dt();
+    for k in 0..e.rows.len() - 1 {
+        let commanded = executor.step(k as f64 * dt, dt, &e.rows[k][1..5])[0].effort();
+        // Box–Muller: u in (0, 1], then v.
+        let u = 1.0 - rng.random::<f64>();
+        let v: f64 = rng.random();
+        let normal = (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos();
+        let applied = e.rows[k][5];
+        assert!((applied - commanded - 0.5 * normal).abs() < 1e-12, "step {k}");
+    }
+}
