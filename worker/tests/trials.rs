@@ -407,6 +407,35 @@ fn actuator_noise_is_gaussian_from_stream_2_on_the_driven_channel() {
         let v: f64 = rng.random();
         let normal = (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos();
         let applied = e.rows[k][5];
-        assert!((applied - commanded - 0.5 * normal).abs() < 1e-12, "step {k}");
+        assert!(
+            (applied - commanded - 0.5 * normal).abs() < 1e-12,
+            "step {k}"
+        );
+    }
+}
+
+/// The cost of trials on the standing biped (tests/jobs/biped-stand.toml, 300 steps): ms per
+/// episode without `[trials]` and with a whole table (`--ignored --nocapture`).
+#[test]
+#[ignore = "a measurement, not a check"]
+fn the_cost_of_trials_on_the_biped() {
+    let plain = common::repo_job("tests/jobs/biped-stand.toml");
+    let everything = EVERYTHING.replace("\"torso\"", "\"hip\"");
+    let text =
+        read("tests/jobs/biped-stand.toml") + &format!("\n[trials]\ncount = 3\n{everything}\n");
+    let includes: Includes = [(
+        "../../scenarios/robots/biped.toml".to_string(),
+        read("scenarios/robots/biped.toml"),
+    )]
+    .into_iter()
+    .collect();
+    let varied = Job::parse_with(&text, "tests/jobs/biped-stand.toml", includes).unwrap();
+    for round in 0..3 {
+        for (name, job) in [("without trials", &plain), ("with trials", &varied)] {
+            let t = std::time::Instant::now();
+            let e = evaluate(job, &[], round, 0).unwrap();
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            eprintln!("{name}: {ms:.1} ms for {} steps", e.steps);
+        }
     }
 }
