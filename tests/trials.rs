@@ -79,8 +79,10 @@ fn a_run_in_trials_killed_between_an_individuals_trials_resumes_to_the_same_resu
         "--checkpoint-every".as_ref(),
         "0".as_ref(),
     ];
-    let (mut c, port) = coordinator_with(0, &args, 1);
-    let _w = worker(port, "only");
+    let endpoint = hold_port();
+    let (mut c, port) = coordinator_with(0, &args, 2);
+    endpoint.relay_to(port);
+    let _w = [worker(endpoint.port, "ka"), worker(endpoint.port, "kb")];
     let deadline = Instant::now() + Duration::from_secs(120);
     let caught = loop {
         assert!(
@@ -99,8 +101,7 @@ fn a_run_in_trials_killed_between_an_individuals_trials_resumes_to_the_same_resu
     };
     c.signal("KILL");
     let _ = c.child.wait();
-    let (resumed, _) = coordinator_with(port, &["--resume".as_ref(), dir.as_os_str()], 1);
-    let lines = finish(resumed, |_| {});
+    let lines = resume_on(&endpoint, &dir, &[]);
     assert_eq!(first_generation(&lines), caught.evolution.generation());
     assert_eq!(
         read(&dir, "generations.csv"),

@@ -1,6 +1,7 @@
 //! A champion replayed on held-out randomised trials (`coordinator replay --trials N`): trials
-//! drawn from seeds evolution never used, under the job's `[trials]`; their fitness, for a
-//! walking robot how far it walked and when it fell, `trials.csv`, and the line that sums it up.
+//! drawn from seeds evolution never used, under the job's `[trials]`; their conditions and
+//! fitness, for a walking robot how far it walked and when it fell, `trials.csv`, and the line
+//! that sums it up.
 
 use crate::ga::trials::held_out_seed;
 use crate::output::Best;
@@ -8,6 +9,7 @@ use crate::replay::ReplayError;
 use protocol::message::Evaluation;
 use protocol::Job;
 use std::path::Path;
+use worker::trials::Conditions;
 
 /// One held-out trial: its number and seed, and what the champion's episode measured.
 #[derive(Debug, Clone)]
@@ -134,8 +136,9 @@ pub fn summary_line(job: &Job, trials: &[Trial]) -> String {
     )
 }
 
-/// Writes the trials, one row each: trial, seed, fitness, exploded, then every measurement.
-pub fn write_csv(path: &Path, trials: &[Trial]) -> Result<(), ReplayError> {
+/// Writes the trials, one row each: trial, seed, fitness, exploded, every measurement, and with
+/// `[trials]` the conditions each drew ([`Conditions::COLUMNS`]).
+pub fn write_csv(job: &Job, path: &Path, trials: &[Trial]) -> Result<(), ReplayError> {
     let csv_err = |source| ReplayError::Csv {
         path: path.display().to_string(),
         source,
@@ -152,6 +155,9 @@ pub fn write_csv(path: &Path, trials: &[Trial]) -> Result<(), ReplayError> {
             .iter()
             .map(|(n, _)| n.as_str()),
     );
+    if job.trials().is_some() {
+        header.extend(Conditions::COLUMNS);
+    }
     w.write_record(&header).map_err(csv_err)?;
     for t in trials {
         let mut row = vec![
@@ -161,6 +167,10 @@ pub fn write_csv(path: &Path, trials: &[Trial]) -> Result<(), ReplayError> {
             u8::from(t.evaluation.exploded).to_string(),
         ];
         row.extend(t.evaluation.measurements.iter().map(|(_, v)| v.to_string()));
+        if let Some(spec) = job.trials() {
+            let drawn = Conditions::draw(spec, job, t.seed).values();
+            row.extend(drawn.iter().map(|v| v.to_string()));
+        }
         w.write_record(&row).map_err(csv_err)?;
     }
     w.flush().map_err(|e| csv_err(e.into()))

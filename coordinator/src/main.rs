@@ -78,7 +78,7 @@ fn replay(args: ReplayArgs) -> anyhow::Result<()> {
         let best = coordinator::output::Best::load(&args.best)?;
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
         let trials = coordinator::held_out::replay_held_out(&job, &best, n, steps, threads)?;
-        coordinator::held_out::write_csv(&out, &trials)?;
+        coordinator::held_out::write_csv(&job, &out, &trials)?;
         println!("{n} held-out trials: {}", out.display());
         println!("{}", coordinator::held_out::summary_line(&job, &trials));
         return Ok(());

@@ -1,4 +1,5 @@
-//! The fitness progression of a run (best, mean and min per generation) drawn as SVG with plotters.
+//! The fitness progression of a run (best, mean and min per generation), and the spread of the
+//! champion's trials, drawn as SVG with plotters.
 
 use crate::ga::GenerationStats;
 use plotters::prelude::*;
@@ -72,6 +73,52 @@ pub fn fitness_svg(title: &str, points: &[Point]) -> Result<String, String> {
     Ok(svg)
 }
 
+/// An SVG strip of the champion's trial fitnesses (one dot each, trial number up the side) and
+/// a line at their reduction, the champion's fitness.
+pub fn trials_svg(trials: &[f64], fitness: f64) -> Result<String, String> {
+    let mut svg = String::new();
+    {
+        let height = (120 + 12 * trials.len()).min(500) as u32;
+        let root = SVGBackend::with_string(&mut svg, (800, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let (lo, hi) = trials
+            .iter()
+            .chain([&fitness])
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(*v), hi.max(*v))
+            });
+        let pad = ((hi - lo) * 0.05).max(1e-9);
+        let n = trials.len() as f64;
+        let mut chart = ChartBuilder::on(&root)
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d((lo - pad)..(hi + pad), -0.5..(n - 0.5))
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("fitness of the trial")
+            .y_desc("trial")
+            .disable_y_mesh()
+            .draw()
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_series(
+                (trials.iter().enumerate())
+                    .map(|(i, &f)| Circle::new((f, i as f64), 4, BLUE.filled())),
+            )
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_series(LineSeries::new(
+                [(fitness, -0.5), (fitness, n - 0.5)],
+                RED.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(svg)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -105,5 +152,13 @@ mod tests {
         // A flat or empty run still draws.
         assert!(fitness_svg("flat", &points_of(&[row(0, 3.0, 3.0, 3.0)])).is_ok());
         assert!(fitness_svg("empty", &[]).is_ok());
+    }
+
+    #[test]
+    fn draws_a_dot_per_trial_and_the_reduction() {
+        let svg = trials_svg(&[3.0, 1.0, 4.0], 8.0 / 3.0).unwrap();
+        assert_eq!(svg.matches("<circle").count(), 3, "{svg}");
+        assert!(svg.contains("polyline") && svg.contains("fitness of the trial"));
+        assert!(trials_svg(&[2.0, 2.0], 2.0).is_ok(), "all equal");
     }
 }

@@ -32,6 +32,8 @@ pub enum ReportError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("drawing the trials: {0}")]
+    Plot(String),
 }
 
 /// Text made safe inside HTML.
@@ -200,6 +202,27 @@ pub fn replay_section(stage: &Stage) -> String {
     )
 }
 
+/// With `[trials]`, the spread of the champion's trials: their fitness drawn, and in words.
+fn trials_section(job: &Job, best: &Best) -> Result<String, ReportError> {
+    let Some(spec) = job.trials().filter(|_| !best.trials.is_empty()) else {
+        return Ok(String::new());
+    };
+    let t = &best.trials;
+    let q = |x: f64| protocol::trials::Reduce::Quantile(x).apply(t);
+    let svg = crate::plot::trials_svg(t, best.fitness).map_err(ReportError::Plot)?;
+    Ok(format!(
+        "<section id=\"trials\"><h2>Trials</h2><p>The champion's {} trials: fitness min {:.4}, median {:.4}, max {:.4}; \
+         its fitness, their {:?}, {:.4} (the red line).</p>{}</section>\n",
+        t.len(),
+        q(0.0),
+        q(0.5),
+        q(1.0),
+        spec.reduce,
+        best.fitness,
+        inline_svg(&svg)
+    ))
+}
+
 /// Writes `report.html` in `dir`, a run directory with `best.toml`, `fitness.svg` and
 /// `summary.toml`, replaying the champion for `[simulation] replay_seconds`.
 pub fn write_run_report(job: &Job, dir: &Path) -> Result<PathBuf, ReportError> {
@@ -226,6 +249,7 @@ pub fn write_run_report(job: &Job, dir: &Path) -> Result<PathBuf, ReportError> {
         "<section id=\"plot\"><h2>Fitness</h2>{}</section>",
         inline_svg(&read("fitness.svg")?)
     );
+    html.push_str(&trials_section(job, &best)?);
     let _ = writeln!(
         html,
         "<section id=\"network\"><h2>The champion's network</h2>{}</section>",

@@ -70,9 +70,16 @@ const ZENOH_ACCEPT: &str = "zenoh_transport::unicast::establishment::accept=debu
 
 /// Logs to stderr, filtered by `RUST_LOG` (default `info`, Zenoh's warnings and its refusals).
 pub fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        tracing_subscriber::EnvFilter::new(format!("info,zenoh=warn,{ZENOH_ACCEPT}"))
-    });
+    // An empty `RUST_LOG` is no filter at all (everything, zenoh's debug lines included): it
+    // counts as unset.
+    let set = std::env::var("RUST_LOG")
+        .ok()
+        .filter(|v| !v.trim().is_empty());
+    let filter = set
+        .and_then(|v| tracing_subscriber::EnvFilter::try_new(v).ok())
+        .unwrap_or_else(|| {
+            tracing_subscriber::EnvFilter::new(format!("info,zenoh=warn,{ZENOH_ACCEPT}"))
+        });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
