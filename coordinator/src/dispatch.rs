@@ -1,7 +1,9 @@
 //! The Zenoh side of dispatch: liveliness, hello and evaluation queries turned into
-//! [`Scheduler`] events, its commands into queries.
+//! [`Scheduler`] events, its orders into queries.
 
-use crate::scheduler::{Command, Counters, Event, Failing, HelloFailure, QueryId, Scheduler, Task};
+use crate::scheduler::{
+    Counters, Event, Failing, HelloFailure, Order, QueryId, Scheduler, Task, WorkerId,
+};
 use crate::verify::Verifier;
 use protocol::message::{Score, WorkerHello};
 use protocol::{keys, Envelope, Message};
@@ -96,7 +98,7 @@ impl Dispatcher {
                 let Some(id) = keys::worker_id_of(sample.key_expr().as_str()) else {
                     continue;
                 };
-                let worker = id.to_string();
+                let worker = WorkerId::from(id);
                 match sample.kind() {
                     SampleKind::Put => {
                         let (s, tx, ours) = (s.clone(), tx.clone(), ours.clone());
@@ -132,7 +134,7 @@ impl Dispatcher {
     }
 
     pub fn counters(&self) -> &Counters {
-        &self.scheduler.counters
+        self.scheduler.counters()
     }
 
     /// The oldest generation a roll-back may go back to, if any.
@@ -183,8 +185,8 @@ impl Dispatcher {
         mut on_done: impl FnMut(usize, &Score, usize),
     ) -> Result<RoundEnd, DispatchError> {
         self.rolled_back = None;
-        let commands = self.scheduler.start_round(self.now(), generation, tasks);
-        self.execute(commands, &mut on_done)?;
+        let orders = self.scheduler.start_round(self.now(), generation, tasks);
+        self.execute(orders, &mut on_done)?;
         let mut last_notice = Instant::now();
         while !self.scheduler.round_done() {
             if self.worker_count() == 0 && last_notice.elapsed() >= NO_WORKER_NOTICE {
@@ -228,18 +230,18 @@ impl Dispatcher {
         if let Event::Ended { query } = &event {
             self.queries.remove(query);
         }
-        let commands = self.scheduler.handle(self.now(), event);
-        self.execute(commands, on_done)
+        let orders = self.scheduler.handle(self.now(), event);
+        self.execute(orders, on_done)
     }
 
     fn execute(
         &mut self,
-        commands: Vec<Command>,
+        orders: Vec<Order>,
         on_done: &mut impl FnMut(usize, &Score, usize),
     ) -> Result<(), DispatchError> {
-        for command in commands {
-            match command {
-                Command::Send {
+        for order in orders {
+            match order {
+                Order::Send {
                     query,
                     worker,
                     request,
@@ -248,7 +250,7 @@ impl Dispatcher {
                     let frame = Envelope::encode(&Message::Evaluate(request))?;
                     let task = tokio::spawn(request_evaluations(
                         self.session.clone(),
-                        keys::worker_eval(&worker),
+                        keys::worker_eval(worker.as_str()),
                         frame,
                         // The scheduler expires the lease itself; Zenoh's own time-out only
                         // cleans up after it.
@@ -258,16 +260,16 @@ impl Dispatcher {
                     ));
                     self.queries.insert(query, task.abort_handle());
                 }
-                Command::Cancel { query } => {
+                Order::Cancel { query } => {
                     if let Some(task) = self.queries.remove(&query) {
                         task.abort();
                     }
                 }
-                Command::Record { index, score } => {
+                Order::Record { index, score } => {
                     on_done(index, &score, self.scheduler.worker_count())
                 }
-                Command::GiveUp(failing) => return Err(failing.into()),
-                Command::RollBack { generation } => {
+                Order::GiveUp(failing) => return Err(failing.into()),
+                Order::RollBack { generation } => {
                     let back = self.rolled_back.map_or(generation, |g| g.min(generation));
                     self.rolled_back = Some(back);
                 }
@@ -315,14 +317,14 @@ async fn request_evaluations(
 /// declarations do, so an empty answer is tried again a few times.
 async fn request_hello(
     session: &Session,
-    worker: &str,
+    worker: &WorkerId,
     ours: Vec<u8>,
 ) -> Result<WorkerHello, HelloFailure> {
     const TRIES: u32 = 5;
     let mut last = HelloFailure::NoAnswer;
     for _ in 0..TRIES {
         let replies = session
-            .get(keys::worker_hello(worker))
+            .get(keys::worker_hello(worker.as_str()))
             .payload(ours.clone())
             .consolidation(ConsolidationMode::None)
             .target(QueryTarget::All)

@@ -7,7 +7,7 @@ use crate::ga::{Evolution, GaError, GenerationStats};
 use crate::local::LocalWorkers;
 use crate::output::{generation_line, Best, OutputError, RunDir};
 use crate::rollback::{RollBackError, Snapshots};
-use crate::scheduler::{Counters, Task};
+use crate::scheduler::{Counters, Task, WorkerId};
 use crate::verify::{Verifier, VerifyConfig};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use protocol::message::{EvalFailure, JobBundle, Score};
@@ -298,7 +298,15 @@ async fn start_bus(config: &RunConfig, shutdown: &CancellationToken) -> Result<B
         job.digest.clone(),
         worker::SIMULATOR.to_string(),
         *initial_lease,
-        Verifier::new(verify.clone(), workers.ids.iter().chain(trusted).cloned()),
+        Verifier::new(
+            verify.clone(),
+            workers
+                .ids
+                .iter()
+                .chain(trusted)
+                .cloned()
+                .map(WorkerId::from),
+        ),
     )
     .await?;
     info!(wanted = *min_workers, "waiting for workers");

@@ -9,6 +9,7 @@
 //! results is. A result that differs from a trusted one, or from two workers that agree, marks
 //! its worker a liar: the scheduler quarantines it.
 
+use crate::scheduler::WorkerId;
 use protocol::message::Score;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -72,9 +73,9 @@ impl Default for VerifyConfig {
     }
 }
 
-/// How far a worker's results are believed.
+/// How far a worker's results are believed: its trust standing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Standing {
+pub enum Trust {
     /// One of the coordinator's own processes (or verification is off).
     Trusted,
     /// Every result is repeated; `matched` of them have agreed so far.
@@ -90,8 +91,8 @@ pub enum Verdict {
     /// verified worker, without a second opinion; `liars` differ from it.
     Accept {
         score: Score,
-        unconfirmed: Option<String>,
-        liars: Vec<String>,
+        unconfirmed: Option<WorkerId>,
+        liars: Vec<WorkerId>,
     },
     /// Another worker must repeat the evaluation.
     Repeat,
@@ -99,25 +100,25 @@ pub enum Verdict {
     Disputed,
 }
 
-/// The standing of every worker seen, and the results taken on trust.
+/// The trust standing of every worker seen, and the results taken on trust.
 #[derive(Debug)]
 pub struct Verifier {
     config: VerifyConfig,
-    trusted: BTreeSet<String>,
-    standing: BTreeMap<String, Standing>,
-    quarantined: BTreeSet<String>,
+    trusted: BTreeSet<WorkerId>,
+    trust: BTreeMap<WorkerId, Trust>,
+    quarantined: BTreeSet<WorkerId>,
     /// Per worker, per generation: its results accepted without a second opinion.
-    unconfirmed: BTreeMap<String, BTreeMap<u32, u32>>,
+    unconfirmed: BTreeMap<WorkerId, BTreeMap<u32, u32>>,
     rng: ChaCha8Rng,
 }
 
 impl Verifier {
     /// `trusted`: the ids of the coordinator's own worker processes.
-    pub fn new(config: VerifyConfig, trusted: impl IntoIterator<Item = String>) -> Self {
+    pub fn new(config: VerifyConfig, trusted: impl IntoIterator<Item = WorkerId>) -> Self {
         Self {
             config,
             trusted: trusted.into_iter().collect(),
-            standing: BTreeMap::new(),
+            trust: BTreeMap::new(),
             quarantined: BTreeSet::new(),
             unconfirmed: BTreeMap::new(),
             rng: ChaCha8Rng::seed_from_u64(0x6765_6576),
@@ -128,36 +129,36 @@ impl Verifier {
         self.config.on()
     }
 
-    /// A worker's standing (a worker not seen before starts on probation).
-    pub fn standing(&mut self, worker: &str) -> Standing {
+    /// A worker's trust standing (a worker not seen before starts on probation).
+    pub fn trust(&mut self, worker: &WorkerId) -> Trust {
         if !self.on() || self.trusted.contains(worker) {
-            return Standing::Trusted;
+            return Trust::Trusted;
         }
         *self
-            .standing
-            .entry(worker.to_string())
-            .or_insert(Standing::Probation { matched: 0 })
+            .trust
+            .entry(worker.clone())
+            .or_insert(Trust::Probation { matched: 0 })
     }
 
     /// Whether `worker`'s results are taken without a second opinion.
-    pub fn is_trusted(&self, worker: &str) -> bool {
+    pub fn is_trusted(&self, worker: &WorkerId) -> bool {
         !self.on() || self.trusted.contains(worker)
     }
 
-    pub fn is_quarantined(&self, worker: &str) -> bool {
+    pub fn is_quarantined(&self, worker: &WorkerId) -> bool {
         self.quarantined.contains(worker)
     }
 
     /// The opinions so far on one evaluation of `generation` (distinct workers, the newest
     /// last) decide it, or ask for another.
-    pub fn verdict(&mut self, opinions: &[(String, Score)], generation: u32) -> Verdict {
+    pub fn verdict(&mut self, opinions: &[(WorkerId, Score)], generation: u32) -> Verdict {
         let Some((newest, score)) = opinions.last() else {
             return Verdict::Repeat;
         };
         if opinions.len() == 1 {
-            return match self.standing(newest) {
-                Standing::Trusted => accept(*score, None, Vec::new()),
-                Standing::Verified if self.rng.random::<f64>() >= self.config.fraction => {
+            return match self.trust(newest) {
+                Trust::Trusted => accept(*score, None, Vec::new()),
+                Trust::Verified if self.rng.random::<f64>() >= self.config.fraction => {
                     *self
                         .unconfirmed
                         .entry(newest.clone())
@@ -171,7 +172,7 @@ impl Verifier {
         }
         let truth = opinions
             .iter()
-            .find(|(w, _)| self.standing(w) == Standing::Trusted)
+            .find(|(w, _)| self.trust(w) == Trust::Trusted)
             .or_else(|| {
                 opinions.iter().find(|(w, s)| {
                     opinions
@@ -198,20 +199,20 @@ impl Verifier {
     }
 
     /// One more of `worker`'s results agreed with another's.
-    fn matched(&mut self, worker: &str) {
-        let Some(s) = self.standing.get_mut(worker) else {
+    fn matched(&mut self, worker: &WorkerId) {
+        let Some(s) = self.trust.get_mut(worker) else {
             return;
         };
-        if let Standing::Probation { matched } = *s {
+        if let Trust::Probation { matched } = *s {
             *s = match matched + 1 >= self.config.probation {
-                true => Standing::Verified,
-                false => Standing::Probation {
+                true => Trust::Verified,
+                false => Trust::Probation {
                     matched: matched + 1,
                 },
             };
-            if *s == Standing::Verified {
+            if *s == Trust::Verified {
                 info!(
-                    worker,
+                    worker = worker.as_str(),
                     matched = matched + 1,
                     "worker verified: a sample of its results is repeated from now on"
                 );
@@ -221,9 +222,9 @@ impl Verifier {
 
     /// Quarantines `worker`; the generations of its results taken on trust, oldest first, and
     /// how many there were.
-    pub fn quarantine(&mut self, worker: &str) -> (Option<u32>, u32) {
-        self.quarantined.insert(worker.to_string());
-        self.standing.remove(worker);
+    pub fn quarantine(&mut self, worker: &WorkerId) -> (Option<u32>, u32) {
+        self.quarantined.insert(worker.clone());
+        self.trust.remove(worker);
         let taken = self.unconfirmed.remove(worker).unwrap_or_default();
         (taken.keys().next().copied(), taken.values().sum())
     }
@@ -238,7 +239,7 @@ impl Verifier {
     }
 
     /// `worker` left: its results taken on trust stand (it cannot be caught any more).
-    pub fn forget(&mut self, worker: &str) {
+    pub fn forget(&mut self, worker: &WorkerId) {
         self.unconfirmed.remove(worker);
     }
 
@@ -252,7 +253,7 @@ impl Verifier {
     }
 }
 
-fn accept(score: Score, unconfirmed: Option<String>, liars: Vec<String>) -> Verdict {
+fn accept(score: Score, unconfirmed: Option<WorkerId>, liars: Vec<WorkerId>) -> Verdict {
     Verdict::Accept {
         score,
         unconfirmed,
@@ -281,8 +282,16 @@ mod tests {
         }
     }
 
-    fn op(w: &str, f: f64) -> (String, Score) {
-        (w.to_string(), s(f))
+    fn op(w: &str, f: f64) -> (WorkerId, Score) {
+        (w.into(), s(f))
+    }
+
+    fn id(w: &str) -> WorkerId {
+        w.into()
+    }
+
+    fn local() -> [WorkerId; 1] {
+        [id("local")]
     }
 
     fn config(fraction: f64, probation: u32) -> VerifyConfig {
@@ -294,15 +303,15 @@ mod tests {
 
     #[test]
     fn a_trusted_workers_result_is_taken_and_an_untrusted_ones_repeated() {
-        let mut v = Verifier::new(config(0.05, 2), ["local".to_string()]);
+        let mut v = Verifier::new(config(0.05, 2), local());
         assert_eq!(
             v.verdict(&[op("local", 1.0)], 0),
             accept(s(1.0), None, vec![])
         );
         assert_eq!(v.verdict(&[op("remote", 1.0)], 0), Verdict::Repeat);
         assert_eq!(
-            v.standing("remote"),
-            Standing::Probation { matched: 0 },
+            v.trust(&id("remote")),
+            Trust::Probation { matched: 0 },
             "a repeat request alone is no match"
         );
     }
@@ -310,7 +319,7 @@ mod tests {
     #[test]
     fn verification_off_trusts_everyone() {
         let mut v = Verifier::new(VerifyConfig::off(), []);
-        assert_eq!(v.standing("anyone"), Standing::Trusted);
+        assert_eq!(v.trust(&id("anyone")), Trust::Trusted);
         assert_eq!(
             v.verdict(&[op("anyone", 1.0)], 0),
             accept(s(1.0), None, vec![])
@@ -319,29 +328,29 @@ mod tests {
 
     #[test]
     fn probation_ends_after_the_configured_number_of_matches() {
-        let mut v = Verifier::new(config(0.05, 3), ["local".to_string()]);
+        let mut v = Verifier::new(config(0.05, 3), local());
         for i in 0..3 {
-            assert_eq!(v.standing("r"), Standing::Probation { matched: i });
+            assert_eq!(v.trust(&id("r")), Trust::Probation { matched: i });
             let ops = [op("r", 2.0), op("local", 2.0)];
             assert_eq!(v.verdict(&ops, 0), accept(s(2.0), None, vec![]));
         }
-        assert_eq!(v.standing("r"), Standing::Verified);
+        assert_eq!(v.trust(&id("r")), Trust::Verified);
     }
 
     #[test]
     fn a_result_that_differs_from_a_trusted_one_is_a_lie_whoever_answered_first() {
-        let mut v = Verifier::new(config(0.05, 3), ["local".to_string()]);
+        let mut v = Verifier::new(config(0.05, 3), local());
         let liar_first = [op("r", 1e12), op("local", 2.0)];
         assert_eq!(
             v.verdict(&liar_first, 0),
-            accept(s(2.0), None, vec!["r".into()])
+            accept(s(2.0), None, vec![id("r")])
         );
         // One bit of difference is a difference.
         let bit = f64::from_bits(2.0f64.to_bits() + 1);
         let liar_second = [op("local", 2.0), op("r2", bit)];
         assert_eq!(
             v.verdict(&liar_second, 0),
-            accept(s(2.0), None, vec!["r2".into()])
+            accept(s(2.0), None, vec![id("r2")])
         );
     }
 
@@ -351,18 +360,18 @@ mod tests {
         let two = [op("a", 1.0), op("b", 5.0)];
         assert_eq!(v.verdict(&two, 0), Verdict::Repeat);
         let three = [op("a", 1.0), op("b", 5.0), op("c", 1.0)];
-        assert_eq!(v.verdict(&three, 0), accept(s(1.0), None, vec!["b".into()]));
-        assert_eq!(v.standing("a"), Standing::Probation { matched: 1 });
-        assert_eq!(v.standing("c"), Standing::Probation { matched: 1 });
+        assert_eq!(v.verdict(&three, 0), accept(s(1.0), None, vec![id("b")]));
+        assert_eq!(v.trust(&id("a")), Trust::Probation { matched: 1 });
+        assert_eq!(v.trust(&id("c")), Trust::Probation { matched: 1 });
         let all_differ = [op("a", 1.0), op("b", 2.0), op("c", 3.0), op("d", 4.0)];
         assert_eq!(v.verdict(&all_differ, 0), Verdict::Disputed);
     }
 
     #[test]
     fn a_verified_worker_is_sampled_at_the_fraction_and_its_other_results_taken_on_trust() {
-        let mut v = Verifier::new(config(0.25, 1), ["local".to_string()]);
+        let mut v = Verifier::new(config(0.25, 1), local());
         v.verdict(&[op("r", 1.0), op("local", 1.0)], 0);
-        assert_eq!(v.standing("r"), Standing::Verified);
+        assert_eq!(v.trust(&id("r")), Trust::Verified);
         let n = 4000;
         let repeated = (0..n)
             .filter(|i| v.verdict(&[op("r", 1.0)], 3 + i % 2) == Verdict::Repeat)
@@ -370,15 +379,15 @@ mod tests {
         let share = repeated as f64 / n as f64;
         assert!((share - 0.25).abs() < 0.03, "repeated share {share}");
         assert_eq!(v.oldest_unconfirmed(), Some(3));
-        let (oldest, taken) = v.quarantine("r");
+        let (oldest, taken) = v.quarantine(&id("r"));
         assert_eq!((oldest, taken as usize), (Some(3), n as usize - repeated));
-        assert!(v.is_quarantined("r"));
+        assert!(v.is_quarantined(&id("r")));
         assert_eq!(v.oldest_unconfirmed(), None);
     }
 
     #[test]
     fn a_roll_back_forgets_the_results_taken_on_trust_from_its_generation_on() {
-        let mut v = Verifier::new(config(0.0001, 1), ["local".to_string()]);
+        let mut v = Verifier::new(config(0.0001, 1), local());
         for w in ["a", "b"] {
             v.verdict(&[op(w, 1.0), op("local", 1.0)], 0);
         }
@@ -389,17 +398,17 @@ mod tests {
         v.roll_back(3);
         // a's result of generation 2 stands; b's of 3 and a's of 5 went with the roll-back.
         assert_eq!(v.oldest_unconfirmed(), Some(2));
-        assert_eq!(v.quarantine("b"), (None, 0));
-        assert_eq!(v.quarantine("a"), (Some(2), 1));
+        assert_eq!(v.quarantine(&id("b")), (None, 0));
+        assert_eq!(v.quarantine(&id("a")), (Some(2), 1));
     }
 
     #[test]
     fn a_worker_that_left_has_its_trusted_results_kept() {
-        let mut v = Verifier::new(config(0.0001, 1), ["local".to_string()]);
+        let mut v = Verifier::new(config(0.0001, 1), local());
         v.verdict(&[op("r", 1.0), op("local", 1.0)], 0);
         v.verdict(&[op("r", 1.0)], 7);
         assert_eq!(v.oldest_unconfirmed(), Some(7));
-        v.forget("r");
+        v.forget(&id("r"));
         assert_eq!(v.oldest_unconfirmed(), None);
     }
 
