@@ -10,7 +10,9 @@
 //! worker lied and every liar caught had its lies undone; and that no trusted or honest worker is
 //! quarantined. `GGE_LIE_SCHEDULES=N` runs N schedules, `GGE_LIE_SEED=S` one.
 
-use coordinator::scheduler::{eval_id, Command, Event, QueryId, Scheduler, Task};
+use coordinator::scheduler::{
+    eval_id, Event, Order as Command, QueryId, Scheduler, Task, WorkerId,
+};
 use coordinator::verify::{Verifier, VerifyConfig};
 use protocol::message::{EvalItem, EvalReply, EvalRequest, EvalResult, Score, WorkerHello};
 use protocol::{Envelope, Message};
@@ -116,7 +118,11 @@ impl Run {
                         request,
                         ..
                     } => {
-                        let w = self.workers.iter().position(|x| x.id == worker).unwrap();
+                        let w = self
+                            .workers
+                            .iter()
+                            .position(|x| x.id == worker.as_str())
+                            .unwrap();
                         self.pending.push((query, w, request));
                     }
                     Command::Record { index, score } => {
@@ -212,10 +218,10 @@ fn schedule(seed: u64) -> Seen {
         probation: rng.random_range(1..=5),
     };
     let workers = workers(&mut rng, trusted, honest, liars);
-    let ids: Vec<String> = workers
+    let ids: Vec<WorkerId> = workers
         .iter()
         .filter(|w| w.kind == Kind::Trusted)
-        .map(|w| w.id.clone())
+        .map(|w| WorkerId::from(w.id.clone()))
         .collect();
     let scheduler = Scheduler::new(
         "lies".into(),
@@ -242,7 +248,7 @@ fn schedule(seed: u64) -> Seen {
         run.scheduler.handle(
             Duration::ZERO,
             Event::Hello {
-                worker: w.id.clone(),
+                worker: w.id.clone().into(),
                 hello,
             },
         );
@@ -265,7 +271,7 @@ fn schedule(seed: u64) -> Seen {
     let uncaught = check(&run, &config, size);
     Seen {
         rollbacks: u64::from(run.rollbacks),
-        quarantined: run.scheduler.counters.quarantined_workers,
+        quarantined: run.scheduler.counters().quarantined_workers,
         uncaught,
     }
 }
@@ -298,7 +304,7 @@ fn check(run: &Run, config: &VerifyConfig, size: usize) -> u64 {
         .workers
         .iter()
         .map(|w| w.id.as_str())
-        .filter(|w| run.scheduler.is_quarantined(w))
+        .filter(|w| run.scheduler.is_quarantined(&WorkerId::from(*w)))
         .collect();
     for w in &run.workers {
         if caught.contains(w.id.as_str()) && !matches!(w.kind, Kind::Liar { .. }) {

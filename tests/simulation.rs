@@ -11,8 +11,8 @@
 //! simulation -- --nocapture`.
 
 use coordinator::scheduler::{
-    eval_id, Command, Counters, Event, HelloFailure, QueryId, Scheduler, Task, Time, MAX_BATCH,
-    MAX_ERRORS_PER_EVALUATION,
+    eval_id, Counters, Event, HelloFailure, Order as Command, QueryId, Scheduler, Task, Time,
+    WorkerId, MAX_BATCH, MAX_ERRORS_PER_EVALUATION,
 };
 use protocol::message::{
     EvalFailure, EvalItem, EvalReply, EvalRequest, EvalResult, Score, WorkerHello,
@@ -111,7 +111,7 @@ struct Ledger {
     live: BTreeMap<QueryId, Live>,
     /// Answered requests whose stream is still open.
     streaming: BTreeMap<QueryId, Live>,
-    joined: BTreeMap<String, usize>,
+    joined: BTreeMap<WorkerId, usize>,
     generation: u32,
     tasks: Vec<Task>,
     accepted: Vec<Option<Score>>,
@@ -121,7 +121,7 @@ struct Ledger {
 
 #[derive(Debug, Clone)]
 struct Live {
-    worker: String,
+    worker: WorkerId,
     generation: u32,
     ids: Vec<u64>,
     deadline: Time,
@@ -240,7 +240,7 @@ impl Sim {
         self.ledger.settle_expected(&mut expected);
     }
 
-    fn on_send(&mut self, query: QueryId, worker: String, request: EvalRequest, lease: Duration) {
+    fn on_send(&mut self, query: QueryId, worker: WorkerId, request: EvalRequest, lease: Duration) {
         let Some(&w) = self.ledger.joined.get(&worker) else {
             self.fail(format!(
                 "request {query:?} sent to {worker}, which is not a joined worker"
@@ -435,7 +435,7 @@ impl Sim {
             })
         };
         let event = Event::Hello {
-            worker: worker.id.clone(),
+            worker: worker.id.clone().into(),
             hello,
         };
         let when = self.now + self.latency();
@@ -462,7 +462,7 @@ impl Sim {
         }
         if !self.workers[w].left_in_hang {
             let when = self.now + us(self.rng.random_range(0..2000));
-            self.at(when, Happening::Deliver(Event::Left { worker: id }));
+            self.at(when, Happening::Deliver(Event::Left { worker: id.into() }));
         }
     }
 
@@ -495,7 +495,7 @@ impl Sim {
                     self.at(self.now + length, Happening::Recover(w));
                     if length > LIVELINESS_LEASE {
                         self.workers[w].left_in_hang = true;
-                        let worker = self.workers[w].id.clone();
+                        let worker = self.workers[w].id.clone().into();
                         self.at(
                             self.now + LIVELINESS_LEASE,
                             Happening::Deliver(Event::Left { worker }),
@@ -612,7 +612,11 @@ impl Ledger {
         match event {
             Event::Hello { worker, hello } => match hello {
                 Ok(h) if h.simulator == SIMULATOR => {
-                    let w: usize = worker.trim_start_matches("sim-").parse().expect("a sim id");
+                    let w: usize = worker
+                        .as_str()
+                        .trim_start_matches("sim-")
+                        .parse()
+                        .expect("a sim id");
                     self.joined.insert(worker.clone(), w);
                 }
                 _ => self.counters.refused_workers += 1,
@@ -742,7 +746,7 @@ impl Ledger {
 
 /// Whether `r` answers request `l`: from its worker, its evaluations in order, finite fitness.
 fn answers(l: &Live, r: &EvalReply) -> bool {
-    r.worker_id == l.worker
+    r.worker_id == l.worker.as_str()
         && r.results.len() == l.ids.len()
         && r.results.iter().zip(&l.ids).all(|(res, id)| {
             res.eval_id == *id
@@ -867,10 +871,11 @@ fn simulate(seed: u64) -> (Counters, bool) {
             break;
         }
     }
-    if sim.scheduler.counters != sim.ledger.counters {
+    if sim.scheduler.counters() != &sim.ledger.counters {
         sim.fail(format!(
             "the counters say\n{:#?}\nthe schedule did\n{:#?}",
-            sim.scheduler.counters, sim.ledger.counters
+            sim.scheduler.counters(),
+            sim.ledger.counters
         ));
     }
     (sim.ledger.counters, sim.gave_up)
