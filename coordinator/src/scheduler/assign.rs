@@ -34,10 +34,7 @@ impl Scheduler {
                 free = free.saturating_sub(1);
                 (worker, batch)
             } else {
-                let Some(worker) = self.workers.idle() else {
-                    return;
-                };
-                let Some(indices) = self.straggler(now, &worker) else {
+                let Some((worker, indices)) = self.straggler_copy(now) else {
                     return;
                 };
                 self.counters.straggler_duplicates += indices.len() as u64;

@@ -132,10 +132,12 @@ impl Scheduler {
     /// unless another request holds them. A failed or refused one counts towards giving up.
     pub(super) fn settle(&mut self, query: QueryId, how: Settled, out: &mut Vec<Order>) {
         let lease = self.leases.remove(&query).expect("a live request");
+        let lost = how == Settled::Ended && lease.refused.is_none();
         if let Some(w) = self.workers.get_mut(&lease.worker) {
             w.requests -= 1;
+            w.suspect |= lost;
         }
-        if how == Settled::Ended && lease.refused.is_none() {
+        if lost {
             self.counters.lost_replies += 1;
             debug!(worker = %lease.worker, query = query.0, "no reply; sending its evaluations again");
         }
@@ -147,9 +149,31 @@ impl Scheduler {
         }
     }
 
+    /// When a request of this round becomes a straggler that an idle worker may copy (one
+    /// that did not give an opinion on all it holds), with nothing queued.
+    pub(super) fn straggler_wakeup(&self) -> Option<Time> {
+        let round = self.round.as_ref().filter(|r| r.queued() == 0)?;
+        self.leases
+            .values()
+            .filter(|l| {
+                let open = round.open_items(l);
+                let mut idle = self.workers.idle();
+                idle.any(|w| open.iter().any(|&i| !round.has_opinion(i, w)))
+            })
+            .map(Lease::straggler_at)
+            .min()
+    }
+
+    /// A copy for an idle worker: the first idle worker (by id) with a straggler to copy,
+    /// and the tasks it takes.
+    pub(super) fn straggler_copy(&self, now: Time) -> Option<(WorkerId, Vec<usize>)> {
+        let mut idle = self.workers.idle();
+        idle.find_map(|w| self.straggler(now, w).map(|tasks| (w.clone(), tasks)))
+    }
+
     /// The unanswered, singly held tasks of the oldest request of this round that has become
     /// a straggler by `now`, less those `worker` gave an opinion on.
-    pub(super) fn straggler(&self, now: Time, worker: &WorkerId) -> Option<Vec<usize>> {
+    fn straggler(&self, now: Time, worker: &WorkerId) -> Option<Vec<usize>> {
         let round = self.round.as_ref()?;
         self.leases
             .values()

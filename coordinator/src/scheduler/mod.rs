@@ -233,19 +233,13 @@ impl Scheduler {
     }
 
     /// When the scheduler next needs a [`Event::Tick`]: a lease's expiry, or a request's
-    /// becoming a straggler while a worker is idle and nothing is queued.
+    /// becoming a straggler that an idle worker may copy while nothing is queued.
     pub fn next_wakeup(&self) -> Option<Time> {
         let expiry = self.leases.values().map(|l| l.deadline).min();
-        let straggler = match &self.round {
-            Some(r) if self.workers.idle().is_some() && r.queued() == 0 => self
-                .leases
-                .values()
-                .filter(|l| !r.open_items(l).is_empty())
-                .map(Lease::straggler_at)
-                .min(),
-            _ => None,
-        };
-        [expiry, straggler].into_iter().flatten().min()
+        [expiry, self.straggler_wakeup()]
+            .into_iter()
+            .flatten()
+            .min()
     }
 }
 

@@ -511,3 +511,53 @@ fn eval_ids_name_generation_and_index() {
     assert_eq!(eval_id(0, 3), 3);
     assert_eq!(eval_id(2, 1), (2 << 32) | 1);
 }
+
+/// "a" answers its one task on probation; the repeat goes to the trusted "local", which then
+/// straggles, with "a" idle beside it.
+fn a_repeat_straggling_beside_the_worker_it_checks() -> Scheduler {
+    let mut s = verifying(&["local"], 0.05, 10);
+    s.handle(Duration::ZERO, hello("a"));
+    evaluations_take(&mut s, Duration::from_micros(50));
+    let (query, worker, ids) = sends(&s.start_round(Duration::ZERO, 0, tasks(1))).remove(0);
+    let reply = Ok(answer(&worker, &ids, score));
+    s.handle(Duration::ZERO, Event::Reply { query, reply });
+    s.handle(Duration::ZERO, Event::Ended { query });
+    let repeat = sends(&s.handle(Duration::ZERO, hello("local")));
+    assert_eq!(repeat.len(), 1, "the repeat goes to the trusted worker");
+    assert_eq!(repeat[0].1, "local");
+    s
+}
+
+#[test]
+fn a_straggler_that_only_the_worker_it_checks_could_copy_wakes_no_one() {
+    let mut s = a_repeat_straggling_beside_the_worker_it_checks();
+    // "a" may not check its own result: the next wake-up is the repeat's lease (2 s), not
+    // the straggler time, and a tick then sends nothing.
+    assert_eq!(s.next_wakeup(), Some(Duration::from_secs(2)));
+    assert!(s.handle(STRAGGLER_FLOOR, Event::Tick).is_empty());
+}
+
+#[test]
+fn a_straggler_is_copied_to_an_idle_worker_that_may_check_it_whatever_its_id() {
+    let mut s = a_repeat_straggling_beside_the_worker_it_checks();
+    // "b" sorts after "a", the idle worker that gave the opinion under check.
+    assert!(s.handle(Duration::ZERO, hello("b")).is_empty());
+    assert_eq!(s.next_wakeup(), Some(STRAGGLER_FLOOR));
+    let copies = sends(&s.handle(STRAGGLER_FLOOR, Event::Tick));
+    assert_eq!((copies.len(), copies[0].1.as_str()), (1, "b"), "{copies:?}");
+}
+
+#[test]
+fn a_worker_whose_request_ended_without_a_reply_yields_to_one_that_did_not() {
+    let mut s = scheduler();
+    s.handle(Duration::ZERO, hello("a"));
+    s.handle(Duration::ZERO, hello("b"));
+    let (query, worker, _) = sends(&s.start_round(Duration::ZERO, 0, tasks(1))).remove(0);
+    assert_eq!(worker, "a", "ties go to the first id");
+    // "a" may be a worker whose hello came after its liveliness ended: every request to it
+    // ends at once. The evaluation goes to "b", not back to "a" for ever.
+    let again = sends(&s.handle(Duration::ZERO, Event::Ended { query }));
+    assert_eq!(again.len(), 1, "{again:?}");
+    assert_eq!(again[0].1, "b");
+    assert_eq!(s.counters.lost_replies, 1);
+}

@@ -46,7 +46,8 @@ pub(super) struct WorkerState {
     pub(super) slots: usize,
     /// Requests in flight.
     pub(super) requests: usize,
-    /// After a time-out the worker gets one request at a time until it answers again.
+    /// After a time-out, or a request that ended without a reply, the worker gets one
+    /// request at a time, and only when no other worker has room, until it answers again.
     pub(super) suspect: bool,
 }
 
@@ -89,25 +90,31 @@ impl Workers {
         self.0.values().map(WorkerState::free_slots).sum()
     }
 
-    /// The worker not in `skip` with the most free capacity (ties to the first id).
+    /// The worker not in `skip` with the most free capacity (ties to the first id), a suspect
+    /// one only if no other has room: a worker whose hello came after its liveliness ended
+    /// looks alive, and loses at once every request it is sent.
     pub(super) fn pick(&self, skip: &BTreeSet<WorkerId>, pipelined: bool) -> Option<WorkerId> {
         self.0
             .iter()
             .filter(|(id, w)| w.requests < w.capacity(pipelined) && !skip.contains(*id))
             .min_by(|(a_id, a), (b_id, b)| {
-                (a.requests * b.capacity(pipelined))
-                    .cmp(&(b.requests * a.capacity(pipelined)))
+                a.suspect
+                    .cmp(&b.suspect)
+                    .then(
+                        (a.requests * b.capacity(pipelined))
+                            .cmp(&(b.requests * a.capacity(pipelined))),
+                    )
                     .then(a_id.cmp(b_id))
             })
             .map(|(id, _)| id.clone())
     }
 
-    /// The first worker with nothing to do that is not suspect.
-    pub(super) fn idle(&self) -> Option<WorkerId> {
+    /// The workers with nothing to do that are not suspect, in id order.
+    pub(super) fn idle(&self) -> impl Iterator<Item = &WorkerId> {
         self.0
             .iter()
-            .find(|(_, w)| w.requests == 0 && !w.suspect)
-            .map(|(id, _)| id.clone())
+            .filter(|(_, w)| w.requests == 0 && !w.suspect)
+            .map(|(id, _)| id)
     }
 }
 
