@@ -115,6 +115,38 @@ struct Outcome {
     stood_after_leaving: u64,
 }
 
+/// Workers of `kinds` with random profiles, and how many of them (the first) are pillars:
+/// never killed, never foreign, never refusing or failing, so that a generation always has a
+/// worker to finish it: the first trusted one, else the first two honest ones (two liars and
+/// one honest worker disagree; a second honest one settles it).
+fn workers(
+    rng: &mut ChaCha8Rng,
+    kinds: &[Kind],
+    faulty: f64,
+    verifying: bool,
+) -> (Vec<SimWorker>, usize) {
+    let pillars = match kinds.first() {
+        Some(Kind::Trusted) | None => 1,
+        _ if verifying => 2,
+        _ => 1,
+    };
+    let mut workers: Vec<SimWorker> = kinds
+        .iter()
+        .enumerate()
+        .map(|(i, &kind)| SimWorker::new(name(kind, i), profile(rng, kind, faulty)))
+        .collect();
+    for w in &mut workers[..pillars] {
+        w.profile = Profile {
+            foreign: false,
+            garbage_hello: false,
+            refuse: 0.0,
+            fail: 0.0,
+            ..w.profile.clone()
+        };
+    }
+    (workers, pillars)
+}
+
 /// One seeded schedule, run and checked.
 fn simulate(seed: u64) -> Outcome {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -138,28 +170,7 @@ fn simulate(seed: u64) -> Outcome {
         },
         false => VerifyConfig::off(),
     };
-    // Pillars: never killed, never foreign, never refusing or failing, so a generation always
-    // has a worker to finish it: the first trusted one, else the first two honest ones (two
-    // liars and one honest worker disagree; a second honest one settles it).
-    let pillars = match kinds.first() {
-        Some(Kind::Trusted) | None => 1,
-        _ if verifying => 2,
-        _ => 1,
-    };
-    let mut workers: Vec<SimWorker> = kinds
-        .iter()
-        .enumerate()
-        .map(|(i, &kind)| SimWorker::new(name(kind, i), profile(&mut rng, kind, faulty)))
-        .collect();
-    for w in &mut workers[..pillars] {
-        w.profile = Profile {
-            foreign: false,
-            garbage_hello: false,
-            refuse: 0.0,
-            fail: 0.0,
-            ..w.profile.clone()
-        };
-    }
+    let (workers, pillars) = workers(&mut rng, &kinds, faulty, verifying);
     let trusted: BTreeSet<WorkerId> = workers
         .iter()
         .filter(|w| w.profile.kind == Kind::Trusted)
@@ -184,9 +195,14 @@ fn simulate(seed: u64) -> Outcome {
         .filter(|k| matches!(k, Kind::Liar { .. }))
         .count();
     sim.run(generations, size, liars);
+    finish(&sim, verifying, config.fraction)
+}
+
+/// The end of a schedule run at `fraction`: its end state and counters checked; what it met.
+fn finish(sim: &Sim, verifying: bool, fraction: f64) -> Outcome {
     let (standing, stood_after_leaving) = match sim.gave_up {
         true => (0, 0),
-        false => sim.check_end(config.fraction),
+        false => sim.check_end(fraction),
     };
     if sim.scheduler.counters() != &sim.ledger.counters {
         sim.fail(format!(
