@@ -1,5 +1,5 @@
 //! The worker table: who is here with how many slots, who joins, who leaves, and which worker
-//! takes the next request (free capacity, suspects held to one request).
+//! takes the next request (free capacity; suspects held to one request, and picked last).
 
 use super::{HelloFailure, Order, QueryId, Scheduler, Settled};
 use protocol::message::WorkerHello;
