@@ -203,21 +203,19 @@ impl Verifier {
         let Some(s) = self.trust.get_mut(worker) else {
             return;
         };
-        if let Trust::Probation { matched } = *s {
-            *s = match matched + 1 >= self.config.probation {
-                true => Trust::Verified,
-                false => Trust::Probation {
-                    matched: matched + 1,
-                },
-            };
-            if *s == Trust::Verified {
-                info!(
-                    worker = worker.as_str(),
-                    matched = matched + 1,
-                    "worker verified: a sample of its results is repeated from now on"
-                );
-            }
-        }
+        let Trust::Probation { matched } = *s else {
+            return;
+        };
+        let matched = matched + 1;
+        *s = if matched >= self.config.probation {
+            info!(
+                worker = worker.as_str(),
+                matched, "worker verified: a sample of its results is repeated from now on"
+            );
+            Trust::Verified
+        } else {
+            Trust::Probation { matched }
+        };
     }
 
     /// Quarantines `worker`; the generations of its results taken on trust, oldest first, and
