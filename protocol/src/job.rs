@@ -2,6 +2,7 @@
 //! to — scene, layout, formula and phases checked against each other — with the texts workers
 //! receive and the digest that names them.
 
+use crate::extends;
 use crate::fitness::{FitnessSpec, Formula};
 use crate::ga::GaConfig;
 use crate::layout::{Layout, LayoutError};
@@ -96,10 +97,17 @@ pub struct Job {
 impl Job {
     pub fn load(path: &Path) -> Result<Self, JobError> {
         let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| JobError::Read {
+        let written = std::fs::read_to_string(path).map_err(|source| JobError::Read {
             origin: origin.clone(),
             source,
         })?;
+        let text = extends::flatten(path, &written)?;
+        // An extending job's lines are those of the flattened text (base and overlay merged).
+        let origin = if text == written {
+            origin
+        } else {
+            format!("{origin} (flattened with the file it extends)")
+        };
         let mut includes = Includes::new();
         let named = toml::from_str::<JobFile>(&text).ok();
         if let Some(robot) = named.as_ref().and_then(|f| f.scene.robot_file()) {

@@ -4,7 +4,8 @@
 //! worker both build on these types, so a job means the same thing on every machine.
 //!
 //! A job is read in one direction, each module using only those above it:
-//! - the texts and where their errors are: [`source`];
+//! - the texts and where their errors are: [`source`], and job files that extend others
+//!   ([`extends`]);
 //! - the pieces every layer shares: genes ([`gene`]), decoded networks and channels
 //!   ([`network`]), fitness formulas ([`fitness`]);
 //! - the tables as written: robot descriptions ([`robot`], [`urdf`]), the `[network]` table
@@ -14,6 +15,7 @@
 //! - the [`job`], which compiles all of them against each other;
 //! - and what travels: [`message`], [`keys`], and [`dot`] for pictures of a network.
 
+pub mod extends;
 pub mod source;
 
 pub mod fitness;

@@ -37,7 +37,7 @@
 
 use crate::boxes::box_index;
 use protocol::network::ChannelKind;
-use protocol::network::{ActionKind, Network, NodeKind, StrategyFn, ROOT};
+use protocol::network::{Action, ActionKind, Network, NodeKind, StrategyFn, ROOT};
 use std::cmp::Ordering;
 
 /// Tolerance on trigger times, so a trigger at 0.5 s starts on the step at 15·(1/30) s.
@@ -406,128 +406,11 @@ impl Executor {
         let graph = Graph::new(network)?;
         let first_action = 1 + network.subnetworks.len();
         let first_reset = first_action + network.actions.len();
-        let restarts = network
-            .resets
-            .iter()
-            .map(|r| match node_index(network, &r.restart) {
-                Ok(i) if i < first_action => Ok(i),
-                _ => Err(NetworkError::BadRestart {
-                    reset: r.name.clone(),
-                    restart: r.restart.clone(),
-                }),
-            })
+        let restarts = restarts_of(network, first_action)?;
+        let runs = application_order(network, first_action)?
+            .into_iter()
+            .map(|i| run_of(network, i, first_action + i, sensors, channels))
             .collect::<Result<Vec<_>, _>>()?;
-        let mut keyed = Vec::with_capacity(network.actions.len());
-        for (i, a) in network.actions.iter().enumerate() {
-            let mut key = subnetwork_path(network, &a.name, a.subnetwork.as_deref())?;
-            key.push((a.priority, first_action + i));
-            keyed.push((key, i));
-        }
-        keyed.sort_by(|a, b| path_order(&a.0, &b.0));
-        let mut runs = Vec::with_capacity(network.actions.len());
-        for (_, i) in keyed {
-            let a = &network.actions[i];
-            let sensor = |name: &str| {
-                sensors.iter().position(|s| *s == name).ok_or_else(|| {
-                    protocol::LayoutError::UnknownSensor {
-                        action: a.name.clone(),
-                        sensor: name.to_string(),
-                        known: sensors.join(", "),
-                    }
-                })
-            };
-            let channel = channels
-                .iter()
-                .position(|(c, _)| *c == a.channel)
-                .ok_or_else(|| {
-                    protocol::LayoutError::unknown_channel(&a.name, &a.channel, channels)
-                })?;
-            let (law, kind) = match &a.kind {
-                ActionKind::Strategy {
-                    input,
-                    input_norm,
-                    function,
-                    scale,
-                } => (
-                    Law::Strategy {
-                        input: sensor(input)?,
-                        norm: *input_norm,
-                        function: *function,
-                        gain: scale * network.force_scale,
-                    },
-                    "strategy",
-                ),
-                ActionKind::Pid {
-                    input,
-                    setpoint,
-                    kp,
-                    ki,
-                    kd,
-                } => (
-                    Law::Pid {
-                        input: sensor(input)?,
-                        setpoint: *setpoint,
-                        kp: *kp,
-                        ki: *ki,
-                        kd: *kd,
-                        integral: 0.0,
-                        previous: None,
-                    },
-                    "pid",
-                ),
-                ActionKind::Boxes { force, right, .. } => (
-                    Law::Boxes {
-                        state: [
-                            sensor("x")?,
-                            sensor("x_dot")?,
-                            sensor("theta")?,
-                            sensor("theta_dot")?,
-                        ],
-                        force: *force,
-                        right: right.clone(),
-                    },
-                    "boxes",
-                ),
-                ActionKind::Hold {
-                    target,
-                    max_torque,
-                    urgency,
-                } => (
-                    Law::Hold {
-                        angle: *target,
-                        max_torque: *max_torque,
-                        urgency: urgency.max(0.0),
-                    },
-                    "hold",
-                ),
-                ActionKind::Free { .. } => (Law::Free, "free"),
-            };
-            let needs = match law {
-                Law::Hold { .. } | Law::Free => ChannelKind::Target,
-                _ => ChannelKind::Effort,
-            };
-            let takes = channels[channel].1;
-            if takes != needs {
-                let name = |k| match k {
-                    ChannelKind::Effort => "an effort",
-                    ChannelKind::Target => "a target",
-                };
-                return Err(NetworkError::WrongChannel {
-                    action: a.name.clone(),
-                    channel: a.channel.clone(),
-                    kind,
-                    takes: name(takes),
-                    needs: name(needs),
-                });
-            }
-            runs.push(Run {
-                node: first_action + i,
-                time: a.time(),
-                channel,
-                law,
-                applied: false,
-            });
-        }
         let kinds: Vec<ChannelKind> = channels.iter().map(|(_, k)| *k).collect();
         let mut executor = Self {
             graph,
@@ -638,4 +521,161 @@ impl Executor {
     pub fn driven(&self) -> &[bool] {
         &self.driven
     }
+}
+
+/// Per reset: the node its restart triggers (the root or a subnetwork).
+fn restarts_of(network: &Network, first_action: usize) -> Result<Vec<usize>, NetworkError> {
+    network
+        .resets
+        .iter()
+        .map(|r| match node_index(network, &r.restart) {
+            Ok(i) if i < first_action => Ok(i),
+            _ => Err(NetworkError::BadRestart {
+                reset: r.name.clone(),
+                restart: r.restart.clone(),
+            }),
+        })
+        .collect()
+}
+
+/// The actions' indices in application order: by their subnetworks' priorities from the top
+/// level down, then their own (ties: layout order).
+fn application_order(network: &Network, first_action: usize) -> Result<Vec<usize>, NetworkError> {
+    let mut keyed = Vec::with_capacity(network.actions.len());
+    for (i, a) in network.actions.iter().enumerate() {
+        let mut key = subnetwork_path(network, &a.name, a.subnetwork.as_deref())?;
+        key.push((a.priority, first_action + i));
+        keyed.push((key, i));
+    }
+    keyed.sort_by(|a, b| path_order(&a.0, &b.0));
+    Ok(keyed.into_iter().map(|(_, i)| i).collect())
+}
+
+/// Action `i` (node `node`) resolved against the scene's sensors and channels.
+fn run_of(
+    network: &Network,
+    i: usize,
+    node: usize,
+    sensors: &[&str],
+    channels: &[(&str, ChannelKind)],
+) -> Result<Run, NetworkError> {
+    let a = &network.actions[i];
+    let channel = channels
+        .iter()
+        .position(|(c, _)| *c == a.channel)
+        .ok_or_else(|| protocol::LayoutError::unknown_channel(&a.name, &a.channel, channels))?;
+    let (law, kind) = law_of(a, sensors, network.force_scale)?;
+    check_channel(a, &law, kind, channels[channel].1)?;
+    Ok(Run {
+        node,
+        time: a.time(),
+        channel,
+        law,
+        applied: false,
+    })
+}
+
+/// An action's control law, its sensors resolved, and the name of its kind for errors.
+fn law_of(
+    a: &Action,
+    sensors: &[&str],
+    force_scale: f64,
+) -> Result<(Law, &'static str), NetworkError> {
+    let sensor = |name: &str| {
+        sensors.iter().position(|s| *s == name).ok_or_else(|| {
+            protocol::LayoutError::UnknownSensor {
+                action: a.name.clone(),
+                sensor: name.to_string(),
+                known: sensors.join(", "),
+            }
+        })
+    };
+    Ok(match &a.kind {
+        ActionKind::Strategy {
+            input,
+            input_norm,
+            function,
+            scale,
+        } => (
+            Law::Strategy {
+                input: sensor(input)?,
+                norm: *input_norm,
+                function: *function,
+                gain: scale * force_scale,
+            },
+            "strategy",
+        ),
+        ActionKind::Pid {
+            input,
+            setpoint,
+            kp,
+            ki,
+            kd,
+        } => (
+            Law::Pid {
+                input: sensor(input)?,
+                setpoint: *setpoint,
+                kp: *kp,
+                ki: *ki,
+                kd: *kd,
+                integral: 0.0,
+                previous: None,
+            },
+            "pid",
+        ),
+        ActionKind::Boxes { force, right, .. } => (
+            Law::Boxes {
+                state: [
+                    sensor("x")?,
+                    sensor("x_dot")?,
+                    sensor("theta")?,
+                    sensor("theta_dot")?,
+                ],
+                force: *force,
+                right: right.clone(),
+            },
+            "boxes",
+        ),
+        ActionKind::Hold {
+            target,
+            max_torque,
+            urgency,
+        } => (
+            Law::Hold {
+                angle: *target,
+                max_torque: *max_torque,
+                urgency: urgency.max(0.0),
+            },
+            "hold",
+        ),
+        ActionKind::Free { .. } => (Law::Free, "free"),
+    })
+}
+
+/// Refuses an action on a channel of the other kind: holds and frees take target channels,
+/// every other law effort channels.
+fn check_channel(
+    a: &Action,
+    law: &Law,
+    kind: &'static str,
+    takes: ChannelKind,
+) -> Result<(), NetworkError> {
+    let needs = match law {
+        Law::Hold { .. } | Law::Free => ChannelKind::Target,
+        _ => ChannelKind::Effort,
+    };
+    if takes == needs {
+        return Ok(());
+    }
+    let name = |k| match k {
+        ChannelKind::Effort => "an effort",
+        ChannelKind::Target => "a target",
+    };
+    Err(NetworkError::WrongChannel {
+        action: a.name.clone(),
+        channel: a.channel.clone(),
+        kind,
+        takes: name(takes),
+        needs: name(needs),
+    })
 }

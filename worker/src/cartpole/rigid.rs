@@ -91,7 +91,13 @@ impl Rigid {
         mb.forward_kinematics(&world.bodies, false);
         mb.update_rigid_bodies(&mut world.bodies, true);
 
-        // The bodies' own velocities, consistent with the generalised ones.
+        let mut rigid = Self { world, cart, pole };
+        rigid.set_body_velocities(initial, l);
+        rigid
+    }
+
+    /// The bodies' own velocities, consistent with the generalised ones of `initial`.
+    fn set_body_velocities(&mut self, initial: State, l: f32) {
         let r = Vector::new(
             l * (initial.theta as f32).sin(),
             l * (initial.theta as f32).cos(),
@@ -99,11 +105,9 @@ impl Rigid {
         );
         let omega = Vector::new(0.0, 0.0, -(initial.theta_dot as f32));
         let cart_v = Vector::new(initial.x_dot as f32, 0.0, 0.0);
-        world.bodies[cart].set_linvel(cart_v, false);
-        world.bodies[pole].set_linvel(cart_v + omega.cross(r), false);
-        world.bodies[pole].set_angvel(omega, false);
-
-        Self { world, cart, pole }
+        self.world.bodies[self.cart].set_linvel(cart_v, false);
+        self.world.bodies[self.pole].set_linvel(cart_v + omega.cross(r), false);
+        self.world.bodies[self.pole].set_angvel(omega, false);
     }
 
     pub fn state(&self) -> State {
