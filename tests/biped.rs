@@ -76,11 +76,14 @@ fn a_two_phase_biped_run_is_the_same_on_two_workers_and_in_process() {
     );
 }
 
-/// What the walked line of a gait replay says: `walked D m in T s, N steps, fell: yes|no`.
+/// What the walked line of a gait replay says: `walked D m in T s (V m/s), N steps of L m,
+/// clearance C m, fell: yes|no`.
 struct Walk {
     metres: f64,
     seconds: f64,
     steps: u32,
+    step_length: f64,
+    clearance: f64,
     fell: bool,
 }
 
@@ -92,13 +95,15 @@ fn walk(line: &str) -> Walk {
             .and_then(|w| w.parse().ok())
             .unwrap_or_else(|| panic!("not a walked line: {line}"))
     };
-    // walked D m in T s N steps fell: no
-    assert!(line.starts_with("walked ") && fields.len() == 10, "{line}");
+    // walked D m in T s (V m/s) N steps of L m clearance C m fell: no
+    assert!(line.starts_with("walked ") && fields.len() == 18, "{line}");
     Walk {
         metres: number(1),
         seconds: number(4),
-        steps: number(6) as u32,
-        fell: fields[9] == "yes",
+        steps: number(8) as u32,
+        step_length: number(11),
+        clearance: number(14),
+        fell: fields[17] == "yes",
     }
 }
 
@@ -148,6 +153,9 @@ fn the_stepping_phase_evolves_a_biped_that_walks() {
     assert!(!w.fell, "the champion fell: {line}");
     assert!(w.metres >= 0.3, "the champion walked too little: {line}");
     assert!(w.steps >= 5, "the champion took too few steps: {line}");
+    // Honest steps (docs/robots.md): feet lifted clear of the ground, landing well ahead.
+    assert!(w.step_length >= 0.05, "steps too short: {line}");
+    assert!(w.clearance >= 0.02, "feet too low: {line}");
     // The run printed and kept the same walk.
     let summary = read(&out, "summary.toml");
     assert!(summary.contains(line), "{summary}");

@@ -114,8 +114,10 @@ pub fn episode_of(
     Ok(episode)
 }
 
-/// For a scene with a gait: `walked D m in T s, S steps, fell: yes|no`, the gait body's forward
-/// distance, the time simulated, the alternating footsteps and whether the robot fell.
+/// For a scene with a gait: `walked D m in T s (V m/s), S steps of L m, clearance C m, fell:
+/// yes|no`: the gait body's forward distance, the time simulated and the mean speed, the
+/// footsteps (docs/robots.md: alternating, the sole 1 cm up, landing 1 cm ahead), their mean
+/// length and the mean highest clearance of their soles, and whether the robot fell.
 pub fn walk_line(job: &Job, e: &Evaluation) -> Option<String> {
     match job.scene() {
         protocol::scene::Scene::Robot(r) if r.spec.gait.is_some() => {}
@@ -129,9 +131,12 @@ pub fn walk_line(job: &Job, e: &Evaluation) -> Option<String> {
     };
     let fell = if get("fallen") > 0.5 { "yes" } else { "no" };
     Some(format!(
-        "walked {:.2} m in {:.1} s, {} steps, fell: {fell}",
+        "walked {:.2} m in {:.1} s ({:.3} m/s), {} steps of {:.2} m, clearance {:.3} m, fell: {fell}",
         get("distance"),
         get("time"),
-        get("footsteps")
+        get("distance") / get("time"),
+        get("footsteps"),
+        get("step_length"),
+        get("clearance"),
     ))
 }

@@ -107,7 +107,7 @@ pub struct Summary {
     pub evaluations_per_second: f64,
     pub dispatch: Counters,
     /// For a walking robot, the champion's replay (`replay.csv`, `[simulation] replay_seconds`):
-    /// `walked D m in T s, S steps, fell: yes|no`.
+    /// `walked D m in T s (V m/s), S steps of L m, clearance C m, fell: yes|no`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub walk: Option<String>,
 }
