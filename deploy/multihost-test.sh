@@ -7,17 +7,16 @@
 #   deploy/multihost-test.sh        (as root; uses target/release/coordinator and its `worker`
 #                                    command, the build `cargo test --release` makes; builds it if absent)
 #
-# Cases: direct (workers connect to the coordinator), router (everyone a client of a zenohd;
-# skipped with the command to install it when zenohd is not on PATH or in .tools/bin), refused (a
+# Cases: direct (workers connect to the coordinator), router (everyone a client of the
+# project's router, `coordinator router`, with deploy/zenohd-usrpwd.json5), refused (a
 # worker with a wrong password and one without credentials never join), lying (a worker that
 # answers every evaluation with 1e12 is quarantined by the coordinator's verification against its
 # own local worker; the run is undisturbed). The runs use user-password authentication over TCP:
 # zenoh 1.10.2's TLS link can abort a process when a link is cut (eclipse-zenoh/zenoh#2557);
 # mutual TLS is tested without cuts in tests/lab.rs.
 # Exits 0 only if no case failed. Where namespaces cannot be made it says SKIPPED and why and
-# exits 0, and without zenohd the router case says SKIPPED; but where the run requires the lab
-# (GGE_CI=1, which .ci/run sets, or GGE_REQUIRE_NETNS=1) or zenohd (GGE_CI=1, or
-# GGE_REQUIRE_ZENOHD=1, which scripts/test sets once it has installed it), either is a failure.
+# exits 0, but where the run requires the lab (GGE_CI=1, which .ci/run sets, or
+# GGE_REQUIRE_NETNS=1) that is a failure.
 set -uo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 bin=${GGE_BIN_DIR:-$repo/target/release}
@@ -25,7 +24,7 @@ generations=${MULTIHOST_GENERATIONS:-200}
 tag=g$$
 work=$(mktemp -d -t gge-multihost.XXXXXX)   # under $TMPDIR
 declare -A addr=([coord]=10.77.0.1 [router]=10.77.0.2 [w1]=10.77.0.11 [w2]=10.77.0.12 [rogue]=10.77.0.13)
-pids=() failed=0 router_skipped=0 bridge="$tag-br"
+pids=() failed=0 bridge="$tag-br"
 
 say() { echo "multihost-test: $*"; }
 # required VAR: whether this run must have the piece VAR names (GGE_CI=1 requires every piece).
@@ -209,25 +208,13 @@ case_refused() {
 }
 
 case_router() {
-  local zenohd
-  zenohd=$(command -v zenohd || ls "$repo/.tools/bin/zenohd" 2> /dev/null)
-  if [ -z "$zenohd" ]; then
-    local why="no zenohd (cargo install zenohd --version 1.10.2 --locked --root $repo/.tools)"
-    if required GGE_REQUIRE_ZENOHD; then
-      say "FAIL [router]: $why, and this run requires it (GGE_CI=1 or GGE_REQUIRE_ZENOHD=1)"
-      return 1
-    fi
-    say "SKIPPED [router]: $why"
-    router_skipped=1
-    return 0
-  fi
   local c line; c=$(creds router); line=$(head -n1 "$c/usrpwd")
   sed -e "s|/etc/gge/credentials|$c|" -e "s|tcp/0.0.0.0:7447|tcp/${addr[router]}:7447|" \
     -e "s|\"USER\"|\"${line%%:*}\"|" -e "s|\"PASSWORD\"|\"${line#*:}\"|" \
     "$repo/deploy/zenohd-usrpwd.json5" > "$work/zenohd.json5"
-  start router "$work/router-zenohd.log" "$zenohd" -c "$work/zenohd.json5"
+  start router "$work/router.log" "$bin/coordinator" router -c "$work/zenohd.json5"
   local ep="tcp/${addr[router]}:7447"
-  say "[router] $("$zenohd" --version 2>&1 | grep -o "zenohd v[0-9.]*" | head -n1) at $ep"
+  say "[router] coordinator router at $ep"
   run_job router "--mode client --connect $ep --local-workers 0 --min-workers 2" client "$ep"
 }
 
@@ -242,6 +229,5 @@ stop_all
 case_lying || failed=1
 stop_all
 passed="all cases passed"
-[ $router_skipped = 0 ] || passed="the other cases passed, the router case was SKIPPED"
 say "$( [ $failed = 0 ] && echo "$passed" || echo "some case FAILED (KEEP=1 keeps $work)") in $((SECONDS - t0)) s"
 exit $failed

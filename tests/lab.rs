@@ -1,6 +1,7 @@
 //! Lab deployment on loopback: mutual TLS made by deploy/make-certs.sh admits the lab's workers
 //! and refuses others (each says why in one line), a worker whose endpoint is down says so and
-//! joins once it is up, and a run through a real `zenohd` router when one is installed.
+//! joins once it is up, runs through the project's router (`coordinator router`) with and
+//! without TLS access control, and one through a real `zenohd` where one is installed.
 
 mod support;
 
@@ -114,26 +115,39 @@ fn a_worker_whose_endpoint_is_down_says_so_and_joins_once_it_is_up() {
     assert_eq!(read(&out, "generations.csv"), quiet);
 }
 
-/// `zenohd` in .tools/bin or on PATH. Without it `test` is skipped, saying so on the
-/// terminal, or fails where the run requires it (scripts/test installed it: `GGE_REQUIRE_ZENOHD=1`,
-/// or CI: `GGE_CI=1`).
+/// `zenohd` in .tools/bin or on PATH, for the one interoperability case with a real `zenohd`:
+/// the project's own router (`coordinator router`) serves every other router test. Without it
+/// `test` is not run and says so on the terminal; `GGE_REQUIRE_ZENOHD=1` makes that a failure
+/// (CI does not install zenohd).
 fn zenohd(test: &str) -> Option<PathBuf> {
     let local = repo().join(".tools/bin/zenohd");
     let found = Some(local)
         .filter(|p| p.is_file())
         .or_else(|| on_path("zenohd"));
     if found.is_none() {
-        let why = "no zenohd in .tools/bin or on PATH (scripts/test installs it: cargo install \
-                   zenohd --version 1.10.2 --locked --root .tools)";
-        skip("GGE_REQUIRE_ZENOHD", &format!("lab::{test}"), why);
+        let test = format!("lab::{test}");
+        assert!(
+            std::env::var("GGE_REQUIRE_ZENOHD").as_deref() != Ok("1"),
+            "{test}: no zenohd in .tools/bin or on PATH, and GGE_REQUIRE_ZENOHD=1"
+        );
+        let line = format!(
+            "\nNOT RUN {test}: no zenohd in .tools/bin or on PATH (the interoperability case; \
+             cargo install zenohd --version 1.10.2 --locked --root .tools runs it)\n"
+        );
+        let _ = std::io::Write::write_all(&mut std::io::stderr(), line.as_bytes());
     }
     found
 }
 
-/// Starts `zenohd` with `deploy/zenohd.json5`, or with `deploy/zenohd-tls.json5` and the router
-/// credentials in `tls`, listening on a port it picks itself; returns it and the endpoint it
-/// says it can be reached at.
-fn start_zenohd(zenohd: &Path, dir: &Path, tls: Option<&Path>) -> (Proc, String) {
+/// A Zenoh router: the project's own (`coordinator router`) or an installed `zenohd`.
+enum Router {
+    Ours,
+    Zenohd(PathBuf),
+}
+
+/// Starts `router` with `deploy/zenohd.json5`, or with `deploy/zenohd-tls.json5` and the router
+/// credentials in `tls`, listening on a port it picks itself; returns it and its endpoint.
+fn start_router(router: &Router, dir: &Path, tls: Option<&Path>) -> (Proc, String) {
     let config = dir.join("zenohd.json5");
     let (file, proto) = match tls {
         Some(_) => ("deploy/zenohd-tls.json5", "tls"),
@@ -148,7 +162,15 @@ fn start_zenohd(zenohd: &Path, dir: &Path, tls: Option<&Path>) -> (Proc, String)
         text = text.replace("/etc/gge/credentials", &creds.display().to_string());
     }
     std::fs::write(&config, text).unwrap();
-    let mut child = Command::new(zenohd)
+    let (mut command, says) = match router {
+        Router::Ours => {
+            let mut c = Command::new(COORDINATOR);
+            c.arg("router");
+            (c, "listening on ")
+        }
+        Router::Zenohd(path) => (Command::new(path), "can be reached at: "),
+    };
+    let mut child = command
         .arg("-c")
         .arg(&config)
         .env("RUST_LOG", "info")
@@ -158,28 +180,19 @@ fn start_zenohd(zenohd: &Path, dir: &Path, tls: Option<&Path>) -> (Proc, String)
         .spawn()
         .unwrap();
     let rx = lines_of(child.stdout.take().expect("piped stdout"));
-    let router = Proc::new(child);
-    let line = line_with(&rx, &format!("can be reached at: {proto}/127.0.0.1:"));
-    let endpoint = line
-        .split("reached at: ")
-        .nth(1)
-        .unwrap()
-        .trim()
-        .to_string();
-    (router, endpoint)
+    let process = Proc::new(child);
+    let line = line_with(&rx, &format!("{says}{proto}/127.0.0.1:"));
+    let endpoint = line.split(says).nth(1).unwrap().trim().to_string();
+    (process, endpoint)
 }
 
 /// Two runs of different jobs, as clients of one router, share two workers (as clients too):
 /// each run's `generations.csv` is its undisturbed one.
-#[test]
-fn two_runs_share_workers_through_a_real_zenohd_router() {
-    let Some(zenohd) = zenohd("two_runs_share_workers_through_a_real_zenohd_router") else {
-        return;
-    };
+fn two_runs_share_workers(router: &Router) {
     let tmp = tempfile::tempdir().unwrap();
     let quiet_a = run_with_workers(JOB, 2, &tmp.path().join("quiet-a"));
     let quiet_b = run_with_workers("pendulum-divzero.toml", 2, &tmp.path().join("quiet-b"));
-    let (_router, endpoint) = start_zenohd(&zenohd, tmp.path(), None);
+    let (_router, endpoint) = start_router(router, tmp.path(), None);
     let client = ["--mode", "client", "--connect", endpoint.as_str()];
     let run = |job_file: &str, out: &Path| {
         let job = job(job_file);
@@ -200,15 +213,25 @@ fn two_runs_share_workers_through_a_real_zenohd_router() {
     assert_eq!(read(&dir_b, "generations.csv"), quiet_b);
 }
 
+#[test]
+fn two_runs_share_workers_through_our_router() {
+    two_runs_share_workers(&Router::Ours);
+}
+
+/// The same through a real `zenohd` 1.10, where one is installed: our processes speak to it.
+#[test]
+fn two_runs_share_workers_through_a_real_zenohd_router() {
+    if let Some(zenohd) = zenohd("two_runs_share_workers_through_a_real_zenohd_router") {
+        two_runs_share_workers(&Router::Zenohd(zenohd));
+    }
+}
+
 /// Through a router with mutual TLS and deploy/zenohd-tls.json5's access-control rules, a
 /// process holding a lab worker's certificate runs as a coordinator but gets no worker: its
 /// queries to `gge/worker/**` are dropped by the router, while the real coordinator's run
 /// completes undisturbed.
 #[test]
 fn a_worker_certificate_may_not_ask_workers_for_evaluations() {
-    let Some(zenohd) = zenohd("a_worker_certificate_may_not_ask_workers_for_evaluations") else {
-        return;
-    };
     let tmp = tempfile::tempdir().unwrap();
     let quiet = run_with_workers(JOB, 2, &tmp.path().join("quiet"));
     let lab = tmp.path().join("lab");
@@ -216,7 +239,7 @@ fn a_worker_certificate_may_not_ask_workers_for_evaluations() {
         &lab,
         &["coordinator=coord", "router=router", "w1", "w2", "w3"],
     );
-    let (_router, endpoint) = start_zenohd(&zenohd, tmp.path(), Some(&lab.join("router")));
+    let (_router, endpoint) = start_router(&Router::Ours, tmp.path(), Some(&lab.join("router")));
     let creds = |host: &str| lab.join(host).display().to_string();
     let client = |c: String| {
         vec![

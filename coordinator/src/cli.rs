@@ -30,6 +30,8 @@ pub enum Command {
     Compare(CompareArgs),
     /// Measure dispatch: a short and a long job in process and through local workers, side by side.
     Bench(BenchArgs),
+    /// Run a Zenoh router for a lab (zenohd's configuration keys; no separate zenohd needed).
+    Router(crate::router::RouterArgs),
     /// Serve evaluations as a worker (how the coordinator starts its local workers).
     #[command(hide = true)]
     Worker(WorkerArgs),

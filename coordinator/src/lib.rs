@@ -16,6 +16,7 @@ pub mod render;
 pub mod replay;
 pub mod report;
 pub mod rollback;
+pub mod router;
 pub mod run;
 pub mod scheduler;
 pub mod verify;

@@ -36,6 +36,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             println!("{}", coordinator::bench::bench(args, shutdown).await?);
         }
         Some(Command::Replay(args)) => replay(args)?,
+        Some(Command::Router(args)) => coordinator::router::serve(args, shutdown).await?,
         None => {
             let (job, resume) = cli.run.load_job()?;
             if cli.run.describe {
