@@ -30,6 +30,9 @@ pub enum Command {
     Compare(CompareArgs),
     /// Measure dispatch: a short and a long job in process and through local workers, side by side.
     Bench(BenchArgs),
+    /// Plan a biped's gait from its description: key postures by inverse kinematics, a seeded
+    /// search for plans that survive perturbation, and a job with their ranges (docs/gait-plan.md).
+    GaitPlan(GaitPlanArgs),
     /// Serve evaluations as a worker (how the coordinator starts its local workers).
     #[command(hide = true)]
     Worker(WorkerArgs),
@@ -59,6 +62,64 @@ pub struct ReplayArgs {
     pub trials: Option<u32>,
     #[command(flatten)]
     pub pictures: crate::render::PictureArgs,
+}
+
+/// `coordinator gait-plan`: a biped job's ranges from a robot description.
+#[derive(Debug, Clone, clap::Args)]
+pub struct GaitPlanArgs {
+    /// The robot description: our TOML, or a URDF (by its `.urdf` name).
+    #[arg(long, default_value = "scenarios/robots/biped.toml")]
+    pub robot: PathBuf,
+    /// The job whose network the plan fills in: its direct leg actions with evolved targets,
+    /// grouped by subnetwork and trigger into the six key postures.
+    #[arg(long, default_value = "scenarios/biped.toml")]
+    pub template: PathBuf,
+    /// The feet, `LEFT,RIGHT` body names (default: the template's `[scene.gait] feet`).
+    #[arg(long)]
+    pub feet: Option<String>,
+    /// Where to write the planned job.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The planned job's name (default: `--out`'s file stem).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Set one of the plan's numbers before the search, `NAME=VALUE` (repeatable; `--list` names them).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub set: Vec<String>,
+    /// Print the plan's numbers with what they are, and exit.
+    #[arg(long)]
+    pub list: bool,
+    /// Simulated episodes the search may spend (0: write the given plan, unsearched).
+    #[arg(long, default_value_t = 0)]
+    pub budget: u32,
+    /// Perturbed episodes per plan that walks as planned.
+    #[arg(long, default_value_t = 4)]
+    pub trials: u32,
+    /// Each planned angle is perturbed by up to this many rad in a trial.
+    #[arg(long, default_value_t = 0.01)]
+    pub perturb: f64,
+    /// A searched number is drawn as itself times 1 + spread·U(−1, 1).
+    #[arg(long, default_value_t = 0.1)]
+    pub spread: f64,
+    /// The search's seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Footsteps a 20-s episode must take without falling to count as walking.
+    #[arg(long, default_value_t = 4.0)]
+    pub min_steps: f64,
+    /// Half-width of each planned target's init interval (rad).
+    #[arg(long, default_value_t = 0.01)]
+    pub init_width: f64,
+    /// Half-width of each planned target's feasible interval (rad), cut to the joint's stops.
+    #[arg(long, default_value_t = 0.09)]
+    pub feasible_width: f64,
+    /// Threads for the simulations (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Also simulate the planned genome and the template's (each gene at its init middle) in
+    /// every phase, and print the per-gene differences from the template.
+    #[arg(long)]
+    pub compare: bool,
 }
 
 #[derive(Debug, clap::Args)]

@@ -7,6 +7,7 @@ pub mod cli;
 pub mod compare;
 pub mod dispatch;
 pub mod ga;
+pub mod gait_plan;
 pub mod held_out;
 pub mod local;
 pub mod network_svg;

@@ -36,6 +36,9 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             println!("{}", coordinator::bench::bench(args, shutdown).await?);
         }
         Some(Command::Replay(args)) => replay(args)?,
+        Some(Command::GaitPlan(args)) => {
+            coordinator::gait_plan::command::run(&args, &mut |line| println!("{line}"))?
+        }
         None => {
             let (job, resume) = cli.run.load_job()?;
             if cli.run.describe {
