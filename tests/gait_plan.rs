@@ -146,7 +146,8 @@ fn feet_that_are_no_bodies_are_refused_by_name() {
         message.contains("r_foot"),
         "the bodies are listed: {message}"
     );
-    assert!(!a.out.exists(), "a refused plan wrote {}", a.out.display());
+    let out = a.out.clone().unwrap();
+    assert!(!out.exists(), "a refused plan wrote {}", out.display());
     let b = args(dir.path(), &["--feet", "l_foot"]);
     let message = command::plan(&b, &mut |_| {}).err().unwrap().to_string();
     assert!(message.contains("`l_foot`"), "{message}");

@@ -77,9 +77,9 @@ pub struct GaitPlanArgs {
     /// The feet, `LEFT,RIGHT` body names (default: the template's `[scene.gait] feet`).
     #[arg(long)]
     pub feet: Option<String>,
-    /// Where to write the planned job.
-    #[arg(long)]
-    pub out: PathBuf,
+    /// Where to write the planned job (its robot is named relative to it).
+    #[arg(long, required_unless_present = "list")]
+    pub out: Option<PathBuf>,
     /// The planned job's name (default: `--out`'s file stem).
     #[arg(long)]
     pub name: Option<String>,
@@ -110,8 +110,9 @@ pub struct GaitPlanArgs {
     /// Half-width of each planned target's init interval (rad).
     #[arg(long, default_value_t = 0.01)]
     pub init_width: f64,
-    /// Half-width of each planned target's feasible interval (rad), cut to the joint's stops.
-    #[arg(long, default_value_t = 0.09)]
+    /// Half-width of each planned target's feasible interval (rad), cut to the joint's stops:
+    /// scenarios/biped.toml's 0.1 is 0.09 beyond the init interval.
+    #[arg(long, default_value_t = 0.1)]
     pub feasible_width: f64,
     /// Threads for the simulations (default: one per core).
     #[arg(long)]

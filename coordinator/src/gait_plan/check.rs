@@ -52,13 +52,17 @@ pub fn summary(d: &[GeneDifference]) -> String {
     } else {
         (targets[n / 2 - 1].middle + targets[n / 2].middle) / 2.0
     };
+    let same = targets.iter().filter(|g| g.middle < 5e-5).count();
+    let bounds = targets.iter().fold(0.0, |m: f64, g| m.max(g.bounds));
+    let others = d
+        .iter()
+        .filter(|g| !g.name.ends_with(".target"))
+        .fold(0.0, |m: f64, g| m.max(g.bounds));
     let mut out = format!(
-        "{n} target genes: init centre differs from the template's by max {:.4} rad, median {median:.4} rad; \
-         other genes' largest bound difference {:.4}\nlargest:",
+        "{n} target genes: init centre differs from the template's by max {:.4} rad, median \
+         {median:.4} rad ({same} of {n} the same to 4 decimals); largest bound difference \
+         {bounds:.4} rad; other genes' largest bound difference {others:.4}\nlargest:",
         targets[0].middle,
-        d.iter()
-            .filter(|g| !g.name.ends_with(".target"))
-            .fold(0.0, |m: f64, g| m.max(g.bounds)),
     );
     for g in targets.iter().take(5) {
         out += &format!(" {} {:.4};", g.name, g.middle);

@@ -25,6 +25,11 @@ fn positive(what: &'static str, x: f64) -> Result<f64, GaitPlanError> {
     }
 }
 
+/// `--out`, which only `--list` goes without.
+fn out_of(args: &GaitPlanArgs) -> Result<&Path, GaitPlanError> {
+    args.out.as_deref().ok_or(GaitPlanError::NoOut)
+}
+
 /// The template's text with any `extends` chain flattened.
 fn template_text(path: &Path) -> Result<String, GaitPlanError> {
     let origin = path.display().to_string();
@@ -34,6 +39,7 @@ fn template_text(path: &Path) -> Result<String, GaitPlanError> {
 
 /// The planner and the starting numbers (the defaults with `--set` applied) of `args`.
 pub fn planner(args: &GaitPlanArgs) -> Result<(Planner, Numbers), GaitPlanError> {
+    let out = out_of(args)?;
     let (robot, robot_text) = load_robot(&args.robot)?;
     let template_origin = args.template.display().to_string();
     let text = template_text(&args.template)?;
@@ -45,19 +51,16 @@ pub fn planner(args: &GaitPlanArgs) -> Result<(Planner, Numbers), GaitPlanError>
     for s in &args.set {
         numbers = numbers.with(s)?;
     }
-    let dir = args.out.parent().unwrap_or(Path::new(""));
+    let dir = out.parent().unwrap_or(Path::new(""));
     let name = args.name.clone().unwrap_or_else(|| {
-        let stem = args
-            .out
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned());
+        let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned());
         stem.unwrap_or_else(|| "gait-plan".to_string())
     });
     let planner = Planner {
         robot_name: relative(dir, &args.robot),
         robot_text,
         name,
-        origin: args.out.display().to_string(),
+        origin: out.display().to_string(),
         width: positive("--init-width", args.init_width)?,
         reach: positive("--feasible-width", args.feasible_width)?,
         robot,
@@ -92,28 +95,37 @@ pub fn plan(args: &GaitPlanArgs, log: &mut dyn FnMut(String)) -> Result<Outcome,
     } else {
         search::search(&planner, &numbers, &options, log)?
     };
-    std::fs::write(&args.out, &found.best.text)
-        .map_err(|e| GaitPlanError::Write(args.out.display().to_string(), e))?;
+    let out = out_of(args)?;
+    std::fs::write(out, &found.best.text)
+        .map_err(|e| GaitPlanError::Write(out.display().to_string(), e))?;
     Ok(Outcome {
         found,
-        out: args.out.clone(),
+        out: out.to_path_buf(),
     })
 }
 
 /// `coordinator gait-plan`: `--list`, or the plan written and summed up (and compared).
 pub fn run(args: &GaitPlanArgs, log: &mut dyn FnMut(String)) -> Result<(), GaitPlanError> {
     if args.list {
-        log(Numbers::default().describe());
+        let mut numbers = Numbers::default();
+        for s in &args.set {
+            numbers = numbers.with(s)?;
+        }
+        log(numbers.describe());
         return Ok(());
     }
     let outcome = plan(args, log)?;
     let f = &outcome.found;
-    log(format!(
-        "{} plans, {} episodes; the best: {}",
-        f.plans,
-        f.evaluations,
-        search::line(&f.score)
-    ));
+    if f.evaluations == 0 {
+        log("the plan of the given numbers, unsearched (--budget 0)".to_string());
+    } else {
+        log(format!(
+            "{} plans, {} episodes; the best: {}",
+            f.plans,
+            f.evaluations,
+            search::line(&f.score)
+        ));
+    }
     log(format!("its numbers:\n{}", f.best.numbers.describe()));
     log(format!("planned job: {}", outcome.out.display()));
     if args.compare {

@@ -43,6 +43,8 @@ pub enum GaitPlanError {
     Planned(JobError),
     #[error("the planned genome does not simulate: {0}")]
     Evaluation(String),
+    #[error("--out is required: where to write the planned job")]
+    NoOut,
     #[error("{0} must be a positive number, found {1}")]
     Positive(&'static str, f64),
 }

@@ -136,6 +136,46 @@ fn leg_axis(
     Ok(None)
 }
 
+/// A key posture's place, (subnetwork index, 0 for the behaviour's first stage or 1 for the
+/// stage an action's end triggers), and its actions: (index, right leg?, axis).
+type Groups = Vec<((usize, usize), Vec<(usize, bool, usize)>)>;
+
+/// The direct leg actions with evolved targets of `file`, grouped by key posture, unsorted.
+fn groups(
+    origin: &str,
+    robot: &Robot,
+    legs: &Legs,
+    file: &JobFile,
+) -> Result<Groups, TemplateError> {
+    let net = &file.network;
+    let order = |s: &str| net.subnetworks.iter().position(|n| n.name == s);
+    let mut found: Groups = Vec::new();
+    for (i, a) in net.actions.iter().enumerate() {
+        let evolved = matches!(a.target, Some(GeneSpec::Evolved { .. }));
+        let Some(sub) = a.subnetwork.as_deref().and_then(order) else {
+            continue;
+        };
+        if a.kind != ActionType::Direct || !evolved {
+            continue;
+        }
+        let Some((right, axis)) = leg_axis(origin, robot, legs, a)? else {
+            continue;
+        };
+        let trigger = net.vectors.iter().find(|v| v.to == a.name).ok_or_else(|| {
+            TemplateError::Untriggered {
+                origin: origin.to_string(),
+                action: a.name.clone(),
+            }
+        })?;
+        let key = (sub, usize::from(order(&trigger.from).is_none()));
+        match found.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, v)) => v.push((i, right, axis)),
+            None => found.push((key, vec![(i, right, axis)])),
+        }
+    }
+    Ok(found)
+}
+
 impl Template {
     /// The template `text` (named `origin` in errors) read against the legs of `robot`.
     pub fn read(
@@ -147,31 +187,7 @@ impl Template {
         let file: JobFile = toml::from_str(text)
             .map_err(|e| TemplateError::Syntax(origin.to_string(), e.to_string()))?;
         let net = &file.network;
-        let order = |s: &str| net.subnetworks.iter().position(|n| n.name == s);
-        let mut found: Vec<((usize, usize), Vec<(usize, bool, usize)>)> = Vec::new();
-        for (i, a) in net.actions.iter().enumerate() {
-            let evolved = matches!(a.target, Some(GeneSpec::Evolved { .. }));
-            let Some(sub) = a.subnetwork.as_deref().and_then(order) else {
-                continue;
-            };
-            if a.kind != ActionType::Direct || !evolved {
-                continue;
-            }
-            let Some((right, axis)) = leg_axis(origin, robot, legs, a)? else {
-                continue;
-            };
-            let trigger = net.vectors.iter().find(|v| v.to == a.name).ok_or_else(|| {
-                TemplateError::Untriggered {
-                    origin: origin.to_string(),
-                    action: a.name.clone(),
-                }
-            })?;
-            let key = (sub, usize::from(order(&trigger.from).is_none()));
-            match found.iter_mut().find(|(k, _)| *k == key) {
-                Some((_, v)) => v.push((i, right, axis)),
-                None => found.push((key, vec![(i, right, axis)])),
-            }
-        }
+        let mut found = groups(origin, robot, legs, &file)?;
         found.sort_by_key(|(k, _)| *k);
         if found.len() != 6 {
             let groups: Vec<String> = found
