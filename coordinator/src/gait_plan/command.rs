@@ -5,7 +5,7 @@ use super::check::{self, PhaseRun};
 use super::legs::Legs;
 use super::numbers::Numbers;
 use super::search::{self, Found, SearchOptions};
-use super::template::Template;
+use super::template::{Template, TemplateError};
 use super::{feet_of, load_robot, relative, GaitPlanError, Planner};
 use crate::cli::GaitPlanArgs;
 use protocol::Job;
@@ -43,6 +43,9 @@ pub fn planner(args: &GaitPlanArgs) -> Result<(Planner, Numbers), GaitPlanError>
     let (robot, robot_text) = load_robot(&args.robot)?;
     let template_origin = args.template.display().to_string();
     let text = template_text(&args.template)?;
+    // A template that does not parse says so, not that it names no feet.
+    toml::from_str::<protocol::job::JobFile>(&text)
+        .map_err(|e| TemplateError::Syntax(template_origin.clone(), e.to_string()))?;
     let feet = feet_of(args.feet.as_deref(), Some(&text))?;
     let legs = Legs::find(&robot, [&feet[0], &feet[1]])
         .map_err(|e| GaitPlanError::Legs(args.robot.display().to_string(), e))?;
@@ -96,8 +99,11 @@ pub fn plan(args: &GaitPlanArgs, log: &mut dyn FnMut(String)) -> Result<Outcome,
         search::search(&planner, &numbers, &options, log)?
     };
     let out = out_of(args)?;
-    std::fs::write(out, &found.best.text)
-        .map_err(|e| GaitPlanError::Write(out.display().to_string(), e))?;
+    let write = |e| GaitPlanError::Write(out.display().to_string(), e);
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(write)?;
+    }
+    std::fs::write(out, &found.best.text).map_err(write)?;
     Ok(Outcome {
         found,
         out: out.to_path_buf(),
