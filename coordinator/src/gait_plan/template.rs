@@ -328,9 +328,15 @@ impl Template {
             gap: numbers.gap,
             end: self.schedule.end,
         };
-        let actions = doc["network"]["actions"]
-            .as_array_of_tables_mut()
-            .expect("a template with planned actions has [[network.actions]]");
+        let inline = || {
+            let m = "the actions must be written as [[network.actions]] tables for the plan to rewrite them";
+            TemplateError::Syntax(self.origin.clone(), m.to_string())
+        };
+        let actions = doc
+            .get_mut("network")
+            .and_then(|n| n.get_mut("actions"))
+            .and_then(|a| a.as_array_of_tables_mut())
+            .ok_or_else(inline)?;
         for p in &self.planned {
             let (leg, angles) = if p.right {
                 (&legs.right, &postures[p.posture].right)
@@ -339,7 +345,7 @@ impl Template {
             };
             let c = round(angles[p.axis], 4);
             let (init, feasible) = ranges(c, width, reach, leg.axes[p.axis].limits);
-            let t = actions.get_mut(p.index).expect("planned from this file");
+            let t = actions.get_mut(p.index).ok_or_else(inline)?;
             let mut target = InlineTable::new();
             target.insert("init", pair(init).into());
             target.insert("feasible", pair(feasible).into());
