@@ -174,3 +174,36 @@ fn the_search_is_the_same_for_the_same_seed_and_differs_for_another() {
     let (_, _, log3) = run("4");
     assert_ne!(log1[1..], log3[1..], "the seed changes nothing");
 }
+
+#[test]
+fn the_binary_writes_a_plan_and_refuses_a_foot_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sub/planned.toml");
+    let run = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_coordinator"))
+            .arg("gait-plan")
+            .arg("--robot")
+            .arg(root().join("scenarios/robots/biped.toml"))
+            .arg("--template")
+            .arg(root().join("scenarios/biped.toml"))
+            .arg("--out")
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let refused = run(&["--feet", "l_foot,nope"]);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success());
+    assert!(stderr.contains("`nope` is not a body"), "{stderr}");
+    assert!(!out.exists());
+    let written = run(&[]);
+    let stdout = String::from_utf8_lossy(&written.stdout);
+    assert!(
+        written.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&written.stderr)
+    );
+    assert!(stdout.contains("planned job:"), "{stdout}");
+    Job::load(&out).unwrap();
+}
