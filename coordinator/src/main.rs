@@ -37,6 +37,9 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Some(Command::Replay(args)) => replay(args)?,
         Some(Command::Router(args)) => coordinator::router::serve(args, shutdown).await?,
+        Some(Command::GaitPlan(args)) => {
+            coordinator::gait_plan::command::run(&args, &mut |line| println!("{line}"))?
+        }
         None => {
             let (job, resume) = cli.run.load_job()?;
             if cli.run.describe {
