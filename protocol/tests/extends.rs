@@ -84,12 +84,7 @@ value = { fixed = 0.0 }
 "#,
     );
     let job = Job::load(&child).unwrap_or_else(|e| panic!("{e}"));
-    let genes: Vec<&str> = job
-        .layout()
-        .genes()
-        .iter()
-        .map(|g| g.name.as_str())
-        .collect();
+    let genes = common::gene_names(&job);
     assert_eq!(
         genes,
         ["push.function", "push.scale"],

@@ -39,12 +39,7 @@ fn base() -> String {
 #[test]
 fn strategy_layout_has_four_genes() {
     let job = Job::load(&scenario("pendulum-strategy.toml")).unwrap();
-    let names: Vec<_> = job
-        .layout()
-        .genes()
-        .iter()
-        .map(|g| g.name.as_str())
-        .collect();
+    let names = common::gene_names(&job);
     assert_eq!(
         names,
         [

@@ -82,12 +82,7 @@ fn unguided_generator_gives_the_structure_of_table_4_4() {
 #[test]
 fn guided_quadruped_has_the_layout_of_table_4_5() {
     let job = test_job("quadruped-guided.toml");
-    let genes: Vec<&str> = job
-        .layout()
-        .genes()
-        .iter()
-        .map(|g| g.name.as_str())
-        .collect();
+    let genes = common::gene_names(&job);
     assert_eq!(
         genes.len(),
         32,
@@ -130,12 +125,7 @@ value = {{ fixed = 1.0 }}
 "#
     ));
     let job = Job::parse(&text, "t.toml").unwrap_or_else(|e| panic!("{e}"));
-    let genes: Vec<&str> = job
-        .layout()
-        .genes()
-        .iter()
-        .map(|g| g.name.as_str())
-        .collect();
+    let genes = common::gene_names(&job);
     assert_eq!(
         genes,
         [
@@ -246,12 +236,7 @@ value = {{ fixed = 0.0 }}
 "#
     ));
     let job = Job::parse(&text, "t.toml").unwrap_or_else(|e| panic!("{e}"));
-    let genes: Vec<&str> = job
-        .layout()
-        .genes()
-        .iter()
-        .map(|g| g.name.as_str())
-        .collect();
+    let genes = common::gene_names(&job);
     assert_eq!(
         genes,
         [

@@ -580,7 +580,7 @@ pub fn wait_line(rx: &Receiver<String>, needle: &str, seen: &mut Vec<String>) ->
 }
 
 /// Whether this run must have the piece `var` names: `GGE_CI=1` (.ci/run sets it: every piece)
-/// or `var=1` (scripts/test sets `GGE_REQUIRE_BROWSER`, `GGE_REQUIRE_ZENOHD` once it has
+/// or `var=1` (scripts/test sets `GGE_REQUIRE_BROWSER` once it has
 /// installed or found the tool).
 pub fn required(var: &str) -> bool {
     ["GGE_CI", var]

@@ -26,3 +26,12 @@ pub fn line_of(text: &str, needle: &str) -> usize {
         .unwrap_or_else(|| panic!("`{needle}` is not in the text"));
     Source::new("", text).line_at(at)
 }
+
+/// The names of a job's genes, in layout order.
+pub fn gene_names(job: &Job) -> Vec<&str> {
+    job.layout()
+        .genes()
+        .iter()
+        .map(|g| g.name.as_str())
+        .collect()
+}
