@@ -125,16 +125,9 @@ fn zenohd(test: &str) -> Option<PathBuf> {
         .filter(|p| p.is_file())
         .or_else(|| on_path("zenohd"));
     if found.is_none() {
-        let test = format!("lab::{test}");
-        assert!(
-            std::env::var("GGE_REQUIRE_ZENOHD").as_deref() != Ok("1"),
-            "{test}: no zenohd in .tools/bin or on PATH, and GGE_REQUIRE_ZENOHD=1"
-        );
-        let line = format!(
-            "\nNOT RUN {test}: no zenohd in .tools/bin or on PATH (the interoperability case; \
-             cargo install zenohd --version 1.10.2 --locked --root .tools runs it)\n"
-        );
-        let _ = std::io::Write::write_all(&mut std::io::stderr(), line.as_bytes());
+        let why = "no zenohd in .tools/bin or on PATH (the interoperability case; cargo install \
+                   zenohd --version 1.10.2 --locked --root .tools runs it)";
+        not_run("GGE_REQUIRE_ZENOHD", &format!("lab::{test}"), why);
     }
     found
 }

@@ -600,6 +600,17 @@ pub fn skip(var: &str, test: &str, why: &str) {
     let _ = std::io::Write::write_all(&mut std::io::stderr(), line.as_bytes());
 }
 
+/// An optional test whose tool is missing (`why`): fails only when `var=1` (not with `GGE_CI`,
+/// which does not install it), else says `NOT RUN` and why on the terminal.
+pub fn not_run(var: &str, test: &str, why: &str) {
+    assert!(
+        std::env::var(var).as_deref() != Ok("1"),
+        "{test}: {why}, and {var}=1"
+    );
+    let line = format!("\nNOT RUN {test}: {why}\n");
+    let _ = std::io::Write::write_all(&mut std::io::stderr(), line.as_bytes());
+}
+
 /// A loopback port the test holds from start to end, so that no other process can take it in
 /// between: first bound but not listening (a connection to it is refused, as to a port nothing
 /// listens on: "the endpoint is down"), then, once [`HeldPort::relay_to`] has named a
