@@ -431,6 +431,15 @@ impl Gait {
     }
 }
 
+/// A robot description read by its origin's name: URDF when it ends in `.urdf`, else our TOML.
+pub fn parse_robot(description: Source) -> Result<Robot, JobError> {
+    if description.origin.ends_with(".urdf") {
+        crate::urdf::parse(description)
+    } else {
+        Robot::parse(description)
+    }
+}
+
 impl RobotSceneSpec {
     /// The built-in measurements, in the order an evaluation reports them: the
     /// [`ROBOT_MEASUREMENTS`], then with a gait the [`GAIT_MEASUREMENTS`].
@@ -477,12 +486,7 @@ impl RobotSceneSpec {
             .join(&self.robot)
             .display()
             .to_string();
-        let description = Source::new(&origin, text);
-        let robot = if self.robot.ends_with(".urdf") {
-            crate::urdf::parse(description)
-        } else {
-            Robot::parse(description)
-        }?;
+        let robot = parse_robot(Source::new(&origin, text))?;
         self.check_against(&robot)
             .map_err(|m| job.invalid("[scene", m))?;
         Ok(RobotScene {

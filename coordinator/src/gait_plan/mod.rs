@@ -53,12 +53,7 @@ pub enum GaitPlanError {
 pub fn load_robot(path: &Path) -> Result<(Robot, String), GaitPlanError> {
     let origin = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| GaitPlanError::Read(origin.clone(), e))?;
-    let source = Source::new(&origin, &text);
-    let robot = if origin.ends_with(".urdf") {
-        protocol::urdf::parse(source)?
-    } else {
-        Robot::parse(source)?
-    };
+    let robot = protocol::scene::parse_robot(Source::new(&origin, &text))?;
     Ok((robot, text))
 }
 
