@@ -123,12 +123,7 @@ pub fn walk_line(job: &Job, e: &Evaluation) -> Option<String> {
         protocol::scene::Scene::Robot(r) if r.spec.gait.is_some() => {}
         _ => return None,
     }
-    let get = |name: &str| {
-        e.measurements
-            .iter()
-            .find(|(n, _)| n == name)
-            .map_or(f64::NAN, |(_, v)| *v)
-    };
+    let get = |name: &str| e.measurement(name);
     let fell = if get("fallen") > 0.5 { "yes" } else { "no" };
     Some(format!(
         "walked {:.2} m in {:.1} s ({:.3} m/s), {} steps of {:.2} m, clearance {:.3} m, fell: {fell}",

@@ -71,6 +71,16 @@ pub struct Evaluation {
     pub steps: u32,
 }
 
+impl Evaluation {
+    /// The measurement `name`, NaN when the scene has none of that name.
+    pub fn measurement(&self, name: &str) -> f64 {
+        self.measurements
+            .iter()
+            .find(|(n, _)| n == name)
+            .map_or(f64::NAN, |(_, v)| *v)
+    }
+}
+
 /// What the coordinator keeps of an evaluation: the fitness and its flags (the measurements
 /// stay on the worker; a replay recomputes them).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

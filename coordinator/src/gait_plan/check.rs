@@ -1,7 +1,6 @@
 //! How a planned job compares with another (the template it was written into): each gene's
 //! largest range difference, and the plan genome's walk.
 
-use super::search::measurement;
 use super::{GaitPlanError, Planner};
 use protocol::Job;
 
@@ -110,10 +109,10 @@ pub fn phases(job: &Job) -> Result<Vec<PhaseRun>, GaitPlanError> {
                     .get(p)
                     .map_or("all".to_string(), |ph| ph.name.clone()),
                 seconds: f64::from(job.steps_of(p)) * job.dt(),
-                fallen: measurement(&e, "fallen") > 0.5,
-                fall_time: measurement(&e, "fall_time"),
-                distance: measurement(&e, "distance"),
-                footsteps: measurement(&e, "footsteps"),
+                fallen: e.measurement("fallen") > 0.5,
+                fall_time: e.measurement("fall_time"),
+                distance: e.measurement("distance"),
+                footsteps: e.measurement("footsteps"),
             })
         })
         .collect()

@@ -42,16 +42,9 @@ impl Score {
     }
 }
 
-pub fn measurement(e: &Evaluation, name: &str) -> f64 {
-    e.measurements
-        .iter()
-        .find(|(n, _)| n == name)
-        .map_or(f64::NAN, |(_, v)| *v)
-}
-
 /// Whether an episode walked: no fall, and at least `min_steps` footsteps.
 pub fn walked(e: &Evaluation, min_steps: f64) -> bool {
-    measurement(e, "fallen") < 0.5 && measurement(e, "footsteps") >= min_steps
+    e.measurement("fallen") < 0.5 && e.measurement("footsteps") >= min_steps
 }
 
 /// The genome `base` with each of `angles` moved by U(−width, width) (trial `trial`'s draw, the
@@ -109,7 +102,7 @@ pub fn score(
     let mut s = Score {
         walked: u32::from(walked(&own, o.min_steps)),
         tried: 1,
-        distance: measurement(&own, "distance"),
+        distance: own.measurement("distance"),
     };
     if s.walked == 0 || o.trials == 0 {
         return Ok((s, 1));
@@ -121,7 +114,7 @@ pub fn score(
     let runs = evaluate_all(&made.job, &genomes, o.threads)?;
     s.walked += runs.iter().filter(|e| walked(e, o.min_steps)).count() as u32;
     s.tried += o.trials;
-    let sum: f64 = runs.iter().map(|e| measurement(e, "distance")).sum::<f64>() + s.distance;
+    let sum: f64 = runs.iter().map(|e| e.measurement("distance")).sum::<f64>() + s.distance;
     s.distance = sum / f64::from(s.tried);
     Ok((s, 1 + o.trials))
 }
