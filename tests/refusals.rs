@@ -1,7 +1,8 @@
 //! A real worker refuses what it must not evaluate, each time with a `Refused` reply that names
 //! the reason: a job whose text does not have the digest asked for, a request that is not an
-//! evaluation, a frame that does not decode; and it says in its log when the coordinator asking
-//! for its hello runs another physics build.
+//! evaluation, a frame that does not decode, a request cut into chunks wrongly; and it says in
+//! its log when the coordinator asking for its hello runs another physics build. It answers a
+//! request of several chunks in parts, each part as soon as it is done.
 
 mod support;
 
@@ -26,13 +27,13 @@ async fn session() -> (zenoh::Session, u16) {
     (session, port)
 }
 
-/// A worker connected to `port`, its stderr lines on the receiver.
-fn logged_worker(port: u16) -> (Proc, Receiver<String>) {
+/// A worker with `slots` connected to `port`, its stderr lines on the receiver.
+fn logged_worker(port: u16, slots: &str) -> (Proc, Receiver<String>) {
     let connect = format!("tcp/127.0.0.1:{port}");
     let args = [
         "worker",
         "--slots",
-        "1",
+        slots,
         "--id",
         WORKER,
         "--connect",
@@ -46,6 +47,8 @@ async fn ask(session: &zenoh::Session, key: String, payload: Vec<u8>) -> Vec<Mes
     let replies = session
         .get(key)
         .payload(payload)
+        // Every reply, as the coordinator reads them (the default keeps the last per key).
+        .consolidation(zenoh::query::ConsolidationMode::None)
         .timeout(Duration::from_secs(20))
         .await
         .unwrap();
@@ -65,16 +68,16 @@ fn refusal(replies: &[Message]) -> String {
 }
 
 fn request(digest: &str) -> Vec<u8> {
-    Envelope::encode(&Message::Evaluate(EvalRequest {
-        run_id: RUN.into(),
-        job_digest: digest.into(),
-        evals: vec![EvalItem {
+    Envelope::encode(&Message::Evaluate(EvalRequest::one_chunk(
+        RUN.into(),
+        digest.into(),
+        vec![EvalItem {
             eval_id: 1,
             genome: vec![0.5, 0.0, 0.0],
             seed: 1,
             phase: 0,
         }],
-    }))
+    )))
     .unwrap()
 }
 
@@ -83,7 +86,7 @@ fn a_worker_refuses_a_foreign_job_a_non_evaluation_and_garbage_and_says_why() {
     let runtime = tokio::runtime::Runtime::new().unwrap();
     runtime.block_on(async {
         let (session, port) = session().await;
-        let (_worker, log) = logged_worker(port);
+        let (_worker, log) = logged_worker(port, "1");
         // Its liveliness token is declared after its queryables.
         let token = session
             .liveliness()
@@ -142,6 +145,78 @@ fn a_worker_refuses_a_foreign_job_a_non_evaluation_and_garbage_and_says_why() {
         let reason = refusal(&ask(&session, keys::worker_eval(WORKER), vec![0xde, 0xad]).await);
         assert!(!reason.is_empty());
         eprintln!("the worker refused garbage with: {reason}");
+        session.close().await.unwrap();
+    });
+}
+
+/// Serves job file `name` to workers under its digest; the digest and the job.
+async fn serve_job(session: &zenoh::Session, name: &str) -> (String, Job) {
+    let text = std::fs::read_to_string(job(name)).unwrap();
+    let digest = Job::digest_of(&text, &Default::default());
+    let bundle = Envelope::encode(&Message::Job(JobBundle {
+        digest: digest.clone(),
+        source: text.clone(),
+        includes: Default::default(),
+    }))
+    .unwrap();
+    let served = session
+        .declare_queryable(keys::job(RUN, &digest))
+        .await
+        .unwrap();
+    tokio::spawn(async move {
+        while let Ok(q) = served.recv_async().await {
+            let _ = q.reply(q.key_expr().clone(), bundle.clone()).await;
+        }
+    });
+    (digest.clone(), Job::parse(&text, name).unwrap())
+}
+
+#[test]
+fn a_request_of_two_chunks_is_answered_in_parts_and_a_wrong_cut_is_refused() {
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let (session, port) = session().await;
+        let (_worker, _log) = logged_worker(port, "2");
+        let token = session
+            .liveliness()
+            .declare_subscriber(keys::worker(WORKER))
+            .history(true)
+            .await
+            .unwrap();
+        tokio::time::timeout(Duration::from_secs(30), token.recv_async())
+            .await
+            .expect("the worker's token within 30 s")
+            .unwrap();
+        let (digest, parsed) = serve_job(&session, "pendulum-short.toml").await;
+        let genes = parsed.layout().genes().len();
+        let evals: Vec<EvalItem> = (0..6)
+            .map(|eval_id| EvalItem {
+                eval_id,
+                genome: vec![0.1; genes],
+                seed: eval_id,
+                phase: 0,
+            })
+            .collect();
+        let mut request = EvalRequest::one_chunk(RUN.into(), digest, evals);
+        request.chunks = vec![3, 3];
+        request.reply_every = 2;
+        let frame = Envelope::encode(&Message::Evaluate(request.clone())).unwrap();
+        let replies = ask(&session, keys::worker_eval(WORKER), frame).await;
+        // Each chunk in a part of 2 and a part of 1, each part's evaluations in order.
+        let mut parts: Vec<Vec<u64>> = replies
+            .iter()
+            .map(|m| match m {
+                Message::Reply(r) => r.results.iter().map(|x| x.eval_id).collect(),
+                other => panic!("{other:?}"),
+            })
+            .collect();
+        parts.sort();
+        assert_eq!(parts, [vec![0, 1], vec![2], vec![3, 4], vec![5]]);
+
+        request.chunks = vec![3, 2];
+        let frame = Envelope::encode(&Message::Evaluate(request)).unwrap();
+        let reason = refusal(&ask(&session, keys::worker_eval(WORKER), frame).await);
+        assert_eq!(reason, "chunks of [3, 2] evaluations in a request of 6");
         session.close().await.unwrap();
     });
 }

@@ -5,9 +5,9 @@ use crate::scheduler::{
     Counters, Event, Failing, HelloFailure, Order, QueryId, Scheduler, Task, WorkerId,
 };
 use crate::verify::Verifier;
-use protocol::message::{Score, WorkerHello};
+use protocol::message::{EvalRequest, Score, WorkerHello};
 use protocol::{keys, Envelope, Message};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 use tokio::task::AbortHandle;
@@ -16,7 +16,7 @@ use tracing::{instrument, warn};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::sample::SampleKind;
-use zenoh::Session;
+use zenoh::{Session, Wait};
 
 /// How often a generation with no live worker says so.
 const NO_WORKER_NOTICE: Duration = Duration::from_secs(10);
@@ -50,20 +50,58 @@ pub struct Dispatcher {
     session: Session,
     scheduler: Scheduler,
     origin: Instant,
-    events_tx: mpsc::UnboundedSender<Event>,
-    events_rx: mpsc::UnboundedReceiver<Event>,
-    /// The reading task of each request in flight, to stop when the scheduler cancels it.
-    queries: HashMap<QueryId, AbortHandle>,
+    inputs_tx: mpsc::UnboundedSender<Input>,
+    inputs_rx: mpsc::UnboundedReceiver<Input>,
+    /// The scheduler's requests in each query on the bus, by the query's number.
+    wires: HashMap<u64, Wire>,
+    next_wire: u64,
     /// Set when the scheduler asks for a roll-back; ends the round.
     rolled_back: Option<u32>,
     liveliness: AbortHandle,
     _token: LivelinessToken,
 }
 
+/// What reaches the dispatcher's loop: a scheduler event, or a reply or the end of one of its
+/// queries on the bus (one query carries all the requests a worker was given at once).
+enum Input {
+    Event(Event),
+    Reply {
+        wire: u64,
+        reply: Result<Vec<u8>, String>,
+    },
+    Ended {
+        wire: u64,
+    },
+}
+
+/// A request the scheduler ordered sent, with its lease.
+type Outgoing = (QueryId, EvalRequest, Duration);
+
+/// The scheduler's requests that went out in one query, and which of them are still read.
+struct Wire {
+    requests: Vec<QueryId>,
+    /// Each evaluation's request, to route a reply by its first result.
+    request_of: HashMap<u64, QueryId>,
+    /// Requests neither cancelled nor ended.
+    live: HashSet<QueryId>,
+}
+
+/// Sends `Input::Ended` for its query when the query's reply callback is dropped: zenoh drops
+/// it once the query is finished (every reply stream final, or timed out).
+struct EndOfQuery {
+    wire: u64,
+    tx: mpsc::UnboundedSender<Input>,
+}
+
+impl Drop for EndOfQuery {
+    fn drop(&mut self) {
+        let _ = self.tx.send(Input::Ended { wire: self.wire });
+    }
+}
+
 impl Drop for Dispatcher {
     fn drop(&mut self) {
         self.liveliness.abort();
-        self.queries.values().for_each(AbortHandle::abort);
     }
 }
 
@@ -85,14 +123,14 @@ impl Dispatcher {
             .liveliness()
             .declare_token(format!("gge/coordinator/{run_id}"))
             .await?;
-        let (events_tx, events_rx) = mpsc::unbounded_channel();
+        let (inputs_tx, inputs_rx) = mpsc::unbounded_channel();
         // The worker hears who asks, so it can say why it is refused.
         let ours = Envelope::encode(&Message::Hello(WorkerHello {
             worker_id: format!("coordinator of run {run_id}"),
             slots: 0,
             simulator: simulator.clone(),
         }))?;
-        let (s, tx) = (session.clone(), events_tx.clone());
+        let (s, tx) = (session.clone(), inputs_tx.clone());
         let liveliness = tokio::spawn(async move {
             while let Ok(sample) = subscriber.recv_async().await {
                 let Some(id) = keys::worker_id_of(sample.key_expr().as_str()) else {
@@ -104,11 +142,11 @@ impl Dispatcher {
                         let (s, tx, ours) = (s.clone(), tx.clone(), ours.clone());
                         tokio::spawn(async move {
                             let hello = request_hello(&s, &worker, ours).await;
-                            let _ = tx.send(Event::Hello { worker, hello });
+                            let _ = tx.send(Input::Event(Event::Hello { worker, hello }));
                         });
                     }
                     SampleKind::Delete => {
-                        let _ = tx.send(Event::Left { worker });
+                        let _ = tx.send(Input::Event(Event::Left { worker }));
                     }
                 }
             }
@@ -119,9 +157,10 @@ impl Dispatcher {
             scheduler: Scheduler::new(run_id, job_digest, simulator, initial_lease)
                 .with_verifier(verifier),
             origin: Instant::now(),
-            events_tx,
-            events_rx,
-            queries: HashMap::new(),
+            inputs_tx,
+            inputs_rx,
+            wires: HashMap::new(),
+            next_wire: 0,
             rolled_back: None,
             liveliness,
             _token: token,
@@ -154,8 +193,8 @@ impl Dispatcher {
                 self.say_waiting(n).await;
                 last_notice = Instant::now();
             }
-            let event = self.next_event(shutdown).await?;
-            self.handle(event, &mut |_, _, _| {})?;
+            let events = self.next_events(shutdown).await?;
+            self.handle_all(events, &mut |_, _, _| {})?;
         }
         Ok(())
     }
@@ -196,8 +235,8 @@ impl Dispatcher {
                 );
                 last_notice = Instant::now();
             }
-            let event = self.next_event(shutdown).await?;
-            self.handle(event, &mut on_done)?;
+            let events = self.next_events(shutdown).await?;
+            self.handle_all(events, &mut on_done)?;
         }
         Ok(match self.rolled_back.take() {
             Some(generation) => RoundEnd::RollBack { generation },
@@ -209,17 +248,54 @@ impl Dispatcher {
         self.origin.elapsed()
     }
 
-    /// The next event from the bus, or a tick when the scheduler wants one.
-    async fn next_event(&mut self, shutdown: &CancellationToken) -> Result<Event, DispatchError> {
+    /// The next events from the bus (a reply or the end of a query is one event per request
+    /// it concerns), or a tick when the scheduler wants one.
+    async fn next_events(
+        &mut self,
+        shutdown: &CancellationToken,
+    ) -> Result<Vec<Event>, DispatchError> {
         let wake = self
             .scheduler
             .next_wakeup()
             .map_or(IDLE_TICK, |at| at.saturating_sub(self.now()).min(IDLE_TICK));
-        tokio::select! {
-            _ = shutdown.cancelled() => Err(DispatchError::Cancelled),
-            e = self.events_rx.recv() => Ok(e.expect("the dispatcher holds a sender")),
-            _ = tokio::time::sleep(wake) => Ok(Event::Tick),
-        }
+        let input = tokio::select! {
+            _ = shutdown.cancelled() => return Err(DispatchError::Cancelled),
+            i = self.inputs_rx.recv() => i.expect("the dispatcher holds a sender"),
+            _ = tokio::time::sleep(wake) => return Ok(vec![Event::Tick]),
+        };
+        Ok(match input {
+            Input::Event(event) => vec![event],
+            Input::Reply { wire, reply } => self.route(wire, reply),
+            Input::Ended { wire } => self.wires.remove(&wire).map_or(Vec::new(), |w| {
+                let live = w.requests.into_iter().filter(|q| w.live.contains(q));
+                live.map(|query| Event::Ended { query }).collect()
+            }),
+        })
+    }
+
+    /// The events of one reply to query `wire`: an answer goes to the request holding its
+    /// first result, a refusal to each of its requests, anything else to its first one (which
+    /// counts it as malformed); none for requests no longer read.
+    fn route(&self, wire: u64, reply: Result<Vec<u8>, String>) -> Vec<Event> {
+        let Some(w) = self.wires.get(&wire) else {
+            return Vec::new();
+        };
+        let decoded = reply.as_ref().ok().map(|f| Envelope::decode(f));
+        let to: Vec<QueryId> = match decoded {
+            Some(Ok(Message::Refused(_))) => w.requests.clone(),
+            Some(Ok(Message::Reply(r))) => {
+                let first = r.results.first().and_then(|x| w.request_of.get(&x.eval_id));
+                vec![*first.unwrap_or(&w.requests[0])]
+            }
+            _ => vec![w.requests[0]],
+        };
+        to.into_iter()
+            .filter(|q| w.live.contains(q))
+            .map(|query| Event::Reply {
+                query,
+                reply: reply.clone(),
+            })
+            .collect()
     }
 
     fn handle(
@@ -227,18 +303,25 @@ impl Dispatcher {
         event: Event,
         on_done: &mut impl FnMut(usize, &Score, usize),
     ) -> Result<(), DispatchError> {
-        if let Event::Ended { query } = &event {
-            self.queries.remove(query);
-        }
         let orders = self.scheduler.handle(self.now(), event);
         self.execute(orders, on_done)
     }
 
+    fn handle_all(
+        &mut self,
+        events: Vec<Event>,
+        on_done: &mut impl FnMut(usize, &Score, usize),
+    ) -> Result<(), DispatchError> {
+        events.into_iter().try_for_each(|e| self.handle(e, on_done))
+    }
+
+    /// Carries out the scheduler's orders; the requests for one worker go out in one query.
     fn execute(
         &mut self,
         orders: Vec<Order>,
         on_done: &mut impl FnMut(usize, &Score, usize),
     ) -> Result<(), DispatchError> {
+        let mut sends: Vec<(WorkerId, Vec<Outgoing>)> = Vec::new();
         for order in orders {
             match order {
                 Order::Send {
@@ -246,25 +329,13 @@ impl Dispatcher {
                     worker,
                     request,
                     lease,
-                } => {
-                    let frame = Envelope::encode(&Message::Evaluate(request))?;
-                    let task = tokio::spawn(request_evaluations(
-                        self.session.clone(),
-                        keys::worker_eval(worker.as_str()),
-                        frame,
-                        // The scheduler expires the lease itself; Zenoh's own time-out only
-                        // cleans up after it.
-                        lease * 2 + Duration::from_secs(1),
-                        query,
-                        self.events_tx.clone(),
-                    ));
-                    self.queries.insert(query, task.abort_handle());
-                }
-                Order::Cancel { query } => {
-                    if let Some(task) = self.queries.remove(&query) {
-                        task.abort();
-                    }
-                }
+                } => match sends.iter_mut().find(|(w, _)| *w == worker) {
+                    Some((_, requests)) => requests.push((query, request, lease)),
+                    None => sends.push((worker, vec![(query, request, lease)])),
+                },
+                Order::Cancel { query } => self.wires.values_mut().for_each(|w| {
+                    w.live.remove(&query);
+                }),
                 Order::Record { index, score } => {
                     on_done(index, &score, self.scheduler.worker_count())
                 }
@@ -275,42 +346,64 @@ impl Dispatcher {
                 }
             }
         }
+        for (worker, requests) in sends {
+            self.send(&worker, requests)?;
+        }
         Ok(())
     }
-}
 
-/// Sends one request and passes its replies on as events, then the end of its stream.
-async fn request_evaluations(
-    session: Session,
-    key: String,
-    frame: Vec<u8>,
-    timeout: Duration,
-    query: QueryId,
-    tx: mpsc::UnboundedSender<Event>,
-) {
-    let replies = session
-        .get(key)
-        .payload(frame)
-        .consolidation(ConsolidationMode::None)
-        .target(QueryTarget::All)
-        .timeout(timeout)
-        .await;
-    match replies {
-        Ok(replies) => {
-            while let Ok(reply) = replies.recv_async().await {
+    /// Sends `requests` to `worker` as one query; its replies come back as [`Input`]s.
+    fn send(&mut self, worker: &WorkerId, requests: Vec<Outgoing>) -> Result<(), DispatchError> {
+        let wire = self.next_wire;
+        self.next_wire += 1;
+        let mut w = Wire {
+            requests: Vec::new(),
+            request_of: HashMap::new(),
+            live: HashSet::new(),
+        };
+        let mut merged: Option<EvalRequest> = None;
+        let mut longest = Duration::ZERO;
+        for (query, request, lease) in requests {
+            w.requests.push(query);
+            w.live.insert(query);
+            w.request_of
+                .extend(request.evals.iter().map(|e| (e.eval_id, query)));
+            longest = longest.max(lease);
+            match merged.as_mut() {
+                Some(m) => m.append(request),
+                None => merged = Some(request),
+            }
+        }
+        let frame = Envelope::encode(&Message::Evaluate(merged.expect("one request at least")))?;
+        self.wires.insert(wire, w);
+        let tx = self.inputs_tx.clone();
+        let end = EndOfQuery {
+            wire,
+            tx: tx.clone(),
+        };
+        let sent = self
+            .session
+            .get(keys::worker_eval(worker.as_str()))
+            .payload(frame)
+            .consolidation(ConsolidationMode::None)
+            .target(QueryTarget::All)
+            // The scheduler expires the leases itself; Zenoh's own time-out only cleans up.
+            .timeout(longest * 2 + Duration::from_secs(1))
+            .callback(move |reply| {
+                let _ = &end;
                 let reply = match reply.into_result() {
                     Ok(sample) => Ok(sample.payload().to_bytes().into_owned()),
                     Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
                 };
-                let _ = tx.send(Event::Reply { query, reply });
-            }
+                let _ = tx.send(Input::Reply { wire, reply });
+            })
+            .wait();
+        if let Err(e) = sent {
+            // Its end follows (the callback is dropped): the requests go out again.
+            warn!(worker = %worker, error = %e, "a query could not be sent");
         }
-        Err(e) => {
-            let reply = Err(format!("the query could not be sent: {e}"));
-            let _ = tx.send(Event::Reply { query, reply });
-        }
+        Ok(())
     }
-    let _ = tx.send(Event::Ended { query });
 }
 
 /// Asks a new worker who it is. Its liveliness token may reach us before its queryables'

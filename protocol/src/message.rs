@@ -5,8 +5,9 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Bumped whenever a message type changes shape (3: batched requests, typed failures).
-pub const PROTOCOL_VERSION: u16 = 3;
+/// Bumped whenever a message type changes shape (3: batched requests, typed failures; 4:
+/// requests in chunks, one per slot, answered in several replies).
+pub const PROTOCOL_VERSION: u16 = 4;
 /// No frame may be larger than this (a job with its robot files fits well inside).
 pub const MAX_FRAME_BYTES: usize = 4 << 20;
 
@@ -36,13 +37,68 @@ pub struct WorkerHello {
     pub simulator: String,
 }
 
-/// Ask a worker to evaluate some genomes of one job, in order, and answer them in one reply.
+/// Ask a worker to evaluate some genomes of one job. The evaluations come in chunks, each
+/// chunk run in order on one of the worker's slots; a chunk's results go back as soon as they
+/// are done, `reply_every` of them per reply (its last reply may hold fewer).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalRequest {
     pub run_id: String,
     /// BLAKE3 of the job text; the worker fetches the job under this digest if it has not got it.
     pub job_digest: String,
     pub evals: Vec<EvalItem>,
+    /// The chunks' sizes, in order; they add up to `evals.len()`.
+    pub chunks: Vec<u32>,
+    pub reply_every: u32,
+}
+
+impl EvalRequest {
+    /// A request of one chunk.
+    pub fn one_chunk(run_id: String, job_digest: String, evals: Vec<EvalItem>) -> Self {
+        let n = evals.len() as u32;
+        Self {
+            run_id,
+            job_digest,
+            evals,
+            chunks: vec![n],
+            reply_every: n.max(1),
+        }
+    }
+
+    /// Its evaluations cut into its chunks, or what is wrong with the cut.
+    pub fn chunked(&self) -> Result<Vec<&[EvalItem]>, String> {
+        if self.reply_every == 0 {
+            return Err("a request answered in replies of 0 results".into());
+        }
+        let mut rest = self.evals.as_slice();
+        let mut out = Vec::with_capacity(self.chunks.len());
+        for &n in &self.chunks {
+            if n == 0 || n as usize > rest.len() {
+                return Err(format!(
+                    "chunks of {:?} evaluations in a request of {}",
+                    self.chunks,
+                    self.evals.len()
+                ));
+            }
+            let (chunk, more) = rest.split_at(n as usize);
+            out.push(chunk);
+            rest = more;
+        }
+        if !rest.is_empty() {
+            return Err(format!(
+                "chunks of {:?} evaluations in a request of {}",
+                self.chunks,
+                self.evals.len()
+            ));
+        }
+        Ok(out)
+    }
+
+    /// Adds `other`'s chunks to this request's (both to the same worker, of the same run).
+    pub fn append(&mut self, other: EvalRequest) {
+        self.evals.extend(other.evals);
+        self.chunks.extend(other.chunks);
+        self.reply_every = self.reply_every.min(other.reply_every);
+    }
 }
 
 /// One evaluation of a request.
@@ -122,7 +178,8 @@ pub struct EvalResult {
     pub outcome: Result<Score, EvalFailure>,
 }
 
-/// The answer to an [`EvalRequest`]: one result per evaluation, in the request's order.
+/// An answer to part of an [`EvalRequest`]: results of consecutive evaluations of one chunk,
+/// in the request's order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalReply {
     pub worker_id: String,
@@ -218,16 +275,41 @@ mod tests {
     use super::*;
 
     fn request() -> Message {
-        Message::Evaluate(EvalRequest {
-            run_id: "r1".into(),
-            job_digest: "ab".into(),
-            evals: vec![EvalItem {
+        Message::Evaluate(EvalRequest::one_chunk(
+            "r1".into(),
+            "ab".into(),
+            vec![EvalItem {
                 eval_id: 7,
                 genome: vec![0.5, -1.25],
                 seed: 42,
                 phase: 1,
             }],
-        })
+        ))
+    }
+
+    #[test]
+    fn a_request_is_cut_into_its_chunks_and_a_wrong_cut_is_named() {
+        let Message::Evaluate(one) = request() else {
+            unreachable!()
+        };
+        let mut two = one.clone();
+        two.append(one.clone());
+        assert_eq!(two.chunks, [1, 1]);
+        let cut = two.chunked().unwrap();
+        assert_eq!(cut.len(), 2);
+        assert_eq!(cut[1], one.evals.as_slice());
+        let mut wrong = two.clone();
+        wrong.chunks = vec![1, 2];
+        assert_eq!(
+            wrong.chunked().unwrap_err(),
+            "chunks of [1, 2] evaluations in a request of 2"
+        );
+        wrong.chunks = vec![1];
+        assert!(wrong.chunked().is_err());
+        wrong.chunks = vec![0, 2];
+        assert!(wrong.chunked().is_err());
+        two.reply_every = 0;
+        assert!(two.chunked().unwrap_err().contains("replies of 0"));
     }
 
     #[test]
@@ -302,11 +384,11 @@ mod tests {
             seed: 2,
             phase: 0,
         };
-        let request = Message::Evaluate(EvalRequest {
-            run_id: "r".into(),
-            job_digest: "d".into(),
-            evals: vec![item; (MAX_FRAME_BYTES - 64) / 4],
-        });
+        let request = Message::Evaluate(EvalRequest::one_chunk(
+            "r".into(),
+            "d".into(),
+            vec![item; (MAX_FRAME_BYTES - 64) / 4],
+        ));
         let frame = Envelope::encode(&request).unwrap();
         assert!(frame.len() <= MAX_FRAME_BYTES && frame.len() > MAX_FRAME_BYTES - 100);
         assert_eq!(Envelope::decode(&frame).unwrap(), request);

@@ -36,6 +36,8 @@ struct Live {
     worker: WorkerId,
     round: u64,
     ids: Vec<u64>,
+    /// Those of its evaluations a part of its answer came for.
+    answered: BTreeSet<u64>,
     /// Evaluations it carries as copies of ones another request held when it was sent.
     copies: BTreeSet<u64>,
     deadline: Time,
@@ -254,7 +256,10 @@ impl Ledger {
         Settled {
             counted: Some(l.round) == self.round,
             round: l.round,
-            ids: l.ids.iter().map(|&id| (id, ending)).collect(),
+            ids: (l.ids.iter())
+                .filter(|id| !l.answered.contains(id))
+                .map(|&id| (id, ending))
+                .collect(),
         }
     }
 
@@ -292,7 +297,9 @@ impl Ledger {
             let c = &mut self.counters;
             match (self.streaming.get(&query), message) {
                 (None, _) => c.stale_replies += 1,
-                (Some(l), Some(Message::Reply(r))) if answers(l, &r) => c.stale_replies += 1,
+                (Some(l), Some(Message::Reply(r))) if part(l, &r) == Part::Copy => {
+                    c.stale_replies += 1
+                }
                 (Some(_), Some(Message::Refused(_))) => c.refused_by_worker += 1,
                 (Some(_), _) => c.malformed_replies += 1,
             }
@@ -304,11 +311,19 @@ impl Ledger {
                 l.refused = true;
                 return;
             }
-            Some(Message::Reply(r)) if answers(l, &r) => r,
+            Some(Message::Reply(r)) => match part(l, &r) {
+                Part::Answer => r,
+                Part::Copy => return self.counters.stale_replies += 1,
+                Part::Malformed => return self.counters.malformed_replies += 1,
+            },
             _ => return self.counters.malformed_replies += 1,
         };
-        let l = self.live.remove(&query).expect("live");
-        self.streaming.insert(query, l.clone());
+        l.answered.extend(r.results.iter().map(|res| res.eval_id));
+        let l = l.clone();
+        if l.answered.len() == l.ids.len() {
+            self.live.remove(&query);
+            self.streaming.insert(query, l.clone());
+        }
         if Some(l.round) != self.round {
             self.counters.stale_replies += 1;
             return;
@@ -496,7 +511,7 @@ impl Ledger {
     fn holds(&self, round: u64, id: u64) -> bool {
         self.live
             .values()
-            .any(|l| l.round == round && l.ids.contains(&id))
+            .any(|l| l.round == round && l.ids.contains(&id) && !l.answered.contains(&id))
     }
 
     /// Request `query` of `request` to `worker` (who may hold `may_hold`), leased for
@@ -549,6 +564,7 @@ impl Ledger {
             worker: worker.clone(),
             round,
             ids: request.evals.iter().map(|e| e.eval_id).collect(),
+            answered: BTreeSet::new(),
             copies,
             deadline: now + lease,
             refused: false,
@@ -580,16 +596,43 @@ impl Ledger {
     }
 }
 
-/// Whether `r` answers request `l`: from its worker, its evaluations in order, finite fitness.
-fn answers(l: &Live, r: &EvalReply) -> bool {
-    r.worker_id == l.worker.as_str()
-        && r.results.len() == l.ids.len()
-        && r.results.iter().zip(&l.ids).all(|(res, id)| {
+/// What a reply is to request `l`.
+#[derive(Debug, PartialEq)]
+enum Part {
+    /// From its worker, results of a run of its evaluations in order, none answered before,
+    /// each a finite fitness or a failure.
+    Answer,
+    /// As valid, for evaluations all answered before.
+    Copy,
+    Malformed,
+}
+
+fn part(l: &Live, r: &EvalReply) -> Part {
+    let Some(at) = r
+        .results
+        .first()
+        .and_then(|f| l.ids.iter().position(|&i| i == f.eval_id))
+    else {
+        return Part::Malformed;
+    };
+    let valid = r.worker_id == l.worker.as_str()
+        && at + r.results.len() <= l.ids.len()
+        && r.results.iter().zip(&l.ids[at..]).all(|(res, id)| {
             res.eval_id == *id
                 && res
                     .outcome
                     .as_ref()
                     .ok()
                     .is_none_or(|s| s.fitness.is_finite())
-        })
+        });
+    let before = r
+        .results
+        .iter()
+        .filter(|res| l.answered.contains(&res.eval_id))
+        .count();
+    match (valid, before) {
+        (true, 0) => Part::Answer,
+        (true, n) if n == r.results.len() => Part::Copy,
+        _ => Part::Malformed,
+    }
 }

@@ -88,7 +88,8 @@ pub struct SimWorker {
     /// Its liveliness was lost during a hang; it says hello again when it recovers.
     left_in_hang: bool,
     waiting: Vec<(QueryId, EvalRequest)>,
-    running: BTreeMap<QueryId, EvalRequest>,
+    /// Requests running, each on a slot, with how many of their evaluations were answered.
+    running: BTreeMap<QueryId, (EvalRequest, usize)>,
     /// Evaluations it answered (a liar lies once it has answered `after`).
     answered: u32,
 }
@@ -193,32 +194,43 @@ impl World {
             && !self.workers[w].waiting.is_empty()
         {
             let (query, request) = self.workers[w].waiting.remove(0);
-            let speed = self.workers[w].profile.speed;
-            let took: Duration = request
-                .evals
-                .iter()
-                .map(|e| cost(self.base_cost, e, speed))
-                .sum();
-            self.workers[w].running.insert(query, request);
+            assert_eq!(
+                request.chunks,
+                [request.evals.len() as u32],
+                "one chunk per request"
+            );
+            let took = self.part_cost(w, &request, 0);
+            self.workers[w].running.insert(query, (request, 0));
             self.at(self.now + took, Happening::Done(w, query));
         }
     }
 
-    /// A worker answers a request: its reply (maybe refused, failed, lied, duplicated, delayed,
-    /// corrupted, with junk around it), then the end of the stream.
+    /// What worker `w` takes for the part of `request` that starts at evaluation `from`.
+    fn part_cost(&self, w: usize, request: &EvalRequest, from: usize) -> Duration {
+        let part =
+            &request.evals[from..(from + request.reply_every as usize).min(request.evals.len())];
+        let speed = self.workers[w].profile.speed;
+        part.iter().map(|e| cost(self.base_cost, e, speed)).sum()
+    }
+
+    /// A worker answers the next part of a request (`reply_every` evaluations): its reply
+    /// (maybe refused, failed, lied, duplicated, delayed, corrupted, with junk around it); after
+    /// the last part (or a refusal), the end of the stream.
     fn answer(&mut self, w: usize, query: QueryId) {
-        let request = self.workers[w].running.remove(&query).expect("running");
+        let (request, from) = self.workers[w].running.remove(&query).expect("running");
+        let to = (from + request.reply_every as usize).min(request.evals.len());
         let p = self.workers[w].profile.clone();
         let id = self.workers[w].id.clone();
         let mut frames: Vec<Result<Vec<u8>, String>> = Vec::new();
         if self.rng.random_bool(p.junk) {
             frames.push(self.junk(&request, id.as_str()));
         }
-        let message = if self.rng.random_bool(p.refuse) {
+        let refused = from == 0 && self.rng.random_bool(p.refuse);
+        let message = if refused {
             Message::Refused("the simulated worker refuses".into())
         } else {
-            let mut results = Vec::with_capacity(request.evals.len());
-            for e in &request.evals {
+            let mut results = Vec::with_capacity(to - from);
+            for e in &request.evals[from..to] {
                 let fails = self.rng.random_bool(p.fail) || self.poisoned == Some(e.eval_id);
                 let outcome = match fails {
                     true => Err(EvalFailure::Panicked("simulated".into())),
@@ -253,6 +265,11 @@ impl World {
             last = last.max(when);
             self.at(when, Happening::Deliver(Event::Reply { query, reply: f }));
         }
+        if !refused && to < request.evals.len() {
+            let took = self.part_cost(w, &request, to);
+            self.workers[w].running.insert(query, (request, to));
+            return self.at(self.now + took, Happening::Done(w, query));
+        }
         self.at(last + us(10), Happening::Deliver(Event::Ended { query }));
         self.pump(w);
     }
@@ -285,7 +302,8 @@ impl World {
             1 => Ok(reply("flood", ids, 1e9)),
             2 => Ok(reply(worker, ids, f64::NAN)),
             3 => Ok(reply(worker, ids.iter().map(|i| i + 1).collect(), 1.0)),
-            4 => Ok(reply(worker, ids[1..].to_vec(), 1.0)),
+            // Out of order (a part of a request is any run of its evaluations, in order).
+            4 => Ok(reply(worker, [ids.clone(), ids].concat(), 1.0)),
             _ => Ok(Envelope::encode(&Message::Hello(WorkerHello {
                 worker_id: worker.into(),
                 slots: 1,

@@ -1,7 +1,7 @@
 //! The worker's Zenoh loop: liveliness token, hello, evaluation requests, and the job cache.
 
 use crate::answer;
-use protocol::message::{EvalReply, JobBundle, WorkerHello};
+use protocol::message::{EvalItem, EvalReply, EvalRequest, EvalResult, JobBundle, WorkerHello};
 use protocol::{keys, Envelope, Job, Message};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -108,8 +108,7 @@ pub async fn run(config: WorkerConfig, shutdown: CancellationToken) -> Result<()
             }
             q = evals.recv_async() => {
                 let Ok(q) = q else { break };
-                let worker = worker.clone();
-                tokio::spawn(async move { worker.serve(q).await });
+                tokio::spawn(worker.clone().serve(q));
             }
         }
     }
@@ -123,26 +122,30 @@ pub async fn run(config: WorkerConfig, shutdown: CancellationToken) -> Result<()
 }
 
 impl Worker {
-    async fn serve(&self, q: Query) {
-        let frame = match self.answer(&q).await {
-            Ok(reply) => Envelope::encode(&Message::Reply(reply)),
+    /// Answers one request: each chunk on a slot of its own, its results replied as they are
+    /// done; or one refusal.
+    async fn serve(self: Arc<Self>, q: Query) {
+        let (job, request) = match self.accept(&q).await {
+            Ok(accepted) => accepted,
             Err(reason) => {
                 self.rejected.fetch_add(1, Ordering::Relaxed);
                 warn!(%reason, "request refused");
-                Envelope::encode(&Message::Refused(reason))
+                return send(&q, &Message::Refused(reason)).await;
             }
         };
-        match frame {
-            Ok(frame) => {
-                if let Err(e) = q.reply(q.key_expr().clone(), frame).await {
-                    debug!(error = %e, "reply not sent (the coordinator may have gone)");
-                }
-            }
-            Err(e) => warn!(error = %e, "reply does not encode"),
+        let reply_every = request.reply_every as usize;
+        let chunks = request.chunked().expect("accepted requests are cut right");
+        let mut running = tokio::task::JoinSet::new();
+        for chunk in chunks {
+            let (worker, q, job, chunk) = (self.clone(), q.clone(), job.clone(), chunk.to_vec());
+            running.spawn(async move { worker.run_chunk(&q, job, chunk, reply_every).await });
         }
+        // The query's stream ends when the last of its clones is dropped.
+        while running.join_next().await.is_some() {}
     }
 
-    async fn answer(&self, q: &Query) -> Result<EvalReply, String> {
+    /// The request in `q` and its job, or why it is refused.
+    async fn accept(&self, q: &Query) -> Result<(Arc<Job>, EvalRequest), String> {
         let bytes = q
             .payload()
             .map(|p| p.to_bytes().into_owned())
@@ -156,23 +159,35 @@ impl Worker {
                 ))
             }
         };
+        req.chunked()?;
         let job = self.job(&req.run_id, &req.job_digest).await?;
-        // One slot runs the whole batch, in order.
-        let _permit = self
-            .slots
-            .clone()
-            .acquire_owned()
-            .await
-            .map_err(|e| e.to_string())?;
-        let evals = req.evals;
-        let mut results = tokio::task::spawn_blocking(move || {
-            evals
-                .iter()
-                .map(|item| answer(&job, item))
-                .collect::<Vec<_>>()
-        })
-        .await
-        .map_err(|e| format!("evaluation task failed: {e}"))?;
+        Ok((job, req))
+    }
+
+    /// Runs one chunk on one slot, in order, replying after every `reply_every` results.
+    async fn run_chunk(&self, q: &Query, job: Arc<Job>, chunk: Vec<EvalItem>, reply_every: usize) {
+        let Ok(_permit) = self.slots.clone().acquire_owned().await else {
+            return;
+        };
+        for part in chunk.chunks(reply_every) {
+            let (job, part) = (job.clone(), part.to_vec());
+            let results =
+                tokio::task::spawn_blocking(move || part.iter().map(|i| answer(&job, i)).collect());
+            let mut results: Vec<EvalResult> = match results.await {
+                Ok(results) => results,
+                Err(e) => return warn!(error = %e, "evaluation task failed"),
+            };
+            self.lie_about(&mut results);
+            let reply = EvalReply {
+                worker_id: self.id.clone(),
+                results,
+            };
+            send(q, &Message::Reply(reply)).await;
+        }
+    }
+
+    /// Counts `results` and, for a lying worker, replaces their fitness once it is due.
+    fn lie_about(&self, results: &mut [EvalResult]) {
         let before = self
             .evaluated
             .fetch_add(results.len() as u64, Ordering::Relaxed);
@@ -184,10 +199,6 @@ impl Worker {
                 }
             }
         }
-        Ok(EvalReply {
-            worker_id: self.id.clone(),
-            results,
-        })
     }
 
     /// The job with this digest, fetched once from its run's coordinator and cached.
@@ -286,5 +297,17 @@ fn check_coordinator(q: &Query) {
         Err(e) => {
             warn!(error = %e, "a coordinator that this worker cannot understand asked for its hello")
         }
+    }
+}
+
+/// Replies `message` to `q`.
+async fn send(q: &Query, message: &Message) {
+    match Envelope::encode(message) {
+        Ok(frame) => {
+            if let Err(e) = q.reply(q.key_expr().clone(), frame).await {
+                debug!(error = %e, "reply not sent (the coordinator may have gone)");
+            }
+        }
+        Err(e) => warn!(error = %e, "reply does not encode"),
     }
 }

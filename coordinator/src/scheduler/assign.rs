@@ -2,7 +2,9 @@
 //! split over the free slots, repeats kept from the worker they check, copies of stragglers.
 
 use super::lease::{Item, Lease};
-use super::{Order, QueryId, Scheduler, Time, WorkerId, BATCH_WORK, MAX_BATCH, PIPELINE_BELOW};
+use super::{
+    Order, QueryId, Scheduler, Time, WorkerId, BATCH_WORK, GUIDED_SHARE, MAX_BATCH, PIPELINE_BELOW,
+};
 use protocol::message::{EvalItem, EvalRequest};
 use std::collections::BTreeSet;
 use tracing::warn;
@@ -25,7 +27,7 @@ impl Scheduler {
                 let Some(worker) = self.workers.pick(&skip, self.pipelined()) else {
                     return self.tell_waiting(&skip);
                 };
-                let n = waiting.div_ceil(free.max(1)).min(by_time).max(1);
+                let n = self.batch_size(waiting, free, by_time);
                 let batch = self.next_batch(n, &worker);
                 if batch.is_empty() {
                     skip.insert(worker);
@@ -71,6 +73,17 @@ impl Scheduler {
         self.clock.typical().is_none_or(|t| t < PIPELINE_BELOW)
     }
 
+    /// Evaluations for the next request, with `waiting` queued and `free` slots: an even share
+    /// of the queue over the free slots, at most about [`BATCH_WORK`] of work or, if more,
+    /// 1/[`GUIDED_SHARE`] of the queue's share per slot (guided self-scheduling: large
+    /// requests while much is queued, single evaluations at a generation's end, so its end
+    /// waits for one evaluation rather than a batch).
+    fn batch_size(&self, waiting: usize, free: usize, by_time: usize) -> usize {
+        let guided = waiting.div_ceil(GUIDED_SHARE * self.workers.slots().max(1));
+        let even = waiting.div_ceil(free.max(1));
+        even.min(by_time.max(guided)).clamp(1, MAX_BATCH)
+    }
+
     /// Evaluations per request that make about [`BATCH_WORK`] (1 until times are known).
     fn batch_by_time(&self) -> usize {
         self.clock.typical().map_or(1, |t| {
@@ -89,7 +102,7 @@ impl Scheduler {
             .leases
             .values()
             .filter(|l| l.worker == worker)
-            .map(|l| l.items.len())
+            .map(|l| l.items.iter().filter(|i| !i.answered).count())
             .sum::<usize>()
             / state.slots;
         state.requests += 1;
@@ -126,6 +139,9 @@ impl Scheduler {
             run_id: self.run_id.clone(),
             job_digest: self.job_digest.clone(),
             evals,
+            chunks: vec![n as u32],
+            // Results go back as they are done, about BATCH_WORK of them per reply.
+            reply_every: self.batch_by_time().min(n) as u32,
         };
         out.push(Order::Send {
             query,

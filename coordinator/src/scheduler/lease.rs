@@ -129,7 +129,7 @@ impl Scheduler {
     }
 
     /// Frees request `query`'s slot; its evaluations without an answer go back to the queue
-    /// unless another request holds them. A failed or refused one counts towards giving up.
+    /// unless another request holds them. A refused one counts towards giving up.
     pub(super) fn settle(&mut self, query: QueryId, how: Settled, out: &mut Vec<Order>) {
         let lease = self.leases.remove(&query).expect("a live request");
         let lost = how == Settled::Ended && lease.refused.is_none();
@@ -142,7 +142,9 @@ impl Scheduler {
             debug!(worker = %lease.worker, query = query.0, "no reply; sending its evaluations again");
         }
         if let Some(round) = self.round.as_mut().filter(|r| r.serial == lease.round) {
-            round.release(&lease, &mut self.counters, out);
+            // Answered tasks were given back with their answer.
+            let unanswered = lease.items.iter().filter(|i| !i.answered);
+            round.release(unanswered, lease.refused.as_ref(), &mut self.counters, out);
         }
         if how == Settled::Answered {
             self.streaming.insert(query, lease);

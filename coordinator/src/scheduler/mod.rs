@@ -5,11 +5,16 @@
 //! happened ([`Event`]) and when (an injected [`Time`]), and carries out what it answers
 //! ([`Order`]): the bus loop in `dispatch.rs` in a run, a seeded simulation in the tests.
 //!
-//! A request carries a batch of evaluations, sized from the evaluation times workers report so
-//! that one request holds about [`BATCH_WORK`] of work, and split evenly over the free slots. A
-//! request is settled (its worker's slot freed) when it is answered, when its reply stream ends,
-//! when its lease expires, or when its worker leaves; evaluations it did not answer go back to
-//! the queue unless another request still holds them. With the queue empty, an idle worker takes
+//! A request holds one slot of a worker and carries a batch of evaluations that the slot runs
+//! in order: a share of the queue split evenly over the free slots, at least about
+//! [`BATCH_WORK`] of work (evaluation times are measured), and, for long evaluations, a
+//! 1/[`GUIDED_SHARE`] share of what each slot would take (guided self-scheduling: large while
+//! much is queued, one evaluation at a generation's end). Its results come back as they are
+//! done, about [`BATCH_WORK`] of them per reply, each reply giving its tasks back at once. The
+//! bus loop sends the requests one worker gets at once in one query. A request is settled (its
+//! worker's slot freed) when all its evaluations are answered, when its reply stream ends, when
+//! its lease expires, or when its worker leaves; evaluations it did not answer go back to the
+//! queue unless another request still holds them. With the queue empty, an idle worker takes
 //! a copy of a request that has run [`STRAGGLER_FACTOR`] times longer than expected; the first
 //! valid answer wins.
 //!
@@ -49,8 +54,12 @@ pub type Time = Duration;
 
 /// A request carries at most this many evaluations.
 pub const MAX_BATCH: usize = 256;
-/// Once evaluation times are known, a request carries about this much work.
+/// Once evaluation times are known, a request carries at least about this much work (while
+/// as much is queued), and a reply about this much.
 pub const BATCH_WORK: Duration = Duration::from_millis(10);
+/// A request takes at most 1/(this × all slots) of the queue, once that is more than
+/// [`BATCH_WORK`] (guided self-scheduling).
+pub const GUIDED_SHARE: usize = 2;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("evaluation {index} of generation {generation} failed {tries} times; last: {reason}")]

@@ -31,11 +31,19 @@ impl Scheduler {
                 let current = self.round.as_ref().map(|r| r.serial);
                 match judge(lease, &reply) {
                     Err(reason) => self.malformed(query, reason),
-                    Ok(()) if current == Some(lease.round) => self.on_answer(query, reply, out),
-                    Ok(()) => {
+                    // A copy of a reply already taken.
+                    Ok(None) => self.counters.stale_replies += 1,
+                    Ok(Some(at)) if current == Some(lease.round) => {
+                        self.on_answer(query, at, reply, out)
+                    }
+                    Ok(Some(at)) => {
                         // An answer for a generation already complete: only its slot matters.
                         self.counters.stale_replies += 1;
-                        self.settle(query, Settled::Answered, out)
+                        let items = &mut lease.items[at..at + reply.results.len()];
+                        items.iter_mut().for_each(|i| i.answered = true);
+                        if lease.items.iter().all(|i| i.answered) {
+                            self.settle(query, Settled::Answered, out)
+                        }
                     }
                 }
             }
@@ -62,7 +70,7 @@ impl Scheduler {
             return;
         };
         match message {
-            Ok(Ok(Message::Reply(r))) if judge(lease, &r).is_ok() => {
+            Ok(Ok(Message::Reply(r))) if judge(lease, &r) == Ok(None) => {
                 self.counters.stale_replies += 1
             }
             Ok(Ok(Message::Refused(_))) => self.counters.refused_by_worker += 1,
@@ -80,16 +88,19 @@ impl Scheduler {
         warn!(query = query.0, %reason, "reply rejected");
     }
 
-    /// Takes a judged answer to request `query` of the current round: its scores as opinions,
-    /// its failures towards giving up; then quarantines the workers its scores showed lying.
-    fn on_answer(&mut self, query: QueryId, reply: EvalReply, out: &mut Vec<Order>) {
+    /// Takes a judged answer to request `query` of the current round, for its items from
+    /// `at` on: its scores as opinions, its failures towards giving up, those tasks given
+    /// back; the request settled once every item has its answer; then quarantines the workers
+    /// its scores showed lying.
+    fn on_answer(&mut self, query: QueryId, at: usize, reply: EvalReply, out: &mut Vec<Order>) {
         let lease = self.leases.get_mut(&query).expect("the request is live");
         let round = self
             .round
             .as_mut()
             .expect("the answer is of the current round");
         let mut liars = BTreeSet::new();
-        for (item, result) in lease.items.iter_mut().zip(reply.results) {
+        let answered = &mut lease.items[at..at + reply.results.len()];
+        for (item, result) in answered.iter_mut().zip(reply.results) {
             item.answered = true;
             match result.outcome {
                 Ok(score) => {
@@ -109,30 +120,50 @@ impl Scheduler {
                 }
             }
         }
+        round.release(answered.iter(), None, &mut self.counters, out);
         if let Some(w) = self.workers.get_mut(&lease.worker) {
             w.suspect = false;
         }
-        self.settle(query, Settled::Answered, out);
+        if lease.items.iter().all(|i| i.answered) {
+            self.settle(query, Settled::Answered, out);
+        }
         self.quarantine_liars(&liars, out);
     }
 }
 
-/// Whether `reply` answers `lease`: from its worker, its evaluations in order, finite fitness.
-fn judge(lease: &Lease, reply: &EvalReply) -> Result<(), String> {
+/// Whether `reply` answers `lease`: from its worker, results for consecutive evaluations of
+/// it in order, each a finite fitness or a failure. `Some(k)`: an answer for its items from `k`
+/// on, none of them answered yet; `None`: a copy of an answer already taken.
+fn judge(lease: &Lease, reply: &EvalReply) -> Result<Option<usize>, String> {
     if reply.worker_id != lease.worker.as_str() {
         return Err(format!(
             "a reply from {} to a request to {}",
             reply.worker_id, lease.worker
         ));
     }
-    if reply.results.len() != lease.items.len() {
-        return Err(format!(
-            "{} results to a request of {} evaluations",
-            reply.results.len(),
-            lease.items.len()
-        ));
-    }
-    for (item, result) in lease.items.iter().zip(&reply.results) {
+    let first = reply.results.first().ok_or("a reply without results")?;
+    let at = lease
+        .items
+        .iter()
+        .position(|i| i.eval_id == first.eval_id)
+        .ok_or_else(|| {
+            format!(
+                "a result for evaluation {}, which was not asked",
+                first.eval_id
+            )
+        })?;
+    let items = lease
+        .items
+        .get(at..at + reply.results.len())
+        .ok_or_else(|| {
+            format!(
+                "{} results from evaluation {} on, in a request of {} evaluations",
+                reply.results.len(),
+                first.eval_id,
+                lease.items.len()
+            )
+        })?;
+    for (item, result) in items.iter().zip(&reply.results) {
         if result.eval_id != item.eval_id {
             return Err(format!(
                 "a result for evaluation {} where {} was asked",
@@ -145,5 +176,12 @@ fn judge(lease: &Lease, reply: &EvalReply) -> Result<(), String> {
             }
         }
     }
-    Ok(())
+    match items.iter().filter(|i| i.answered).count() {
+        0 => Ok(Some(at)),
+        n if n == items.len() => Ok(None),
+        n => Err(format!(
+            "{} results of which {n} were answered before",
+            items.len()
+        )),
+    }
 }

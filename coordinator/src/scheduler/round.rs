@@ -1,6 +1,7 @@
 //! One generation's evaluations: each task's result, holders, failures and opinions waiting for
 //! a second, the queue of tasks to send, and when a round gives up.
 
+use super::lease::Item;
 use super::{eval_id, Counters, Failing, Lease, Order, Task, WorkerId};
 use protocol::message::{EvalItem, Score};
 use std::collections::VecDeque;
@@ -131,15 +132,22 @@ impl Round {
         batch
     }
 
-    /// Gives a settled request's tasks back: re-queued unless answered or held elsewhere, a
-    /// failure counted towards giving up.
-    pub(super) fn release(&mut self, lease: &Lease, counters: &mut Counters, out: &mut Vec<Order>) {
-        for item in &lease.items {
+    /// Gives tasks of a request back, once each (when answered, or when the request is
+    /// settled without their answer): re-queued unless they have a result or are held
+    /// elsewhere, a failure (or the request's refusal) counted towards giving up.
+    pub(super) fn release<'a>(
+        &mut self,
+        items: impl IntoIterator<Item = &'a Item>,
+        refused: Option<&String>,
+        counters: &mut Counters,
+        out: &mut Vec<Order>,
+    ) {
+        for item in items {
             let t = &mut self.tasks[item.index];
             t.holders -= 1;
             let reason = item.failure.clone().or_else(|| {
                 (!item.answered)
-                    .then(|| lease.refused.as_ref().map(|r| format!("refused: {r}")))
+                    .then(|| refused.map(|r| format!("refused: {r}")))
                     .flatten()
             });
             if let Some(reason) = reason.filter(|_| t.result.is_none()) {

@@ -65,11 +65,21 @@ fn answer(
     ids: &[u64],
     outcome: impl Fn(u64) -> Result<Score, EvalFailure>,
 ) -> Vec<u8> {
+    answer_taking(worker, ids, outcome, 50)
+}
+
+/// An answer whose evaluations took `micros` each.
+fn answer_taking(
+    worker: &str,
+    ids: &[u64],
+    outcome: impl Fn(u64) -> Result<Score, EvalFailure>,
+    micros: u64,
+) -> Vec<u8> {
     let results = ids
         .iter()
         .map(|&eval_id| protocol::message::EvalResult {
             eval_id,
-            micros: 50,
+            micros,
             outcome: outcome(eval_id),
         })
         .collect();
@@ -130,15 +140,104 @@ fn each_request_goes_to_the_worker_with_the_smallest_share_of_its_capacity_in_us
     assert_eq!(to, ["a", "b", "b", "a", "b", "b"]);
 }
 
+/// Sizes of the requests one worker is sent for `n` tasks of `took` each, each request
+/// answered in one reply before the next is sent.
+fn request_sizes(s: &mut Scheduler, n: usize, took: Duration) -> Vec<usize> {
+    let t = Duration::ZERO;
+    evaluations_take(s, took);
+    let mut sizes = Vec::new();
+    let mut sent = sends(&s.start_round(t, 0, tasks(n)));
+    while let Some((query, worker, ids)) = sent.pop() {
+        sizes.push(ids.len());
+        let reply = Ok(answer_taking(&worker, &ids, score, took.as_micros() as u64));
+        sent.extend(sends(&s.handle(t, Event::Reply { query, reply })));
+    }
+    sizes
+}
+
 #[test]
-fn a_request_carries_about_ten_milliseconds_of_work() {
+fn a_request_carries_ten_milliseconds_of_work_or_half_its_share_of_the_queue() {
     let mut s = scheduler();
     s.handle(Duration::ZERO, hello("a"));
-    evaluations_take(&mut s, Duration::from_millis(1));
-    // 1-ms evaluations: 10 per request, and (not below 1 ms) no second request queued.
-    let sent = sends(&s.start_round(Duration::ZERO, 0, tasks(30)));
-    let sizes: Vec<usize> = sent.iter().map(|(_, _, ids)| ids.len()).collect();
-    assert_eq!(sizes, vec![10]);
+    // 1-ms evaluations: half the queue (15 of 30) while that is more than 10 ms, then 10 (not
+    // below 1 ms, no second request is queued), then the rest.
+    assert_eq!(
+        request_sizes(&mut s, 30, Duration::from_millis(1)),
+        [15, 10, 5]
+    );
+}
+
+#[test]
+fn long_evaluations_go_out_in_shrinking_requests_down_to_one() {
+    let mut s = scheduler();
+    s.handle(Duration::ZERO, hello("a"));
+    // Guided self-scheduling: half of what is queued each time, one at the end.
+    assert_eq!(
+        request_sizes(&mut s, 50, Duration::from_millis(50)),
+        [25, 13, 6, 3, 2, 1]
+    );
+    assert_eq!(s.counters.requests, 6);
+}
+
+#[test]
+fn a_request_answered_in_parts_holds_its_slot_until_its_last_part() {
+    let mut s = scheduler();
+    let t = Duration::ZERO;
+    s.handle(t, hello("a"));
+    evaluations_take(&mut s, Duration::from_millis(50));
+    let out = s.start_round(t, 0, tasks(8));
+    let Some(Order::Send { request, .. }) = out.first() else {
+        panic!("{out:?}")
+    };
+    // 50-ms evaluations come back one per reply.
+    assert_eq!((request.chunks.clone(), request.reply_every), (vec![4], 1));
+    let (query, worker, ids) = sends(&out).remove(0);
+    let part = |ids: &[u64]| Event::Reply {
+        query,
+        reply: Ok(answer(&worker, ids, score)),
+    };
+    let records = |out: &[Order]| {
+        out.iter()
+            .filter(|o| matches!(o, Order::Record { .. }))
+            .count()
+    };
+    let out = s.handle(t, part(&ids[..1]));
+    assert_eq!((records(&out), sends(&out).len()), (1, 0), "{out:?}");
+    // The same part again is a copy, not an answer; part of it again is malformed.
+    let out = s.handle(t, part(&ids[..1]));
+    assert_eq!(records(&out), 0);
+    assert_eq!(s.counters.stale_replies, 1);
+    s.handle(t, part(&ids[..2]));
+    assert_eq!(s.counters.malformed_replies, 1);
+    let out = s.handle(t, part(&ids[1..3]));
+    assert_eq!((records(&out), sends(&out).len()), (2, 0), "{out:?}");
+    // The last part frees the slot: the next request goes out.
+    let out = s.handle(t, part(&ids[3..]));
+    assert_eq!(records(&out), 1);
+    assert_eq!(sends(&out).len(), 1, "{out:?}");
+    // An ended stream after the answer loses nothing.
+    s.handle(t, Event::Ended { query });
+    assert_eq!(s.counters.lost_replies, 0);
+}
+
+#[test]
+fn the_unanswered_part_of_a_request_whose_stream_ends_goes_out_again() {
+    let mut s = scheduler();
+    let t = Duration::ZERO;
+    s.handle(t, hello("a"));
+    evaluations_take(&mut s, Duration::from_millis(50));
+    let (query, worker, ids) = sends(&s.start_round(t, 0, tasks(8))).remove(0);
+    let reply = Ok(answer(&worker, &ids[..2], score));
+    s.handle(t, Event::Reply { query, reply });
+    let out = s.handle(t, Event::Ended { query });
+    assert_eq!(s.counters.lost_replies, 1);
+    assert_eq!(s.counters.redispatched, 2);
+    // The suspect worker gets one request: the two unanswered tasks are at the queue's front.
+    let again = sends(&out);
+    assert_eq!(again.len(), 1, "{out:?}");
+    let mut front = again[0].2[..2].to_vec();
+    front.sort();
+    assert_eq!(front, &ids[2..]);
 }
 
 #[test]

@@ -85,6 +85,11 @@ impl Workers {
         self.0.get_mut(worker)
     }
 
+    /// Slots over all workers.
+    pub(super) fn slots(&self) -> usize {
+        self.0.values().map(|w| w.slots).sum()
+    }
+
     /// Free slots over all workers.
     pub(super) fn free_slots(&self) -> usize {
         self.0.values().map(WorkerState::free_slots).sum()
