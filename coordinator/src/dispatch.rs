@@ -86,6 +86,63 @@ struct Wire {
     live: HashSet<QueryId>,
 }
 
+impl Wire {
+    /// One worker's requests as one query: its wire, the request of all their chunks, and the
+    /// longest of their leases.
+    fn of(requests: Vec<Outgoing>) -> (Self, EvalRequest, Duration) {
+        let mut w = Wire {
+            requests: Vec::new(),
+            request_of: HashMap::new(),
+            live: HashSet::new(),
+        };
+        let mut merged: Option<EvalRequest> = None;
+        let mut longest = Duration::ZERO;
+        for (query, request, lease) in requests {
+            w.requests.push(query);
+            w.live.insert(query);
+            w.request_of
+                .extend(request.evals.iter().map(|e| (e.eval_id, query)));
+            longest = longest.max(lease);
+            match merged.as_mut() {
+                Some(m) => m.append(request),
+                None => merged = Some(request),
+            }
+        }
+        (w, merged.expect("one request at least"), longest)
+    }
+
+    /// The events of one reply: an answer goes to the request holding its first result, a
+    /// refusal to each request, anything else to the first one (which counts it as malformed);
+    /// none for requests no longer read.
+    fn route(&self, reply: Result<Vec<u8>, String>) -> Vec<Event> {
+        let decoded = reply.as_ref().ok().map(|f| Envelope::decode(f));
+        let to: Vec<QueryId> = match decoded {
+            Some(Ok(Message::Refused(_))) => self.requests.clone(),
+            Some(Ok(Message::Reply(r))) => {
+                let first = r
+                    .results
+                    .first()
+                    .and_then(|x| self.request_of.get(&x.eval_id));
+                vec![*first.unwrap_or(&self.requests[0])]
+            }
+            _ => vec![self.requests[0]],
+        };
+        to.into_iter()
+            .filter(|q| self.live.contains(q))
+            .map(|query| Event::Reply {
+                query,
+                reply: reply.clone(),
+            })
+            .collect()
+    }
+
+    /// The query's stream ended: the end of each request still read.
+    fn ended(self) -> Vec<Event> {
+        let live = self.requests.into_iter().filter(|q| self.live.contains(q));
+        live.map(|query| Event::Ended { query }).collect()
+    }
+}
+
 /// Sends `Input::Ended` for its query when the query's reply callback is dropped: zenoh drops
 /// it once the query is finished (every reply stream final, or timed out).
 struct EndOfQuery {
@@ -265,37 +322,11 @@ impl Dispatcher {
         };
         Ok(match input {
             Input::Event(event) => vec![event],
-            Input::Reply { wire, reply } => self.route(wire, reply),
-            Input::Ended { wire } => self.wires.remove(&wire).map_or(Vec::new(), |w| {
-                let live = w.requests.into_iter().filter(|q| w.live.contains(q));
-                live.map(|query| Event::Ended { query }).collect()
-            }),
-        })
-    }
-
-    /// The events of one reply to query `wire`: an answer goes to the request holding its
-    /// first result, a refusal to each of its requests, anything else to its first one (which
-    /// counts it as malformed); none for requests no longer read.
-    fn route(&self, wire: u64, reply: Result<Vec<u8>, String>) -> Vec<Event> {
-        let Some(w) = self.wires.get(&wire) else {
-            return Vec::new();
-        };
-        let decoded = reply.as_ref().ok().map(|f| Envelope::decode(f));
-        let to: Vec<QueryId> = match decoded {
-            Some(Ok(Message::Refused(_))) => w.requests.clone(),
-            Some(Ok(Message::Reply(r))) => {
-                let first = r.results.first().and_then(|x| w.request_of.get(&x.eval_id));
-                vec![*first.unwrap_or(&w.requests[0])]
+            Input::Reply { wire, reply } => {
+                self.wires.get(&wire).map_or(Vec::new(), |w| w.route(reply))
             }
-            _ => vec![w.requests[0]],
-        };
-        to.into_iter()
-            .filter(|q| w.live.contains(q))
-            .map(|query| Event::Reply {
-                query,
-                reply: reply.clone(),
-            })
-            .collect()
+            Input::Ended { wire } => self.wires.remove(&wire).map_or(Vec::new(), Wire::ended),
+        })
     }
 
     fn handle(
@@ -356,25 +387,8 @@ impl Dispatcher {
     fn send(&mut self, worker: &WorkerId, requests: Vec<Outgoing>) -> Result<(), DispatchError> {
         let wire = self.next_wire;
         self.next_wire += 1;
-        let mut w = Wire {
-            requests: Vec::new(),
-            request_of: HashMap::new(),
-            live: HashSet::new(),
-        };
-        let mut merged: Option<EvalRequest> = None;
-        let mut longest = Duration::ZERO;
-        for (query, request, lease) in requests {
-            w.requests.push(query);
-            w.live.insert(query);
-            w.request_of
-                .extend(request.evals.iter().map(|e| (e.eval_id, query)));
-            longest = longest.max(lease);
-            match merged.as_mut() {
-                Some(m) => m.append(request),
-                None => merged = Some(request),
-            }
-        }
-        let frame = Envelope::encode(&Message::Evaluate(merged.expect("one request at least")))?;
+        let (w, merged, longest) = Wire::of(requests);
+        let frame = Envelope::encode(&Message::Evaluate(merged))?;
         self.wires.insert(wire, w);
         let tx = self.inputs_tx.clone();
         let end = EndOfQuery {
@@ -443,4 +457,73 @@ async fn request_hello(
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
     Err(last)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::message::{EvalItem, EvalReply, EvalResult};
+
+    fn request(ids: &[u64]) -> EvalRequest {
+        let evals = ids
+            .iter()
+            .map(|&eval_id| EvalItem {
+                eval_id,
+                genome: vec![0.0],
+                seed: eval_id,
+                phase: 0,
+            })
+            .collect();
+        EvalRequest::one_chunk("r".into(), "d".into(), evals)
+    }
+
+    fn reply(ids: &[u64]) -> Result<Vec<u8>, String> {
+        let results = ids
+            .iter()
+            .map(|&eval_id| EvalResult {
+                eval_id,
+                micros: 1,
+                outcome: Err(protocol::message::EvalFailure::Error("x".into())),
+            })
+            .collect();
+        let reply = EvalReply {
+            worker_id: "w".into(),
+            results,
+        };
+        Ok(Envelope::encode(&Message::Reply(reply)).unwrap())
+    }
+
+    fn to(events: &[Event]) -> Vec<u64> {
+        events
+            .iter()
+            .map(|e| match e {
+                Event::Reply { query, .. } | Event::Ended { query } => query.0,
+                other => panic!("{other:?}"),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn one_workers_requests_go_as_one_query_and_each_reply_back_to_its_own_request() {
+        let second = Duration::from_secs(1);
+        let (mut wire, merged, longest) = Wire::of(vec![
+            (QueryId(7), request(&[1, 2]), second),
+            (QueryId(8), request(&[3]), second * 3),
+        ]);
+        assert_eq!(merged.chunks, [2, 1]);
+        assert_eq!(merged.evals.len(), 3);
+        assert_eq!(longest, second * 3);
+        assert_eq!(to(&wire.route(reply(&[3]))), [8]);
+        assert_eq!(to(&wire.route(reply(&[2]))), [7]);
+        // A refusal concerns every request of the query; garbage goes to the first, which
+        // counts it as malformed; so does a result no request asked for.
+        let refusal = Ok(Envelope::encode(&Message::Refused("no".into())).unwrap());
+        assert_eq!(to(&wire.route(refusal)), [7, 8]);
+        assert_eq!(to(&wire.route(Ok(vec![0xde, 0xad]))), [7]);
+        assert_eq!(to(&wire.route(reply(&[99]))), [7]);
+        // A cancelled request is no longer read: its replies and its end are dropped.
+        wire.live.remove(&QueryId(8));
+        assert!(wire.route(reply(&[3])).is_empty());
+        assert_eq!(to(&wire.ended()), [7]);
+    }
 }
