@@ -74,6 +74,23 @@ fn one_and_two_workers_give_identical_generations() {
     assert_eq!(one, two);
 }
 
+/// Workers of several slots are sent all their requests at once as one query of chunks, and
+/// answer each in parts: the run is the one of a single one-slot worker.
+#[test]
+fn workers_of_several_slots_change_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let one = run_with_workers("pendulum-short.toml", 1, &tmp.path().join("one"));
+    let dir = tmp.path().join("slots");
+    let (c, port) = coordinator(&job("pendulum-short.toml"), &dir, 2);
+    let _w = [
+        worker_with_slots(port, "four", 4, &[]),
+        worker_with_slots(port, "three", 3, &[]),
+    ];
+    finish(c, |_| {});
+    assert_eq!(read(&dir, "generations.csv"), one);
+    assert_eq!(counter(&dir, "malformed_replies"), 0);
+}
+
 #[test]
 fn a_worker_killed_mid_run_changes_nothing() {
     let tmp = tempfile::tempdir().unwrap();

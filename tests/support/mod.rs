@@ -155,13 +155,18 @@ pub fn lying_worker(port: u16, id: &str, fitness: f64, after: u64) -> Proc {
 }
 
 pub fn worker_with(port: u16, id: &str, extra: &[&str]) -> Proc {
+    worker_with_slots(port, id, 1, extra)
+}
+
+/// A worker of `slots` evaluations at once, with `extra` arguments.
+pub fn worker_with_slots(port: u16, id: &str, slots: u32, extra: &[&str]) -> Proc {
     let child = Command::new(COORDINATOR)
         .args([
             "worker",
             "--connect",
             &format!("tcp/127.0.0.1:{port}"),
             "--slots",
-            "1",
+            &slots.to_string(),
             "--id",
             id,
         ])
