@@ -1,7 +1,7 @@
 //! The coordinator's complete state on disk (`checkpoint.bin`), written atomically during and
 //! after every generation, and read back by `--resume`.
 
-use crate::ga::Evolution;
+use crate::ga::Archipelago;
 use crate::output::{write_atomic, OutputError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -37,7 +37,7 @@ pub struct Checkpoint {
     pub job_includes: protocol::Includes,
     /// Population, generation, phases (gene masks), RNG, and the fitness of every evaluation of
     /// this generation already finished.
-    pub evolution: Evolution,
+    pub evolution: Archipelago,
     pub exploded: u64,
     pub not_finite: u64,
     /// Rows of `generations.csv` this state accounts for.
@@ -55,7 +55,7 @@ impl Checkpoint {
         job_origin: String,
         job_source: String,
         job_includes: protocol::Includes,
-        evolution: Evolution,
+        evolution: Archipelago,
     ) -> Self {
         Checkpoint {
             format: FORMAT,

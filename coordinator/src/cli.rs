@@ -172,7 +172,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub job: Option<PathBuf>,
     /// Continue the run in this run directory from its last checkpoint (after a crash or a kill).
-    #[arg(long, conflicts_with_all = ["job", "seed", "out", "run_id"])]
+    #[arg(long, conflicts_with_all = ["job", "seed", "generations", "out", "run_id"])]
     pub resume: Option<PathBuf>,
     /// Print the trigger-network layout and its genes, then exit.
     #[arg(long)]
@@ -180,6 +180,9 @@ pub struct RunArgs {
     /// Override the job's seed.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Override the job's generation budget (its phases keep their shares of it).
+    #[arg(long)]
+    pub generations: Option<u32>,
     /// The run directory (default: `runs/<job>-<run id>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -277,6 +280,10 @@ impl RunArgs {
         if !(self.eval.eval_timeout.is_finite() && self.eval.eval_timeout > 0.0) {
             return Err(CliError::Timeout(self.eval.eval_timeout));
         }
+        let job = match self.generations.filter(|_| resume.is_none()) {
+            Some(g) => job.with_generations(g)?,
+            None => job,
+        };
         let run_id = match &resume {
             Some(c) => c.run_id.clone(),
             None => self.run_id.take().unwrap_or_else(default_run_id),

@@ -473,6 +473,8 @@ pub async fn compare(
                 resume: None,
                 describe: false,
                 seed: Some(seed),
+                // The comparison has shortened the job already (`--generations`).
+                generations: None,
                 out: Some(dir.clone()),
                 run_id: Some(format!("compare-{started}-{:x}-{n}", std::process::id())),
                 eval: eval.clone(),

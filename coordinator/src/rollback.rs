@@ -53,7 +53,7 @@ impl Snapshots {
         self.states.retain(|g, _| *g <= generation);
         *dir = RunDir::resume(&dir.path, state.rows)?;
         match state.evolution.champion() {
-            Some(c) => dir.write_best(&Best::new(job, c))?,
+            Some(c) => dir.write_best(&Best::new(job, &c))?,
             None => {
                 let _ = std::fs::remove_file(dir.path.join("best.toml"));
                 let _ = std::fs::remove_file(dir.path.join("best.dot"));
@@ -67,7 +67,7 @@ impl Snapshots {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ga::Evolution;
+    use crate::ga::{Archipelago, Evolution};
     use std::path::Path;
 
     fn job() -> Job {
@@ -100,8 +100,10 @@ mod tests {
         let job = job();
         let tmp = tempfile::tempdir().unwrap();
         let genes = job.layout().genes().to_vec();
-        let evolution =
-            Evolution::try_with_phases(job.ga().clone(), genes, job.gene_phases(), 5).unwrap();
+        let evolution = Archipelago::new(None, 5, |seed| {
+            Evolution::try_with_phases(job.ga().clone(), genes.clone(), job.gene_phases(), seed)
+        })
+        .unwrap();
         let mut state = Checkpoint::new(
             "r".into(),
             5,
@@ -119,13 +121,13 @@ mod tests {
                 &state,
                 Some(1).filter(|_| state.evolution.generation() >= 1),
             );
-            at.push(state.evolution.population().to_vec());
+            at.push(state.evolution.population());
             evaluate_and_advance(&mut state, &mut dir);
         }
         assert_eq!(rows(tmp.path()), 6);
         snapshots.roll_back(4, &job, &mut state, &mut dir).unwrap();
         assert_eq!(state.evolution.generation(), 4);
-        assert_eq!(state.evolution.population(), &at[4][..]);
+        assert_eq!(state.evolution.population(), at[4]);
         assert_eq!(rows(tmp.path()), 4);
         assert_eq!(
             Checkpoint::load(tmp.path()).unwrap().evolution.generation(),
@@ -133,7 +135,7 @@ mod tests {
         );
         // Another liar's results from further back: the older state is still there.
         snapshots.roll_back(2, &job, &mut state, &mut dir).unwrap();
-        assert_eq!(state.evolution.population(), &at[2][..]);
+        assert_eq!(state.evolution.population(), at[2]);
         assert_eq!(rows(tmp.path()), 2);
         // Generation 0 was never needed, so never kept.
         let e = snapshots.roll_back(0, &job, &mut state, &mut dir);

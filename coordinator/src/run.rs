@@ -3,7 +3,7 @@
 
 use crate::checkpoint::Checkpoint;
 use crate::dispatch::{DispatchError, Dispatcher, RoundEnd};
-use crate::ga::{Evolution, GaError, GenerationStats, TrialPlan};
+use crate::ga::{Archipelago, Evolution, GaError, GenerationStats, TrialPlan};
 use crate::local::LocalWorkers;
 use crate::output::{generation_line, Best, OutputError, RunDir};
 use crate::rollback::{RollBackError, Snapshots};
@@ -238,15 +238,18 @@ fn open_run(config: &RunConfig) -> Result<(Checkpoint, RunDir), RunError> {
         );
         return Ok(((**checkpoint).clone(), dir));
     }
-    let mut evolution = Evolution::try_with_phases(
-        job.ga().clone(),
-        job.layout().genes().to_vec(),
-        job.gene_phases(),
-        config.seed,
-    )?;
-    if let Some(trials) = job.trials() {
-        evolution = evolution.with_trials(TrialPlan::from(trials));
-    }
+    let evolution = Archipelago::new(job.islands().cloned(), config.seed, |seed| {
+        let island = Evolution::try_with_phases(
+            job.ga().clone(),
+            job.layout().genes().to_vec(),
+            job.gene_phases(),
+            seed,
+        )?;
+        Ok(match job.trials() {
+            Some(trials) => island.with_trials(TrialPlan::from(trials)),
+            None => island,
+        })
+    })?;
     let state = Checkpoint::new(
         config.run_id.clone(),
         config.seed,
@@ -356,7 +359,7 @@ async fn open_session(
 /// The evaluations the current generation still needs (elites carried over, and evaluations
 /// finished before a resume, keep their fitness): one per trial of an individual, trial t of
 /// individual i numbered i·K + t (K trials per individual), each with its own seed.
-fn tasks_of(evolution: &Evolution) -> Vec<Task> {
+fn tasks_of(evolution: &Archipelago) -> Vec<Task> {
     let phase = evolution.phase() as u32;
     let k = evolution.trial_count() as usize;
     evolution
@@ -364,7 +367,7 @@ fn tasks_of(evolution: &Evolution) -> Vec<Task> {
         .into_iter()
         .map(|(index, trial)| Task {
             index: index * k + trial as usize,
-            genome: evolution.population()[index].clone(),
+            genome: evolution.genome(index).to_vec(),
             seed: evolution.eval_seed(index, trial),
             phase,
         })
@@ -498,7 +501,7 @@ fn close_generation(
     }
     // Written when it changes: writing files is most of a short generation's cost.
     if let Some(c) = state.evolution.champion().filter(|_| improved) {
-        dir.write_best(&Best::new(job, c))?;
+        dir.write_best(&Best::new(job, &c))?;
     }
     let mut line = generation_line(&stats, rate, workers, flags.exploded, flags.not_finite);
     if let Some(name) = phase_name {
@@ -522,7 +525,7 @@ fn summarise(
     let job = &config.job;
     let wall = started.elapsed().as_secs_f64();
     let walk = match state.evolution.champion() {
-        Some(c) => replay_champion(job, &Best::new(job, c), &dir.path)?,
+        Some(c) => replay_champion(job, &Best::new(job, &c), &dir.path)?,
         None => None,
     };
     Ok(Summary {

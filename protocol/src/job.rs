@@ -5,6 +5,7 @@
 use crate::extends;
 use crate::fitness::{FitnessSpec, Formula};
 use crate::ga::GaConfig;
+use crate::islands::IslandsSpec;
 use crate::layout::{Layout, LayoutError};
 use crate::network::Network;
 use crate::network_spec::NetworkSpec;
@@ -58,6 +59,9 @@ pub struct JobFile {
     /// Randomised trials (`[trials]`, see [`crate::trials`]); none: one noise-free episode.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trials: Option<TrialsSpec>,
+    /// The island model (`[islands]`, see [`crate::islands`]); none: one population.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub islands: Option<IslandsSpec>,
 }
 
 fn default_simulation() -> SimulationSpec {
@@ -86,6 +90,8 @@ pub struct Job {
     phases: Vec<Phase>,
     /// The `[trials]`, checked.
     trials: Option<TrialsSpec>,
+    /// The `[islands]`, checked.
+    islands: Option<IslandsSpec>,
     /// The job file's text, as sent to workers.
     source: String,
     /// The files the job names, sent to workers with it.
@@ -149,6 +155,14 @@ impl Job {
         if let Some(t) = &file.trials {
             check_trials(t, &scene, source)?;
         }
+        if let Some(i) = &file.islands {
+            let smallest = (0..ga.generations.max(1))
+                .map(|g| ga.population.at(g, ga.generations))
+                .min()
+                .unwrap_or(0);
+            i.validate(smallest)
+                .map_err(|(key, m)| source.invalid_on(source.line_in("[islands]", key), m))?;
+        }
         Ok(Job {
             name: file.name,
             description: file.description,
@@ -164,6 +178,7 @@ impl Job {
             formula,
             phases,
             trials: file.trials,
+            islands: file.islands,
         })
     }
 
@@ -257,6 +272,11 @@ impl Job {
     /// The `[trials]`, checked; `None` for a job of one noise-free episode per individual.
     pub fn trials(&self) -> Option<&TrialsSpec> {
         self.trials.as_ref()
+    }
+
+    /// The `[islands]`, checked; `None` for a job of one population.
+    pub fn islands(&self) -> Option<&IslandsSpec> {
+        self.islands.as_ref()
     }
 
     /// Evaluations per individual: `[trials] count`, 1 without trials.

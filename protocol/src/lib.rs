@@ -23,6 +23,7 @@ pub mod gene;
 pub mod network;
 
 pub mod ga;
+pub mod islands;
 pub mod network_spec;
 pub mod robot;
 pub mod trials;

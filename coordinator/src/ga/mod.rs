@@ -31,12 +31,14 @@
 pub mod champion;
 pub mod crossover;
 pub mod init;
+pub mod islands;
 pub mod mutation;
 pub mod selection;
 pub mod stats;
 pub mod trials;
 
 pub use champion::Champion;
+pub use islands::Archipelago;
 pub use stats::GenerationStats;
 pub use trials::TrialPlan;
 
@@ -333,6 +335,44 @@ impl Evolution {
             }
         }
         out
+    }
+
+    /// The genomes of the `n` fittest individuals of the complete current generation, fittest
+    /// first (ties to the lower index).
+    pub fn fittest(&self, n: usize) -> Vec<Vec<f64>> {
+        let reverse = self.config.reverse;
+        let mut order: Vec<(usize, f64)> = (self.fitness.iter().enumerate())
+            .filter_map(|(i, f)| f.map(|f| (i, f)))
+            .collect();
+        order.sort_by(
+            |a, b| match (better(a.1, b.1, reverse), better(b.1, a.1, reverse)) {
+                (true, _) => std::cmp::Ordering::Less,
+                (_, true) => std::cmp::Ordering::Greater,
+                _ => a.0.cmp(&b.0),
+            },
+        );
+        order
+            .into_iter()
+            .take(n)
+            .map(|(i, _)| self.population[i].clone())
+            .collect()
+    }
+
+    /// Puts `genomes` in place of the last individuals of the current generation (the bred
+    /// children), each without fitness, to be evaluated afresh.
+    pub fn immigrate(&mut self, genomes: Vec<Vec<f64>>) {
+        let n = self.population.len();
+        let k = self.trial_count() as usize;
+        for (i, genome) in (n.saturating_sub(genomes.len())..n).zip(genomes) {
+            self.population[i] = genome;
+            self.fitness[i] = None;
+            self.trial_fitness[i] = vec![None; k];
+        }
+    }
+
+    /// Whether the current generation is the first of its phase.
+    pub fn opens_phase(&self) -> bool {
+        self.phase_of(self.generation).1 == self.generation
     }
 
     /// The fitness of each trial of individual `index` of the current generation so far.

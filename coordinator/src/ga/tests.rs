@@ -7,7 +7,7 @@ use protocol::gene::GeneKind;
 use protocol::trials::Reduce;
 use protocol::Interval;
 
-fn config(population: PopulationSize, generations: u32) -> GaConfig {
+pub(super) fn config(population: PopulationSize, generations: u32) -> GaConfig {
     GaConfig {
         population,
         generations,
@@ -31,7 +31,7 @@ fn config(population: PopulationSize, generations: u32) -> GaConfig {
     }
 }
 
-fn genes(n: usize) -> Vec<GeneDef> {
+pub(super) fn genes(n: usize) -> Vec<GeneDef> {
     (0..n)
         .map(|i| GeneDef {
             name: format!("g{i}"),
@@ -42,7 +42,7 @@ fn genes(n: usize) -> Vec<GeneDef> {
         .collect()
 }
 
-fn sphere(x: &[f64]) -> f64 {
+pub(super) fn sphere(x: &[f64]) -> f64 {
     -x.iter().map(|v| (v - 0.3).powi(2)).sum::<f64>()
 }
 
