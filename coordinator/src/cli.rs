@@ -30,6 +30,9 @@ pub enum Command {
     Compare(CompareArgs),
     /// Measure dispatch: a short and a long job in process and through local workers, side by side.
     Bench(BenchArgs),
+    /// Simulate one coordinator feeding 1 to thousands of slots: the real scheduler in virtual
+    /// time, evaluation times from real evaluations of the job (deploy/SCALING.md).
+    Scale(crate::scale::ScaleArgs),
     /// Run a Zenoh router for a lab (zenohd's configuration keys; no separate zenohd needed).
     Router(crate::router::RouterArgs),
     /// Plan a biped's gait from its description: key postures by inverse kinematics, a seeded

@@ -19,6 +19,7 @@ pub mod report;
 pub mod rollback;
 pub mod router;
 pub mod run;
+pub mod scale;
 pub mod scheduler;
 pub mod verify;
 

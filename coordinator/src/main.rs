@@ -36,6 +36,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             println!("{}", coordinator::bench::bench(args, shutdown).await?);
         }
         Some(Command::Replay(args)) => replay(args)?,
+        Some(Command::Scale(args)) => coordinator::scale::run(&args)?,
         Some(Command::Router(args)) => coordinator::router::serve(args, shutdown).await?,
         Some(Command::GaitPlan(args)) => {
             coordinator::gait_plan::command::run(&args, &mut |line| println!("{line}"))?

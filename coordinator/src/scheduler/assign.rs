@@ -74,12 +74,17 @@ impl Scheduler {
     }
 
     /// Evaluations for the next request, with `waiting` queued and `free` slots: an even share
-    /// of the queue over the free slots, at most about [`BATCH_WORK`] of work or, if more,
-    /// 1/[`GUIDED_SHARE`] of the queue's share per slot (guided self-scheduling: large
-    /// requests while much is queued, single evaluations at a generation's end, so its end
-    /// waits for one evaluation rather than a batch).
+    /// of the queue over the free slots, at most about [`BATCH_WORK`] of work or, if more and
+    /// once evaluation times are measured, 1/[`GUIDED_SHARE`] of the queue's share per slot
+    /// (guided self-scheduling: large requests while much is queued, single evaluations at a
+    /// generation's end, so its end waits for one evaluation rather than a batch).
     fn batch_size(&self, waiting: usize, free: usize, by_time: usize) -> usize {
-        let guided = waiting.div_ceil(GUIDED_SHARE * self.workers.slots().max(1));
+        // Until times are measured, one evaluation per request: a batch could outlast the
+        // initial lease.
+        let guided = match self.clock.typical() {
+            Some(_) => waiting.div_ceil(GUIDED_SHARE * self.workers.slots().max(1)),
+            None => 1,
+        };
         let even = waiting.div_ceil(free.max(1));
         even.min(by_time.max(guided)).clamp(1, MAX_BATCH)
     }

@@ -180,6 +180,16 @@ fn long_evaluations_go_out_in_shrinking_requests_down_to_one() {
 }
 
 #[test]
+fn until_evaluation_times_are_measured_a_request_carries_one_evaluation() {
+    let mut s = scheduler();
+    s.handle(Duration::ZERO, hello("a"));
+    // Half of 100 could outlast the initial lease of 5 s.
+    let sent = sends(&s.start_round(Duration::ZERO, 0, tasks(100)));
+    let sizes: Vec<usize> = sent.iter().map(|(_, _, ids)| ids.len()).collect();
+    assert_eq!(sizes, [1, 1], "one per slot and one pipelined: {sent:?}");
+}
+
+#[test]
 fn a_request_answered_in_parts_holds_its_slot_until_its_last_part() {
     let mut s = scheduler();
     let t = Duration::ZERO;
