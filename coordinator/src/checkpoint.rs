@@ -7,11 +7,12 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Bumped whenever [`Checkpoint`] or the file's layout changes (3: phases' `draw` masks; 4: the
-/// champion kept by the GA; 5: a checksum; 6: trials, each with its own fitness slot). bincode is not self-describing, so
-/// [`Checkpoint::load`] reads this leading number before the rest. The file is `(FORMAT, BLAKE3
+/// champion kept by the GA; 5: a checksum; 6: trials, each with its own fitness slot; 7:
+/// islands). bincode is not self-describing, so [`Checkpoint::load`] reads this leading number
+/// before the rest. The file is `(FORMAT, BLAKE3
 /// of the payload, payload)`, the payload the bincode of the [`Checkpoint`], so a damaged file
 /// is refused, not misread.
-const FORMAT: u32 = 6;
+const FORMAT: u32 = 7;
 pub const FILE: &str = "checkpoint.bin";
 
 #[derive(Debug, thiserror::Error)]
