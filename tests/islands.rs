@@ -25,19 +25,8 @@ fn islands_give_the_same_run_in_process_on_one_or_three_workers_and_after_a_resu
 
     // Killed once generation 2 is under way (checkpoints after every result), then resumed.
     let dir = tmp.path().join("killed");
-    let file = job("pendulum-islands.toml");
-    let args = [
-        "--job".as_ref(),
-        file.as_os_str(),
-        "--out".as_ref(),
-        dir.as_os_str(),
-        "--checkpoint-every".as_ref(),
-        "0".as_ref(),
-    ];
-    let endpoint = hold_port();
-    let (mut c, port) = coordinator_with(0, &args, 2);
-    endpoint.relay_to(port);
-    let _w = [worker(endpoint.port, "ia"), worker(endpoint.port, "ib")];
+    let (mut c, endpoint, _w) =
+        checkpointing_run(&job("pendulum-islands.toml"), &dir, ["ia", "ib"]);
     let deadline = Instant::now() + Duration::from_secs(120);
     follow(&mut c, |line| {
         assert!(Instant::now() < deadline, "no generation line within 120 s");

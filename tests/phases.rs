@@ -171,16 +171,11 @@ fn a_run_killed_mid_generation_resumes_to_the_same_result() {
     finish(c, |_| {});
 
     let dir = tmp.path().join("killed");
-    let mut args = job_args(&file, &dir).to_vec();
-    args.extend(["--checkpoint-every", "0"].map(std::ffi::OsStr::new));
-    let endpoint = hold_port();
-    let (mut c, port) = coordinator_with(0, &args, 2);
-    endpoint.relay_to(port);
-    let _w = [worker(endpoint.port, "ka"), worker(endpoint.port, "kb")];
+    let (mut c, endpoint, _w) = checkpointing_run(&file, &dir, ["ka", "kb"]);
     let mid = |d: &std::path::Path| {
         Checkpoint::load(d).ok().filter(|s| {
             let n = s.evolution.recorded();
-            n > 0 && n < s.evolution.population().len() && !s.evolution.finished()
+            n > 0 && n < s.evolution.individuals() && !s.evolution.finished()
         })
     };
     let deadline = std::time::Instant::now() + RUN_LIMIT;

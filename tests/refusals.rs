@@ -42,6 +42,20 @@ fn logged_worker(port: u16, slots: &str) -> (Proc, Receiver<String>) {
     spawn_logged(&args, "info")
 }
 
+/// Waits (30 s at most) for the worker's liveliness token, declared after its queryables.
+async fn worker_ready(session: &zenoh::Session) {
+    let token = session
+        .liveliness()
+        .declare_subscriber(keys::worker(WORKER))
+        .history(true)
+        .await
+        .unwrap();
+    tokio::time::timeout(Duration::from_secs(30), token.recv_async())
+        .await
+        .expect("the worker's token within 30 s")
+        .unwrap();
+}
+
 /// Sends `payload` to `key` and returns the decoded replies (within 20 s).
 async fn ask(session: &zenoh::Session, key: String, payload: Vec<u8>) -> Vec<Message> {
     let replies = session
@@ -87,17 +101,7 @@ fn a_worker_refuses_a_foreign_job_a_non_evaluation_and_garbage_and_says_why() {
     runtime.block_on(async {
         let (session, port) = session().await;
         let (_worker, log) = logged_worker(port, "1");
-        // Its liveliness token is declared after its queryables.
-        let token = session
-            .liveliness()
-            .declare_subscriber(keys::worker(WORKER))
-            .history(true)
-            .await
-            .unwrap();
-        tokio::time::timeout(Duration::from_secs(30), token.recv_async())
-            .await
-            .expect("the worker's token within 30 s")
-            .unwrap();
+        worker_ready(&session).await;
         // It is asked for its hello by a coordinator of another physics build.
         let foreign = Envelope::encode(&Message::Hello(WorkerHello {
             worker_id: "coordinator of another build".into(),
@@ -177,16 +181,7 @@ fn a_request_of_two_chunks_is_answered_in_parts_and_a_wrong_cut_is_refused() {
     runtime.block_on(async {
         let (session, port) = session().await;
         let (_worker, _log) = logged_worker(port, "2");
-        let token = session
-            .liveliness()
-            .declare_subscriber(keys::worker(WORKER))
-            .history(true)
-            .await
-            .unwrap();
-        tokio::time::timeout(Duration::from_secs(30), token.recv_async())
-            .await
-            .expect("the worker's token within 30 s")
-            .unwrap();
+        worker_ready(&session).await;
         let (digest, parsed) = serve_job(&session, "pendulum-short.toml").await;
         let genes = parsed.layout().genes().len();
         let evals: Vec<EvalItem> = (0..6)

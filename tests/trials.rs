@@ -54,7 +54,7 @@ fn trials_give_the_same_run_in_process_and_on_one_or_three_workers() {
 fn partway(dir: &Path) -> Option<Checkpoint> {
     let s = Checkpoint::load(dir).ok()?;
     let e = &s.evolution;
-    let part = (0..e.population().len()).any(|i| {
+    let part = (0..e.individuals()).any(|i| {
         let t = e.trial_fitness(i);
         t.iter().any(Option::is_some) && t.iter().any(Option::is_none)
     });
@@ -71,18 +71,7 @@ fn a_run_in_trials_killed_between_an_individuals_trials_resumes_to_the_same_resu
     run_in_process(&file, &quiet);
 
     let dir = tmp.path().join("killed");
-    let args = [
-        "--job".as_ref(),
-        file.as_os_str(),
-        "--out".as_ref(),
-        dir.as_os_str(),
-        "--checkpoint-every".as_ref(),
-        "0".as_ref(),
-    ];
-    let endpoint = hold_port();
-    let (mut c, port) = coordinator_with(0, &args, 2);
-    endpoint.relay_to(port);
-    let _w = [worker(endpoint.port, "ka"), worker(endpoint.port, "kb")];
+    let (mut c, endpoint, _w) = checkpointing_run(&file, &dir, ["ka", "kb"]);
     let deadline = Instant::now() + Duration::from_secs(120);
     let caught = loop {
         assert!(

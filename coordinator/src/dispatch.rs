@@ -115,7 +115,11 @@ impl Wire {
     /// refusal to each request, anything else to the first one (which counts it as malformed);
     /// none for requests no longer read.
     fn route(&self, reply: Result<Vec<u8>, String>) -> Vec<Event> {
-        let decoded = reply.as_ref().ok().map(|f| Envelope::decode(f));
+        // A query of one request (long evaluations, one slot free): nothing to read here.
+        let decoded = match self.requests.len() {
+            1 => None,
+            _ => reply.as_ref().ok().map(|f| Envelope::decode(f)),
+        };
         let to: Vec<QueryId> = match decoded {
             Some(Ok(Message::Refused(_))) => self.requests.clone(),
             Some(Ok(Message::Reply(r))) => {

@@ -3,7 +3,7 @@
 //! real evaluations of the job, and the coordinator's CPU per result is charged to its one loop.
 //! It prints the slots' utilisation for each slot count.
 
-use crate::ga::{Archipelago, Evolution, TrialPlan};
+use crate::ga::{Evolution, TrialPlan};
 use crate::scheduler::{Event, Order, QueryId, Scheduler, Task, WorkerId};
 use protocol::message::{EvalItem, EvalReply, EvalRequest, EvalResult, Score, WorkerHello};
 use protocol::{Envelope, Job, Message};
@@ -76,7 +76,7 @@ pub fn run(args: &ScaleArgs) -> Result<(), ScaleError> {
         return Err(ScaleError::NoSample);
     }
     let job = Job::load(&args.job)?;
-    let items = args.items.unwrap_or(work_items(&job)?);
+    let items = args.items.unwrap_or_else(|| work_items(&job));
     let times = sample_times(&job, args.sample, args.seed)?;
     let mut sorted = times.clone();
     sorted.sort();
@@ -121,35 +121,29 @@ pub fn run(args: &ScaleArgs) -> Result<(), ScaleError> {
 }
 
 /// Islands × population × trials of the job's first generation.
-fn work_items(job: &Job) -> Result<usize, crate::ga::GaError> {
+fn work_items(job: &Job) -> usize {
     let population = job.ga().population.at(0, job.ga().generations);
     let islands = job.islands().map_or(1, |i| i.count as usize);
-    Ok(islands * population * job.trial_count() as usize)
+    islands * population * job.trial_count() as usize
 }
 
-/// Wall times of `n` real evaluations: the job's generation-0 individuals (then again, on
-/// other seeds) in its last phase, one after another on this thread.
+/// Wall times of `n` real evaluations: the job's generation-0 individuals (then again, on the
+/// seeds of their further trials) in its last phase, one after another on this thread.
 fn sample_times(job: &Job, n: usize, seed: u64) -> Result<Vec<Duration>, crate::ga::GaError> {
-    let islands = Archipelago::new(None, seed, |s| {
-        let e = Evolution::try_with_phases(
-            job.ga().clone(),
-            job.layout().genes().to_vec(),
-            job.gene_phases(),
-            s,
-        )?;
-        Ok(match job.trials() {
-            Some(t) => e.with_trials(TrialPlan::from(t)),
-            None => e,
-        })
-    })?;
-    let population = islands.population();
-    let phase = job.phases().len().saturating_sub(1) as u32;
+    let genes = job.layout().genes().to_vec();
+    let e = Evolution::try_with_phases(job.ga().clone(), genes, job.gene_phases(), seed)?;
+    let e = match job.trials() {
+        Some(t) => e.with_trials(TrialPlan::from(t)),
+        None => e,
+    };
+    let (population, phase) = (e.population(), job.phases().len().saturating_sub(1) as u32);
     Ok((0..n)
         .map(|i| {
+            let (index, trial) = (i % population.len(), (i / population.len()) as u32);
             let item = EvalItem {
                 eval_id: i as u64,
-                genome: population[i % population.len()].clone(),
-                seed: islands.eval_seed(i % population.len(), 0) ^ i as u64,
+                genome: population[index].clone(),
+                seed: e.eval_seed(index, trial),
                 phase,
             };
             Duration::from_micros(worker::answer(job, &item).micros)
@@ -171,7 +165,7 @@ enum Due {
     /// The worker finished the part of a request it was running.
     PartDone(usize, QueryId),
     /// A reply (its results, or the end of the stream) reaches the coordinator.
-    Deliver(QueryId, Option<Vec<u8>>),
+    Deliver(QueryId, Option<(Vec<u8>, usize)>),
 }
 
 struct VirtualWorker {
@@ -185,7 +179,8 @@ struct VirtualWorker {
 struct Sim<'a> {
     scheduler: Scheduler,
     workers: Vec<VirtualWorker>,
-    requests: BTreeMap<QueryId, (usize, EvalRequest, usize)>,
+    /// Requests sent and not yet done, with how many of their evaluations are done.
+    requests: BTreeMap<QueryId, (EvalRequest, usize)>,
     agenda: BinaryHeap<Reverse<(Duration, u64, Due)>>,
     seq: u64,
     now: Duration,
@@ -308,19 +303,13 @@ impl<'a> Sim<'a> {
                 self.pump(w);
             }
             Due::PartDone(w, q) => self.part_done(w, q),
-            Due::Deliver(query, Some(frame)) => {
-                let results = self
-                    .requests
-                    .get(&query)
-                    .map_or(1, |r| r.1.reply_every as usize);
-                self.deliver(
-                    Event::Reply {
-                        query,
-                        reply: Ok(frame),
-                    },
-                    results,
-                )
-            }
+            Due::Deliver(query, Some((frame, results))) => self.deliver(
+                Event::Reply {
+                    query,
+                    reply: Ok(frame),
+                },
+                results,
+            ),
             Due::Deliver(query, None) => self.deliver(Event::Ended { query }, 0),
         }
     }
@@ -347,7 +336,7 @@ impl<'a> Sim<'a> {
                     .iter()
                     .position(|v| v.id == worker)
                     .expect("a worker");
-                self.requests.insert(query, (w, request, 0));
+                self.requests.insert(query, (request, 0));
                 self.at(at + self.cost.latency, Due::Arrive(w, query));
             }
         }
@@ -371,7 +360,7 @@ impl<'a> Sim<'a> {
     }
 
     fn start_part(&mut self, w: usize, q: QueryId) {
-        let (_, request, from) = &self.requests[&q];
+        let (request, from) = &self.requests[&q];
         let to = (*from + request.reply_every as usize).min(request.evals.len());
         let took: Duration = request.evals[*from..to]
             .iter()
@@ -382,13 +371,12 @@ impl<'a> Sim<'a> {
     }
 
     fn part_done(&mut self, w: usize, q: QueryId) {
-        let (_, request, from) = self.requests.get_mut(&q).expect("a running request");
+        let (request, from) = self.requests.get(&q).expect("a running request");
         let to = (*from + request.reply_every as usize).min(request.evals.len());
-        let results = request.evals[*from..to]
-            .iter()
+        let results: Vec<EvalResult> = (request.evals[*from..to].iter())
             .map(|e| EvalResult {
                 eval_id: e.eval_id,
-                micros: 0,
+                micros: self.time_of(e.eval_id).as_micros() as u64,
                 outcome: Ok(Score {
                     fitness: 0.0,
                     exploded: false,
@@ -397,24 +385,21 @@ impl<'a> Sim<'a> {
                 }),
             })
             .collect();
-        *from = to;
-        let last = to == request.evals.len();
-        let mut results: Vec<EvalResult> = results;
-        for r in &mut results {
-            r.micros = self.time_of(r.eval_id).as_micros() as u64;
-        }
+        let (last, count) = (to == request.evals.len(), results.len());
         let reply = EvalReply {
             worker_id: self.workers[w].id.to_string(),
             results,
         };
         let frame = Envelope::encode(&Message::Reply(reply)).expect("a reply encodes");
         let arrive = self.now + self.cost.latency;
-        self.at(arrive, Due::Deliver(q, Some(frame)));
+        self.at(arrive, Due::Deliver(q, Some((frame, count))));
         if last {
+            self.requests.remove(&q);
             self.at(arrive, Due::Deliver(q, None));
             self.workers[w].running -= 1;
             self.pump(w);
         } else {
+            self.requests.get_mut(&q).expect("a running request").1 = to;
             self.start_part(w, q);
         }
     }

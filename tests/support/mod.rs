@@ -372,6 +372,19 @@ pub fn killed_and_resumed(job_file: &str, dir: &Path, generation: u32) -> (Vec<S
     (resume_on(&endpoint, dir, &[]), at)
 }
 
+/// A run of `job` into `dir` that checkpoints after every result (`--checkpoint-every 0`),
+/// behind a held port so that a resumed run finds its workers again ([`resume_on`]), with two
+/// workers of ids `ids`: the coordinator, the held port and the workers.
+pub fn checkpointing_run(job: &Path, dir: &Path, ids: [&str; 2]) -> (Proc, HeldPort, [Proc; 2]) {
+    let mut args = job_args(job, dir).to_vec();
+    args.extend(["--checkpoint-every", "0"].map(std::ffi::OsStr::new));
+    let endpoint = hold_port();
+    let (c, port) = coordinator_with(0, &args, 2);
+    endpoint.relay_to(port);
+    let workers = ids.map(|id| worker(endpoint.port, id));
+    (c, endpoint, workers)
+}
+
 /// Resumes the run in `dir` (with `extra` arguments) on a port of its own, relays `endpoint`
 /// (where the run's workers are connected) to it, and follows it to its end.
 pub fn resume_on(endpoint: &HeldPort, dir: &Path, extra: &[&std::ffi::OsStr]) -> Vec<String> {

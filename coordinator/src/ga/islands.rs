@@ -57,17 +57,15 @@ impl Archipelago {
         self.first().population().len()
     }
 
-    /// The island and its own index of individual `index`.
-    fn locate(&self, index: usize) -> Result<(usize, usize), GaError> {
-        let (size, island) = (self.size(), index / self.size().max(1));
-        if island >= self.islands.len() {
-            return Err(GaError::OutOfRange {
-                index,
-                len: size * self.islands.len(),
-                generation: self.generation(),
-            });
-        }
-        Ok((island, index % size))
+    /// Individuals over all islands in the current generation.
+    pub fn individuals(&self) -> usize {
+        self.size() * self.islands.len()
+    }
+
+    /// The island of individual `index`, and its index there.
+    fn split(&self, index: usize) -> (&Evolution, usize) {
+        let size = self.size();
+        (&self.islands[index / size], index % size)
     }
 
     pub fn islands(&self) -> usize {
@@ -102,8 +100,8 @@ impl Archipelago {
 
     /// The genome of individual `index`.
     pub fn genome(&self, index: usize) -> &[f64] {
-        let size = self.size();
-        &self.islands[index / size].population()[index % size]
+        let (island, own) = self.split(index);
+        &island.population()[own]
     }
 
     /// Every individual's genome, island after island.
@@ -119,18 +117,28 @@ impl Archipelago {
 
     /// The fitness of each trial of individual `index` so far.
     pub fn trial_fitness(&self, index: usize) -> &[Option<f64>] {
-        let size = self.size();
-        self.islands[index / size].trial_fitness(index % size)
+        let (island, own) = self.split(index);
+        island.trial_fitness(own)
     }
 
     pub fn eval_seed(&self, index: usize, trial: u32) -> u64 {
-        let size = self.size();
-        self.islands[index / size].eval_seed(index % size, trial)
+        let (island, own) = self.split(index);
+        island.eval_seed(own, trial)
     }
 
+    /// Records trial `trial` of individual `index` on its island; an index beyond every
+    /// island's is refused.
     pub fn record(&mut self, index: usize, trial: u32, fitness: f64) -> Result<(), GaError> {
-        let (island, own) = self.locate(index)?;
-        self.islands[island].record(own, trial, fitness)
+        let (len, size) = (self.individuals(), self.size());
+        if index >= len {
+            let generation = self.generation();
+            return Err(GaError::OutOfRange {
+                index,
+                len,
+                generation,
+            });
+        }
+        self.islands[index / size].record(index % size, trial, fitness)
     }
 
     /// The trials still without fitness, as (individual, trial), ascending.

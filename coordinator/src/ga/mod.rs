@@ -344,13 +344,11 @@ impl Evolution {
         let mut order: Vec<(usize, f64)> = (self.fitness.iter().enumerate())
             .filter_map(|(i, f)| f.map(|f| (i, f)))
             .collect();
-        order.sort_by(
-            |a, b| match (better(a.1, b.1, reverse), better(b.1, a.1, reverse)) {
-                (true, _) => std::cmp::Ordering::Less,
-                (_, true) => std::cmp::Ordering::Greater,
-                _ => a.0.cmp(&b.0),
-            },
-        );
+        // Fittest first in the job's direction; the stable sort keeps ties in index order.
+        order.sort_by(|a, b| match reverse {
+            true => a.1.total_cmp(&b.1),
+            false => b.1.total_cmp(&a.1),
+        });
         order
             .into_iter()
             .take(n)
