@@ -6,6 +6,7 @@ pub mod checkpoint;
 pub mod cli;
 pub mod compare;
 pub mod dispatch;
+pub mod export_mjcf;
 pub mod ga;
 pub mod gait_plan;
 pub mod held_out;

@@ -37,6 +37,10 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Some(Command::Replay(args)) => replay(args)?,
         Some(Command::Scale(args)) => coordinator::scale::run(&args)?,
+        Some(Command::ExportMjcf(args)) => {
+            let out = coordinator::export_mjcf::run(&args)?;
+            println!("wrote {}", out.display());
+        }
         Some(Command::Router(args)) => coordinator::router::serve(args, shutdown).await?,
         Some(Command::GaitPlan(args)) => {
             coordinator::gait_plan::command::run(&args, &mut |line| println!("{line}"))?

@@ -8,7 +8,8 @@
 //!   ([`extends`]);
 //! - the pieces every layer shares: genes ([`gene`]), decoded networks and channels
 //!   ([`network`]), fitness formulas ([`fitness`]);
-//! - the tables as written: robot descriptions ([`robot`], [`urdf`]), the `[network]` table
+//! - the tables as written: robot descriptions ([`robot`], [`urdf`], [`mjcf`], their poses in
+//!   [`pose`], and a description written as MJCF by [`mjcf_export`]), the `[network]` table
 //!   ([`network_spec`]), the `[ga]` table ([`ga`]), the `[trials]` table ([`trials`]);
 //! - compiled from them: the unguided layout ([`unguided`]), the genome schema ([`layout`]),
 //!   the scene with its robot ([`scene`]), the phases ([`phase`]);
@@ -24,7 +25,10 @@ pub mod network;
 
 pub mod ga;
 pub mod islands;
+pub mod mjcf;
+pub mod mjcf_export;
 pub mod network_spec;
+pub mod pose;
 pub mod robot;
 pub mod trials;
 pub mod urdf;

@@ -404,6 +404,46 @@ impl Body {
         self.mass
             .unwrap_or_else(|| self.density * self.volume().unwrap_or(0.0))
     }
+
+    /// The principal moments of inertia (kg·m²) about the body's own x, y and z axes, for its
+    /// mass spread evenly over its shape (as rapier computes them from the collider).
+    pub fn inertia(&self) -> [f64; 3] {
+        let m = self.mass();
+        let (r, l) = (self.radius.unwrap_or(0.0), self.length.unwrap_or(0.0));
+        match self.shape {
+            Shape::Box => {
+                let [x, y, z] = self.size.unwrap_or_default().map(|v| v * v);
+                [y + z, x + z, x + y].map(|v| m * v / 12.0)
+            }
+            Shape::Sphere => [0.4 * m * r * r; 3],
+            Shape::Cylinder => {
+                let side = m * (3.0 * r * r + l * l) / 12.0;
+                [side, side, 0.5 * m * r * r]
+            }
+            Shape::Capsule => {
+                // The cylinder and the two half-spheres, of one density.
+                let (cylinder, ball) = (r * r * l, 4.0 / 3.0 * r * r * r);
+                let (mc, mb) = (
+                    m * cylinder / (cylinder + ball),
+                    m * ball / (cylinder + ball),
+                );
+                let side = mc * (l * l / 12.0 + r * r / 4.0)
+                    + mb * (0.4 * r * r + l * l / 4.0 + 3.0 * l * r / 8.0);
+                [side, side, 0.5 * mc * r * r + 0.4 * mb * r * r]
+            }
+        }
+    }
+}
+
+impl Joint {
+    /// The world directions of its axes at the start pose (a ball joint's default: x, y, z).
+    pub fn directions(&self) -> Vec<[f64; 3]> {
+        if self.kind == JointType::Ball && self.axes.is_empty() {
+            vec![[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        } else {
+            self.axes.clone()
+        }
+    }
 }
 
 impl Robot {

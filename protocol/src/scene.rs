@@ -431,10 +431,13 @@ impl Gait {
     }
 }
 
-/// A robot description read by its origin's name: URDF when it ends in `.urdf`, else our TOML.
+/// A robot description read by its origin's name: URDF when it ends in `.urdf`, MJCF when it
+/// ends in `.xml`, else our TOML.
 pub fn parse_robot(description: Source) -> Result<Robot, JobError> {
     if description.origin.ends_with(".urdf") {
         crate::urdf::parse(description)
+    } else if description.origin.ends_with(".xml") {
+        crate::mjcf::parse(description)
     } else {
         Robot::parse(description)
     }

@@ -1,5 +1,6 @@
 //! URDF robot descriptions (`*.urdf`) read into the same [`Robot`] as the TOML format (docs/robots.md).
 
+use crate::pose::{apply, Pose, IDENTITY};
 use crate::robot::{Body, Joint, Obstacle, Probe, Robot, Target, WORLD};
 use crate::source::{JobError, Source};
 use quick_xml::events::Event;
@@ -70,7 +71,7 @@ impl UrdfError {
 }
 
 /// The line of the element named `name` (`name="…"` or `name='…'`).
-fn name_line(source: Source, name: &str) -> usize {
+pub(crate) fn name_line(source: Source, name: &str) -> usize {
     let double = format!("name=\"{name}\"");
     if source.text.contains(&double) {
         source.line_of(&double)
@@ -89,68 +90,9 @@ pub fn parse(source: Source) -> Result<Robot, JobError> {
     Ok(robot)
 }
 
-type Mat = [[f64; 3]; 3];
-
-/// A rigid transform: rotation, then translation.
-#[derive(Debug, Clone, Copy)]
-struct Pose {
-    r: Mat,
-    t: [f64; 3],
-}
-
-const IDENTITY: Pose = Pose {
-    r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-    t: [0.0; 3],
-};
-
-fn apply(r: &Mat, v: [f64; 3]) -> [f64; 3] {
-    [0, 1, 2].map(|i| r[i][0] * v[0] + r[i][1] * v[1] + r[i][2] * v[2])
-}
-
-impl Pose {
-    /// A URDF `<origin xyz rpy>`: rpy about the fixed x, then y, then z axes.
-    fn of(o: &urdf_rs::Pose) -> Pose {
-        let [(sr, cr), (sp, cp), (sy, cy)] = o.rpy.0.map(f64::sin_cos);
-        Pose {
-            r: [
-                [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                [-sp, cp * sr, cp * cr],
-            ],
-            t: o.xyz.0,
-        }
-    }
-
-    /// This pose followed by `o` expressed in this pose's frame.
-    fn then(&self, o: &Pose) -> Pose {
-        let r =
-            [0, 1, 2].map(|i| [0, 1, 2].map(|j| (0..3).map(|k| self.r[i][k] * o.r[k][j]).sum()));
-        let moved = apply(&self.r, o.t);
-        Pose {
-            r,
-            t: [0, 1, 2].map(|i| self.t[i] + moved[i]),
-        }
-    }
-
-    /// A world point in this pose's frame.
-    fn local(&self, p: [f64; 3]) -> [f64; 3] {
-        let d = [0, 1, 2].map(|i| p[i] - self.t[i]);
-        [0, 1, 2].map(|i| self.r[0][i] * d[0] + self.r[1][i] * d[1] + self.r[2][i] * d[2])
-    }
-
-    /// Roll, pitch, yaw of the rotation, in the convention of `Body::rotation` (and URDF's).
-    fn rpy(&self) -> [f64; 3] {
-        let r = &self.r;
-        if r[2][0].abs() >= 1.0 - 1e-12 {
-            let pitch = -r[2][0].signum() * std::f64::consts::FRAC_PI_2;
-            return [0.0, pitch, (-r[0][1]).atan2(r[1][1])];
-        }
-        [
-            r[2][1].atan2(r[2][2]),
-            (-r[2][0]).asin(),
-            r[1][0].atan2(r[0][0]),
-        ]
-    }
+/// A URDF `<origin xyz rpy>`: rpy about the fixed x, then y, then z axes.
+fn pose_of(o: &urdf_rs::Pose) -> Pose {
+    Pose::of_rpy(o.rpy.0, o.xyz.0)
 }
 
 /// A computed vector as TOML (`+ 0.0` turns a computed -0 into 0, as a file would say it).
@@ -404,7 +346,7 @@ impl<'a> Tree<'a> {
         let mut chain = Vec::new();
         let mut at = link;
         while let Some(j) = self.parent_joint.get(at) {
-            chain.push(Pose::of(&j.origin));
+            chain.push(pose_of(&j.origin));
             if chain.len() > self.joints {
                 return Err(UrdfError::Loop {
                     link: link.to_string(),
@@ -460,7 +402,7 @@ fn body_of(
             })
         }
     };
-    let local = Pose::of(origin);
+    let local = pose_of(origin);
     let at = tree.frame_of(&link.name)?.then(&local);
     let mut b = Table::new();
     b.insert("name".into(), Value::String(link.name.clone()));
@@ -642,38 +584,4 @@ fn part<T: serde::de::DeserializeOwned>(table: Table) -> Result<T, String> {
     Value::Table(table)
         .try_into()
         .map_err(|e: toml::de::Error| e.message().to_string())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn rpy_round_trips_through_the_rotation_even_at_a_pitch_of_90_degrees() {
-        let half_pi = std::f64::consts::FRAC_PI_2;
-        for rpy in [
-            [0.3, -0.7, 2.9],
-            [-2.0, 1.2, -0.4],
-            [0.0, half_pi, 0.8],
-            [0.0, -half_pi, -1.1],
-        ] {
-            let pose = Pose::of(&urdf_rs::Pose {
-                xyz: urdf_rs::Vec3([1.0, 2.0, 3.0]),
-                rpy: urdf_rs::Vec3(rpy),
-            });
-            let back = pose.rpy();
-            for (a, b) in back.iter().zip(rpy) {
-                assert!((a - b).abs() < 1e-6, "{rpy:?} -> {back:?}");
-            }
-            let p = [0.4, -0.2, 0.9];
-            let moved = pose
-                .then(&Pose {
-                    r: IDENTITY.r,
-                    t: p,
-                })
-                .t;
-            let local = pose.local(moved);
-            assert!((0..3).all(|i| (local[i] - p[i]).abs() < 1e-12), "{local:?}");
-        }
-    }
 }

@@ -4,9 +4,11 @@
 use super::lease::{Item, Lease};
 use super::{
     Order, QueryId, Scheduler, Time, WorkerId, BATCH_WORK, GUIDED_SHARE, MAX_BATCH, PIPELINE_BELOW,
+    REPLY_WORK,
 };
 use protocol::message::{EvalItem, EvalRequest};
 use std::collections::BTreeSet;
+use std::time::Duration;
 use tracing::warn;
 
 impl Scheduler {
@@ -91,8 +93,13 @@ impl Scheduler {
 
     /// Evaluations per request that make about [`BATCH_WORK`] (1 until times are known).
     fn batch_by_time(&self) -> usize {
+        self.evaluations_in(BATCH_WORK)
+    }
+
+    /// Evaluations that take about `work` of a slot, at least 1 (1 until times are known).
+    fn evaluations_in(&self, work: Duration) -> usize {
         self.clock.typical().map_or(1, |t| {
-            let n = BATCH_WORK.as_nanos() / t.as_nanos().max(1);
+            let n = work.as_nanos() / t.as_nanos().max(1);
             (n as usize).clamp(1, MAX_BATCH)
         })
     }
@@ -145,8 +152,8 @@ impl Scheduler {
             job_digest: self.job_digest.clone(),
             evals,
             chunks: vec![n as u32],
-            // Results go back as they are done, about BATCH_WORK of them per reply.
-            reply_every: self.batch_by_time().min(n) as u32,
+            // Results go back as they are done, about REPLY_WORK of them per reply.
+            reply_every: self.evaluations_in(REPLY_WORK).min(n) as u32,
         };
         out.push(Order::Send {
             query,

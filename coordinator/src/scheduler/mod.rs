@@ -10,7 +10,7 @@
 //! [`BATCH_WORK`] of work (evaluation times are measured), and, for long evaluations, a
 //! 1/[`GUIDED_SHARE`] share of what each slot would take (guided self-scheduling: large while
 //! much is queued, one evaluation at a generation's end). Its results come back as they are
-//! done, about [`BATCH_WORK`] of them per reply, each reply giving its tasks back at once. The
+//! done, about [`REPLY_WORK`] of them per reply, each reply giving its tasks back at once. The
 //! bus loop sends the requests one worker gets at once in one query. A request is settled (its
 //! worker's slot freed) when all its evaluations are answered, when its reply stream ends, when
 //! its lease expires, or when its worker leaves; evaluations it did not answer go back to the
@@ -57,6 +57,10 @@ pub const MAX_BATCH: usize = 256;
 /// Once evaluation times are known, a request carries at least about this much work (while
 /// as much is queued), and a reply about this much.
 pub const BATCH_WORK: Duration = Duration::from_millis(10);
+/// Once evaluation times are known, a reply carries about this much of a slot's work (or the
+/// rest of its request): fewer replies cost the coordinator less, and a worker that dies loses
+/// at most this much of each slot's work.
+pub const REPLY_WORK: Duration = Duration::from_secs(1);
 /// A request takes at most 1/(this × all slots) of the queue, once that is more than
 /// [`BATCH_WORK`] (guided self-scheduling).
 pub const GUIDED_SHARE: usize = 2;

@@ -190,16 +190,35 @@ fn until_evaluation_times_are_measured_a_request_carries_one_evaluation() {
 }
 
 #[test]
+fn a_reply_carries_about_a_second_of_a_slots_work() {
+    let reply_every = |ms: u64, tasks_queued: usize| {
+        let mut s = scheduler();
+        s.handle(Duration::ZERO, hello("a"));
+        evaluations_take(&mut s, Duration::from_millis(ms));
+        let out = s.start_round(Duration::ZERO, 0, tasks(tasks_queued));
+        match out.first() {
+            Some(Order::Send { request, .. }) => (request.evals.len(), request.reply_every),
+            _ => panic!("{out:?}"),
+        }
+    };
+    // Guided requests of half the queue; 1 s is 20 of 50 ms, 4 of 250 ms, 1 of 2 s.
+    assert_eq!(reply_every(50, 100), (50, 20));
+    assert_eq!(reply_every(50, 16), (8, 8));
+    assert_eq!(reply_every(250, 100), (50, 4));
+    assert_eq!(reply_every(2000, 100), (50, 1));
+}
+
+#[test]
 fn a_request_answered_in_parts_holds_its_slot_until_its_last_part() {
     let mut s = scheduler();
     let t = Duration::ZERO;
     s.handle(t, hello("a"));
-    evaluations_take(&mut s, Duration::from_millis(50));
+    evaluations_take(&mut s, Duration::from_millis(600));
     let out = s.start_round(t, 0, tasks(8));
     let Some(Order::Send { request, .. }) = out.first() else {
         panic!("{out:?}")
     };
-    // 50-ms evaluations come back one per reply.
+    // 600-ms evaluations come back one per reply.
     assert_eq!((request.chunks.clone(), request.reply_every), (vec![4], 1));
     let (query, worker, ids) = sends(&out).remove(0);
     let part = |ids: &[u64]| Event::Reply {
