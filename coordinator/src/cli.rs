@@ -50,9 +50,10 @@ pub enum Command {
 pub struct ReplayArgs {
     #[arg(long)]
     pub job: PathBuf,
-    /// A run's `best.toml`.
-    #[arg(long)]
-    pub best: PathBuf,
+    /// A run's `best.toml`; without it, a job whose network has no genes is replayed as it is
+    /// (e.g. a robot holding its start pose), and `--out` is needed.
+    #[arg(long, required_unless_present = "out")]
+    pub best: Option<PathBuf>,
     /// Where to write the CSV (default: `replay.csv` beside `best.toml`).
     #[arg(long)]
     pub out: Option<PathBuf>,

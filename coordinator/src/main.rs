@@ -1,5 +1,6 @@
 //! `coordinator`: parse arguments, set up tracing, and run the job (or compare jobs, replay, or serve as a worker).
 
+use anyhow::Context;
 use clap::Parser;
 use coordinator::cli::{Cli, Command, ReplayArgs};
 use tokio_util::sync::CancellationToken;
@@ -75,16 +76,19 @@ fn replay(args: ReplayArgs) -> anyhow::Result<()> {
     let job = protocol::Job::load(&args.job)?;
     let steps = args.steps.or(args.seconds.map(|s| job.steps_in(s)));
     if let Some(n) = args.trials {
+        let best_path = args
+            .best
+            .context("--trials replays a champion: give --best")?;
         let out = args
             .out
-            .unwrap_or_else(|| args.best.with_file_name("trials.csv"));
+            .unwrap_or_else(|| best_path.with_file_name("trials.csv"));
         if job.trials().is_none() {
             eprintln!(
                 "note: {} has no [trials]: its held-out trials vary only what its scene's seed varies",
                 job.name()
             );
         }
-        let best = coordinator::output::Best::load(&args.best)?;
+        let best = coordinator::output::Best::load(&best_path)?;
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
         let trials = coordinator::held_out::replay_held_out(&job, &best, n, steps, threads)?;
         coordinator::held_out::write_csv(&job, &out, &trials)?;
@@ -92,10 +96,15 @@ fn replay(args: ReplayArgs) -> anyhow::Result<()> {
         println!("{}", coordinator::held_out::summary_line(&job, &trials));
         return Ok(());
     }
-    let out = args
-        .out
-        .unwrap_or_else(|| args.best.with_file_name("replay.csv"));
-    let r = coordinator::replay::replay_to_csv(&job, &args.best, &out, steps)?;
+    let out = match (&args.out, &args.best) {
+        (Some(out), _) => out.clone(),
+        (None, Some(best)) => best.with_file_name("replay.csv"),
+        (None, None) => unreachable!("clap requires --best or --out"),
+    };
+    let r = match &args.best {
+        Some(best) => coordinator::replay::replay_to_csv(&job, best, &out, steps)?,
+        None => coordinator::replay::replay_without_genes(&job, &out, steps)?,
+    };
     println!(
         "replayed {} steps, fitness {}: {}",
         r.evaluation.steps,

@@ -53,6 +53,36 @@ pub fn replay_best(
     steps: Option<u32>,
 ) -> Result<Replayed, ReplayError> {
     let episode = episode_of(job, best, origin, steps)?;
+    write_episode(episode, out)
+}
+
+/// Replays `job` as it is, its network having no genes (a robot holding its start pose, or
+/// fixed actions), on its own seed, for `steps` control steps (default: its episode's).
+pub fn replay_without_genes(
+    job: &Job,
+    out: &Path,
+    steps: Option<u32>,
+) -> Result<Replayed, ReplayError> {
+    let mismatch = |reason: String| ReplayError::Mismatch {
+        path: "(no --best)".into(),
+        job: job.name().to_string(),
+        reason,
+    };
+    let genes = job.layout().genes().len();
+    if genes > 0 {
+        return Err(mismatch(format!(
+            "its network has {genes} genes; replay a run's best.toml with --best"
+        )));
+    }
+    let network = job.network(&[], 0).map_err(|e| mismatch(e.to_string()))?;
+    let steps = steps.unwrap_or(job.steps_of(0));
+    let episode = worker::record(job, &network, job.seed(), 0, steps)
+        .map_err(|e| ReplayError::Evaluation(e.to_string()))?;
+    write_episode(episode, out)
+}
+
+/// Writes `episode` to `out` as CSV, one row per step.
+fn write_episode(episode: worker::Episode, out: &Path) -> Result<Replayed, ReplayError> {
     let csv_err = |source| ReplayError::Csv {
         path: out.display().to_string(),
         source,
@@ -134,4 +164,54 @@ pub fn walk_line(job: &Job, e: &Evaluation) -> Option<String> {
         get("step_length"),
         get("clearance"),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::scene::Scene;
+
+    fn job(path: &str) -> Job {
+        Job::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(path)).unwrap()
+    }
+
+    #[test]
+    fn a_job_without_genes_replays_with_each_motors_set_point_and_bound() {
+        let job = job("tests/jobs/quadruped-stand.toml");
+        let out = std::env::temp_dir().join(format!("stand-{}.csv", std::process::id()));
+        let r = replay_without_genes(&job, &out, Some(30)).unwrap();
+        let text = std::fs::read_to_string(&out).unwrap();
+        std::fs::remove_file(&out).ok();
+        assert_eq!((r.rows, text.lines().count()), (31, 32));
+        let Scene::Robot(scene) = job.scene() else {
+            panic!("a robot scene")
+        };
+        let columns = &r.episode.columns;
+        for (j, k) in scene.robot.axes() {
+            let joint = scene.robot.joints.iter().find(|x| x.name == j).unwrap();
+            let at = |suffix: &str| {
+                let name = format!("{j}.axis{k}.{suffix}");
+                columns.iter().position(|c| *c == name).unwrap()
+            };
+            // Every motor holds its start angle, 0, with the joint's own torque bound.
+            for row in &r.episode.rows {
+                assert_eq!(
+                    (row[at("setpoint")], row[at("torque_bound")]),
+                    (0.0, joint.max_torque)
+                );
+            }
+        }
+        assert!(r.episode.rows.iter().all(|row| row.len() == columns.len()));
+    }
+
+    #[test]
+    fn a_job_with_genes_is_not_replayed_without_a_champion() {
+        let out = std::env::temp_dir().join("never-written.csv");
+        let e = replay_without_genes(&job("scenarios/quadruped-guided.toml"), &out, None);
+        let message = e.unwrap_err().to_string();
+        assert!(
+            message.contains("its network has") && message.contains("--best"),
+            "{message}"
+        );
+    }
 }

@@ -137,42 +137,13 @@ fn replay_json(stage: &Stage) -> String {
 
 /// The unit quaternion (x, y, z, w) of a rotation given by its columns.
 fn quaternion(m: &[[f64; 3]; 3]) -> [f64; 4] {
-    // m[c][r]: column c, row r.
-    let e = |r: usize, c: usize| m[c][r];
-    let trace = e(0, 0) + e(1, 1) + e(2, 2);
-    if trace > 0.0 {
-        let s = (trace + 1.0).sqrt() * 2.0;
-        [
-            (e(2, 1) - e(1, 2)) / s,
-            (e(0, 2) - e(2, 0)) / s,
-            (e(1, 0) - e(0, 1)) / s,
-            0.25 * s,
-        ]
-    } else if e(0, 0) > e(1, 1) && e(0, 0) > e(2, 2) {
-        let s = (1.0 + e(0, 0) - e(1, 1) - e(2, 2)).sqrt() * 2.0;
-        [
-            0.25 * s,
-            (e(0, 1) + e(1, 0)) / s,
-            (e(0, 2) + e(2, 0)) / s,
-            (e(2, 1) - e(1, 2)) / s,
-        ]
-    } else if e(1, 1) > e(2, 2) {
-        let s = (1.0 + e(1, 1) - e(0, 0) - e(2, 2)).sqrt() * 2.0;
-        [
-            (e(0, 1) + e(1, 0)) / s,
-            0.25 * s,
-            (e(1, 2) + e(2, 1)) / s,
-            (e(0, 2) - e(2, 0)) / s,
-        ]
-    } else {
-        let s = (1.0 + e(2, 2) - e(0, 0) - e(1, 1)).sqrt() * 2.0;
-        [
-            (e(0, 2) + e(2, 0)) / s,
-            (e(1, 2) + e(2, 1)) / s,
-            0.25 * s,
-            (e(1, 0) - e(0, 1)) / s,
-        ]
+    let rows = [0, 1, 2].map(|r| [0, 1, 2].map(|c| m[c][r]));
+    let [w, x, y, z] = protocol::pose::Pose {
+        r: rows,
+        t: [0.0; 3],
     }
+    .quat();
+    [x, y, z, w]
 }
 
 /// The filmstrip as an `<img>` of an embedded PNG.

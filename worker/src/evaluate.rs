@@ -31,11 +31,13 @@ pub enum EvalError {
     NoDynamics(&'static str),
 }
 
-/// A recorded episode: one row per control step (the state at `time` and the force then
-/// applied), then a last row with the final state and force 0.
+/// A recorded episode: one row per control step (the state at `time` and the force, or per
+/// robot axis the motor's set point and torque bound, then applied), then a last row with the
+/// final state (and force 0, or the last set points).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Episode {
-    /// `time`, the scene's sensors, `force`.
+    /// `time`, the scene's sensors, then `force` (cart-pole) or per axis `<j>.axis<k>.setpoint`
+    /// and `.torque_bound` (robots).
     pub columns: Vec<String>,
     pub rows: Vec<Vec<f64>>,
     pub evaluation: Evaluation,
@@ -74,8 +76,15 @@ pub fn record(
     let evaluation = run(job, network, seed, steps, Some(&mut rows))?;
     let mut columns = vec!["time".to_string()];
     columns.extend(job.scene().sensors().iter().map(|s| s.to_string()));
-    if let Scene::CartPole(_) = job.scene() {
-        columns.push("force".into());
+    match job.scene() {
+        Scene::CartPole(_) => columns.push("force".into()),
+        Scene::Robot(r) => columns.extend(r.robot.axes().into_iter().flat_map(|(j, k)| {
+            [
+                format!("{j}.axis{k}.setpoint"),
+                format!("{j}.axis{k}.torque_bound"),
+            ]
+        })),
+        Scene::Channels(_) => {}
     }
     Ok(Episode {
         columns,
@@ -293,7 +302,11 @@ fn run_robot(
         if let Some(rows) = record.as_deref_mut() {
             rows.push([&[t][..], &values].concat());
         }
-        if !sim.step(outputs) {
+        let stepped = sim.step(outputs);
+        if let Some(row) = record.as_deref_mut().and_then(|rows| rows.last_mut()) {
+            row.extend(sim.setpoints());
+        }
+        if !stepped {
             exploded = true;
             break;
         }
@@ -308,7 +321,8 @@ fn run_robot(
         }
     }
     if let Some(rows) = record {
-        rows.push([&[f64::from(taken) * dt][..], &values].concat());
+        let setpoints: Vec<f64> = sim.setpoints().collect();
+        rows.push([&[f64::from(taken) * dt][..], &values, &setpoints].concat());
     }
     let measurements = meters.measurements(&values, taken, dt, touched);
     fitness_of(job, measurements, exploded, taken)

@@ -443,6 +443,11 @@ impl RobotSim {
                 max_torque = 0.0;
             }
             let base = if a.on { a.setpoint } else { q };
+            a.driven = if driven {
+                (base + adjust, max_torque)
+            } else {
+                (f32::NAN, 0.0)
+            };
             let (parent, child) = (a.parent, a.child);
             let local_axis = a.local_axis;
             let angular = a.angular;
@@ -527,6 +532,15 @@ impl RobotSim {
     /// How many surroundings (the ground, the obstacles, then the free bodies) the robot can touch.
     pub fn surroundings(&self) -> usize {
         self.surroundings
+    }
+
+    /// Per axis, what its motor was driven to in the last step (NaN when off) and its torque
+    /// bound (0 when off): what an open-loop replay elsewhere (MuJoCo, docs/mujoco.md) feeds
+    /// its servos.
+    pub fn setpoints(&self) -> impl Iterator<Item = f64> + '_ {
+        self.axes
+            .iter()
+            .flat_map(|a| [f64::from(a.driven.0), f64::from(a.driven.1)])
     }
 
     /// Every sensor's value, in the order of [`Robot::sensors`].

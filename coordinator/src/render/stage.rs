@@ -38,15 +38,9 @@ impl Pose {
 
 /// The rotation of roll, pitch, yaw applied about the world's x, then y, then z (the
 /// simulator's convention), as columns.
-pub fn rpy([roll, pitch, yaw]: [f64; 3]) -> [[f64; 3]; 3] {
-    let (sr, cr) = roll.sin_cos();
-    let (sp, cp) = pitch.sin_cos();
-    let (sy, cy) = yaw.sin_cos();
-    [
-        [cy * cp, sy * cp, -sp],
-        [cy * sp * sr - sy * cr, sy * sp * sr + cy * cr, cp * sr],
-        [cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr],
-    ]
+pub fn rpy(angles: [f64; 3]) -> [[f64; 3]; 3] {
+    let rows = protocol::pose::Pose::of_rpy(angles, [0.0; 3]).r;
+    [0, 1, 2].map(|c| [0, 1, 2].map(|r| rows[r][c]))
 }
 
 /// A solid of the scene and how it is painted.
