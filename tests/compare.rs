@@ -135,6 +135,25 @@ fn two_jobs_over_two_seeds_make_one_table() {
     }
 
     let md = check_report(&out, &lines);
+    // `coordinator report` writes the comparison's pages again, each run's report first.
+    std::fs::remove_file(out.join("comparison.html")).unwrap();
+    for row in &rows {
+        std::fs::remove_file(
+            out.join(&row[0])
+                .join(format!("seed-{}/report.html", &row[1])),
+        )
+        .unwrap();
+    }
+    let again = finish(
+        coordinator_plain(&["report".as_ref(), out.as_os_str()]),
+        |_| {},
+    );
+    assert_eq!(
+        again.iter().filter(|l| l.starts_with("wrote ")).count(),
+        5,
+        "{again:#?}"
+    );
+    check_report(&out, &lines);
 
     // Run again: every run is finished, nothing runs, the same table comes out.
     let again = compare(&file, &out);

@@ -119,6 +119,55 @@ fn status(dom: &str, log: &str) -> serde_json::Value {
 }
 
 #[test]
+fn coordinator_report_rewrites_a_runs_report_from_its_replay_csv() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = short_run(tmp.path());
+    std::fs::remove_file(run.join("report.html")).unwrap();
+    // A champion that cannot be replayed: the report must draw the run's own replay.csv.
+    let best = read(&run, "best.toml");
+    let genome = best.lines().find(|l| l.starts_with("genome = ")).unwrap();
+    std::fs::write(
+        run.join("best.toml"),
+        best.replace(genome, "genome = [1.0]"),
+    )
+    .unwrap();
+    let out = Command::new(COORDINATOR)
+        .arg("report")
+        .arg(&run)
+        .env("RUST_LOG", "warn")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("report.html"), "{stdout}");
+    let html = read(&run, "report.html");
+    assert!(
+        html.contains("<table class=\"summary\"><tr><th>job</th><td>pendulum-short</td>"),
+        "the run summary is a table"
+    );
+    for id in ["plot", "network", "filmstrip", "replay", "job"] {
+        assert!(
+            html.contains(&format!("<section id=\"{id}\"")),
+            "no {id} section"
+        );
+    }
+    let out = Command::new(COORDINATOR)
+        .arg("report")
+        .arg(tmp.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("neither a run directory"),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn the_run_report_draws_in_a_browser() {
     let tmp = tempfile::tempdir().unwrap();
     let run = short_run(tmp.path());

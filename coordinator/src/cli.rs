@@ -33,6 +33,8 @@ pub enum Command {
     /// Simulate one coordinator feeding 1 to thousands of slots: the real scheduler in virtual
     /// time, evaluation times from real evaluations of the job (deploy/SCALING.md).
     Scale(crate::scale::ScaleArgs),
+    /// Write the report of an existing run or comparison directory again (report.html).
+    Report(crate::rewrite_report::ReportArgs),
     /// Write a job's robot scene as a MuJoCo model (MJCF), with the job's physics step.
     ExportMjcf(crate::export_mjcf::ExportMjcfArgs),
     /// Run a Zenoh router for a lab (zenohd's configuration keys; no separate zenohd needed).

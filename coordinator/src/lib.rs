@@ -17,6 +17,7 @@ pub mod plot;
 pub mod render;
 pub mod replay;
 pub mod report;
+pub mod rewrite_report;
 pub mod rollback;
 pub mod router;
 pub mod run;

@@ -38,6 +38,11 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Some(Command::Replay(args)) => replay(args)?,
         Some(Command::Scale(args)) => coordinator::scale::run(&args)?,
+        Some(Command::Report(args)) => {
+            for page in coordinator::rewrite_report::rewrite_report(&args.dir)? {
+                println!("wrote {}", page.display());
+            }
+        }
         Some(Command::ExportMjcf(args)) => {
             let out = coordinator::export_mjcf::run(&args)?;
             println!("wrote {}", out.display());

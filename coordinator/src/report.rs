@@ -194,26 +194,88 @@ fn trials_section(job: &Job, best: &Best) -> Result<String, ReportError> {
     ))
 }
 
+/// The champion's replay: the run directory's `replay.csv` when it is there and draws (the run
+/// wrote it at its end), else a new replay for `[simulation] replay_seconds`.
+fn champion_stage(job: &Job, dir: &Path, best: &Best) -> Result<(Stage, f64), ReportError> {
+    if let Some((columns, rows)) = read_replay_csv(&dir.join("replay.csv")) {
+        if let Ok(stage) = Stage::of_rows(job, &columns, &rows) {
+            return Ok((stage, rows.last().map_or(0.0, |r| r[0])));
+        }
+    }
+    let steps = job.replay_steps(best.phase as usize);
+    let episode = crate::replay::episode_of(job, best, "the champion", Some(steps))?;
+    let stage = Stage::of(job, &episode).map_err(render::RenderError::from)?;
+    Ok((stage, episode.rows.last().map_or(0.0, |r| r[0])))
+}
+
+/// A replay CSV's header and rows, if it reads as numbers throughout.
+fn read_replay_csv(path: &Path) -> Option<(Vec<String>, Vec<Vec<f64>>)> {
+    let mut reader = csv::Reader::from_path(path).ok()?;
+    let columns: Vec<String> = reader.headers().ok()?.iter().map(String::from).collect();
+    let rows = reader
+        .records()
+        .map(|r| {
+            r.ok()?
+                .iter()
+                .map(|v| v.parse().ok())
+                .collect::<Option<Vec<f64>>>()
+        })
+        .collect::<Option<Vec<_>>>()?;
+    rows.iter()
+        .all(|r| r.len() == columns.len())
+        .then_some((columns, rows))
+}
+
+/// `summary.toml` as a two-column table (`[dispatch]` keys as `dispatch.<key>`).
+fn summary_table(text: &str) -> String {
+    let Ok(table) = text.parse::<toml::Table>() else {
+        return format!("<pre>{}</pre>", escape(text));
+    };
+    let mut html = String::from("<table class=\"summary\">");
+    let mut row = |key: &str, value: &toml::Value| {
+        let shown = match value {
+            toml::Value::String(s) => s.clone(),
+            other => other.to_string(),
+        };
+        let _ = write!(
+            html,
+            "<tr><th>{}</th><td>{}</td></tr>",
+            escape(key),
+            escape(&shown)
+        );
+    };
+    for (key, value) in &table {
+        match value {
+            toml::Value::Table(inner) => {
+                for (k, v) in inner {
+                    row(&format!("{key}.{k}"), v);
+                }
+            }
+            v => row(key, v),
+        }
+    }
+    html.push_str("</table>");
+    html
+}
+
 /// Writes `report.html` in `dir`, a run directory with `best.toml`, `fitness.svg` and
-/// `summary.toml`, replaying the champion for `[simulation] replay_seconds`.
+/// `summary.toml`, drawing the champion's replay (`replay.csv`, or replayed anew).
 pub fn write_run_report(job: &Job, dir: &Path) -> Result<PathBuf, ReportError> {
     let read = |name: &str| {
         let path = dir.join(name);
         std::fs::read_to_string(&path).map_err(|source| ReportError::Io { path, source })
     };
     let best = Best::load(&dir.join("best.toml"))?;
-    let steps = job.replay_steps(best.phase as usize);
-    let episode = crate::replay::episode_of(job, &best, "the champion", Some(steps))?;
-    let stage = Stage::of(job, &episode).map_err(render::RenderError::from)?;
+    let (stage, seconds) = champion_stage(job, dir, &best)?;
     let mut html = page_start(&format!("{}: run report", job.name()));
     let summary = read("summary.toml").unwrap_or_default();
     let _ = writeln!(
         html,
-        "<section id=\"summary\"><h2>Run</h2><pre>{}</pre><p>Champion: generation {}, fitness {}, replayed {:.2} s.</p></section>",
-        escape(&summary),
+        "<section id=\"summary\"><h2>Run</h2>{}<p>Champion: generation {}, fitness {}, replayed {:.2} s.</p></section>",
+        summary_table(&summary),
         best.generation,
         best.fitness,
-        episode.rows.last().map_or(0.0, |r| r[0])
+        seconds
     );
     let _ = writeln!(
         html,

@@ -97,21 +97,26 @@ const TARGET: [u8; 3] = [230, 40, 40];
 impl Stage {
     /// The stage of `episode`, a replay of `job`.
     pub fn of(job: &Job, episode: &Episode) -> Result<Stage, StageError> {
-        if episode.rows.is_empty() {
+        Self::of_rows(job, &episode.columns, &episode.rows)
+    }
+
+    /// The stage of a replay of `job` recorded as `columns` and `rows` (an episode, or the
+    /// `replay.csv` of one).
+    pub fn of_rows(job: &Job, columns: &[String], rows: &[Vec<f64>]) -> Result<Stage, StageError> {
+        if rows.is_empty() {
             return Err(StageError::Empty);
         }
         let column = |name: &str| {
-            episode
-                .columns
+            columns
                 .iter()
                 .position(|c| c == name)
                 .ok_or_else(|| StageError::Column(name.to_string()))
         };
         match job.scene() {
-            Scene::CartPole(cp) => cart_pole(cp, episode, &column),
+            Scene::CartPole(cp) => cart_pole(cp, rows, &column),
             Scene::Robot(r) => {
                 let model = &r.robot;
-                robot(model, episode, &column)
+                robot(model, rows, &column)
             }
             Scene::Channels(_) => Err(StageError::Nothing(job.scene().kind())),
         }
@@ -139,7 +144,7 @@ type Column<'a> = dyn Fn(&str) -> Result<usize, StageError> + 'a;
 
 /// Cart-pole: a rail between ±x_max with end posts, the cart, the pole on its top (the
 /// simulator's y up is drawn as z up; θ leans the pole towards +x).
-fn cart_pole(cp: &CartPole, episode: &Episode, column: &Column) -> Result<Stage, StageError> {
+fn cart_pole(cp: &CartPole, rows: &[Vec<f64>], column: &Column) -> Result<Stage, StageError> {
     let (x, theta) = (column("x")?, column("theta")?);
     let (cart, l) = ([0.25, 0.15, 0.125], cp.pole_half_length);
     let rail = 0.02;
@@ -157,8 +162,7 @@ fn cart_pole(cp: &CartPole, episode: &Episode, column: &Column) -> Result<Stage,
             PALETTE[1],
         ),
     ];
-    let frames = episode
-        .rows
+    let frames = rows
         .iter()
         .map(|row| {
             let (x, th) = (row[x], row[theta]);
@@ -221,7 +225,7 @@ fn surroundings(model: &Robot, parts: &mut Vec<Part>) -> Vec<Pose> {
 }
 
 /// A robot: its bodies where the sensors put them, its obstacles and targets where they stand.
-fn robot(model: &Robot, episode: &Episode, column: &Column) -> Result<Stage, StageError> {
+fn robot(model: &Robot, rows: &[Vec<f64>], column: &Column) -> Result<Stage, StageError> {
     let mut parts = Vec::new();
     let mut columns = Vec::new();
     let free: Vec<&str> = model.free_bodies().collect();
@@ -263,8 +267,7 @@ fn robot(model: &Robot, episode: &Episode, column: &Column) -> Result<Stage, Sta
     }
     let fixed = surroundings(model, &mut parts);
     let com = [column("com.x")?, column("com.y")?, column("com.z")?];
-    let frames = episode
-        .rows
+    let frames = rows
         .iter()
         .map(|row| {
             let mut poses: Vec<Pose> = columns
