@@ -13,7 +13,6 @@ Markdown table and ends with `ours/mujoco speed: standing R1, walking R2`.
 
 import argparse
 import csv
-import math
 import re
 import resource
 import subprocess
@@ -84,7 +83,7 @@ class Mujoco:
     def drive(self, setpoints, bounds):
         """Per actuator: the set point and torque bound; a bound of 0 turns the servo off."""
         for a in range(self.m.nu):
-            on = bounds[a] > 0 and not math.isnan(setpoints[a])
+            on = bounds[a] > 0
             self.m.actuator_gainprm[a, 0] = self.gain[a] if on else 0.0
             self.m.actuator_biasprm[a, :3] = self.bias[a] if on else 0.0
             self.m.actuator_forcerange[a] = [-bounds[a], bounds[a]] if on else [0.0, 0.0]

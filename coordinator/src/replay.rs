@@ -193,13 +193,14 @@ mod tests {
                 let name = format!("{j}.axis{k}.{suffix}");
                 columns.iter().position(|c| *c == name).unwrap()
             };
-            // Every motor holds its start angle, 0, with the joint's own torque bound.
-            for row in &r.episode.rows {
-                assert_eq!(
-                    (row[at("setpoint")], row[at("torque_bound")]),
-                    (0.0, joint.max_torque)
-                );
+            // Every motor holds its start angle, 0, with the joint's own torque bound; nothing
+            // is applied after the last state.
+            let (last, steps) = r.episode.rows.split_last().unwrap();
+            for row in steps {
+                let driven = (row[at("setpoint")], row[at("torque_bound")]);
+                assert_eq!(driven, (0.0, joint.max_torque));
             }
+            assert_eq!((last[at("setpoint")], last[at("torque_bound")]), (0.0, 0.0));
         }
         assert!(r.episode.rows.iter().all(|row| row.len() == columns.len()));
     }

@@ -33,7 +33,8 @@ pub enum EvalError {
 
 /// A recorded episode: one row per control step (the state at `time` and the force, or per
 /// robot axis the motor's set point and torque bound, then applied), then a last row with the
-/// final state (and force 0, or the last set points).
+/// final state (and force 0, or the last set points with a torque bound of 0: nothing is
+/// applied after it).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Episode {
     /// `time`, the scene's sensors, then `force` (cart-pole) or per axis `<j>.axis<k>.setpoint`
@@ -321,8 +322,13 @@ fn run_robot(
         }
     }
     if let Some(rows) = record {
-        let setpoints: Vec<f64> = sim.setpoints().collect();
-        rows.push([&[f64::from(taken) * dt][..], &values, &setpoints].concat());
+        // Nothing is applied after the last state: the last set points, with no torque.
+        let off = sim.setpoints().enumerate();
+        let off = off.map(|(i, v)| if i % 2 == 0 { v } else { 0.0 });
+        let row = [f64::from(taken) * dt]
+            .into_iter()
+            .chain(values.iter().copied());
+        rows.push(row.chain(off).collect());
     }
     let measurements = meters.measurements(&values, taken, dt, touched);
     fitness_of(job, measurements, exploded, taken)

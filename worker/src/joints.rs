@@ -43,8 +43,8 @@ pub(crate) struct Axis {
     /// The motor's current set point, and whether the motor is on.
     pub setpoint: f32,
     pub on: bool,
-    /// What the motor was driven to in the last step (set point and adjustment; NaN when off),
-    /// and its torque bound then (0 when off).
+    /// What the motor was driven to in the last step (set point and adjustment), and its
+    /// torque bound then (0 when off).
     pub driven: (f32, f32),
     /// Whether an action has commanded the axis yet (before that, the joint's `start` applies).
     pub commanded: bool,
@@ -75,7 +75,7 @@ impl Axis {
             torque_scale: 1.0,
             setpoint: 0.0,
             on: j.start == StartMode::Hold,
-            driven: (f32::NAN, 0.0),
+            driven: (0.0, 0.0),
             commanded: false,
             from: 0.0,
             target: f32::NAN,

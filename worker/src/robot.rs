@@ -443,11 +443,7 @@ impl RobotSim {
                 max_torque = 0.0;
             }
             let base = if a.on { a.setpoint } else { q };
-            a.driven = if driven {
-                (base + adjust, max_torque)
-            } else {
-                (f32::NAN, 0.0)
-            };
+            a.driven = (base + adjust, max_torque);
             let (parent, child) = (a.parent, a.child);
             let local_axis = a.local_axis;
             let angular = a.angular;
@@ -534,9 +530,9 @@ impl RobotSim {
         self.surroundings
     }
 
-    /// Per axis, what its motor was driven to in the last step (NaN when off) and its torque
-    /// bound (0 when off): what an open-loop replay elsewhere (MuJoCo, docs/mujoco.md) feeds
-    /// its servos.
+    /// Per axis, what its motor was driven to in the last step and its torque bound (0 when
+    /// off, the set point then the axis's angle): what an open-loop replay elsewhere (MuJoCo,
+    /// docs/mujoco.md) feeds its servos.
     pub fn setpoints(&self) -> impl Iterator<Item = f64> + '_ {
         self.axes
             .iter()

@@ -122,6 +122,9 @@ fn a_phase_with_steps_gives_robot_episodes_of_that_length() {
         measured(&longer.evaluation, "fb_top"),
         measured(&stand, "fb_top")
     );
-    // The first 31 rows are the phase's episode.
-    assert_eq!(longer.rows[..31], replayed.rows[..]);
+    // The first 31 rows are the phase's episode (the last of them its end state: no set
+    // points are applied after it).
+    assert_eq!(longer.rows[..30], replayed.rows[..30]);
+    let state = 1 + job.scene().sensors().len();
+    assert_eq!(longer.rows[30][..state], replayed.rows[30][..state]);
 }
