@@ -53,7 +53,7 @@ fn replay_writes_a_gif_and_a_filmstrip() {
     let mut decoder = gif::DecodeOptions::new()
         .read_info(std::fs::File::open(&gif).unwrap())
         .unwrap();
-    assert_eq!((decoder.width(), decoder.height()), (400, 300));
+    assert_eq!((decoder.width(), decoder.height()), (640, 480));
     while let Some(f) = decoder.read_next_frame().unwrap() {
         assert_eq!(f.delay, 5);
         frames += 1;

@@ -72,6 +72,18 @@ impl Camera {
         Camera::looking_at(target, distance, width, height)
     }
 
+    /// As [`Camera::for_frame`], but following the focus in steps of a quarter of the scene's
+    /// extent, so that between steps only what moves changes (an animation compresses well).
+    pub fn steady(stage: &Stage, frame: &Frame, width: u32, height: u32) -> Self {
+        let step = stage.extent() / 4.0;
+        let focus = frame.focus.map(|v| (v / step).round() * step);
+        let steadied = Frame {
+            focus: [focus[0], focus[1], frame.focus[2]],
+            ..frame.clone()
+        };
+        Camera::for_frame(stage, &steadied, width, height)
+    }
+
     /// Depth along the view direction (m).
     fn depth(&self, p: V3) -> f64 {
         dot(sub(p, self.eye), self.forward)
@@ -126,9 +138,22 @@ fn paint(rgb: [u8; 3], alpha: u8) -> Paint<'static> {
 
 /// Draws `frame` of `stage` on a new `width` × `height` picture, captioned `caption`.
 pub fn frame(stage: &Stage, frame: &Frame, width: u32, height: u32, caption: &str) -> Pixmap {
+    let cam = Camera::for_frame(stage, frame, width, height);
+    seen_by(&cam, stage, frame, (width, height), caption)
+}
+
+/// `frame` of `stage` as `cam` sees it, `size` pixels, captioned.
+pub fn seen_by(
+    cam: &Camera,
+    stage: &Stage,
+    frame: &Frame,
+    size: (u32, u32),
+    caption: &str,
+) -> Pixmap {
+    let (width, height) = size;
     let mut px = Pixmap::new(width, height).expect("a non-empty picture");
     px.fill(Color::from_rgba8(222, 232, 242, 255));
-    let cam = Camera::for_frame(stage, frame, width, height);
+    let cam = *cam;
     if let Some(h) = stage.ground {
         ground(&mut px, &cam, stage, frame, h);
         shadows(&mut px, &cam, stage, frame, h);

@@ -1,10 +1,13 @@
 //! Rendered replays: an episode drawn as an animated GIF or as a PNG filmstrip of evenly spaced
-//! frames, in pure Rust (tiny-skia rasterises, `gif` and tiny-skia's PNG encoder encode).
+//! frames, in pure Rust (tiny-skia rasterises, `gif` and tiny-skia's PNG encoder encode;
+//! `animation.rs` owns the GIF).
 
+pub mod animation;
 pub mod draw;
 pub mod mesh;
 pub mod stage;
 
+pub use animation::write_gif;
 pub use stage::{Stage, StageError};
 use std::path::Path;
 use tiny_skia::{Pixmap, PixmapPaint, Transform};
@@ -29,7 +32,7 @@ fn write_err(path: &Path) -> impl Fn(String) -> RenderError + '_ {
 /// A filmstrip tile (pixels).
 pub const TILE: (u32, u32) = (320, 240);
 /// A GIF frame (pixels).
-pub const GIF_SIZE: (u32, u32) = (400, 300);
+pub const GIF_SIZE: (u32, u32) = (640, 480);
 /// GIF frames per second of the animation.
 pub const GIF_FPS: f64 = 20.0;
 
@@ -95,37 +98,10 @@ pub fn gif_frames(stage: &Stage, speed: f64) -> Result<Vec<usize>, RenderError> 
     Ok((0..n).map(|k| frame_at(stage, k as f64 * step)).collect())
 }
 
-/// Writes the episode as an animated GIF at `speed` times real time (1: real time), looping;
-/// returns the number of frames.
-pub fn write_gif(stage: &Stage, speed: f64, path: &Path) -> Result<usize, RenderError> {
-    let frames = gif_frames(stage, speed)?;
-    let (w, h) = GIF_SIZE;
-    let err = write_err(path);
-    let file = std::fs::File::create(path).map_err(|e| err(e.to_string()))?;
-    let mut enc = gif::Encoder::new(std::io::BufWriter::new(file), w as u16, h as u16, &[])
-        .map_err(|e| err(e.to_string()))?;
-    enc.set_repeat(gif::Repeat::Infinite)
-        .map_err(|e| err(e.to_string()))?;
-    let pace = if speed == 1.0 {
-        "real time".to_string()
-    } else {
-        format!("{speed}x")
-    };
-    for &i in &frames {
-        let f = &stage.frames[i];
-        let px = draw::frame(stage, f, w, h, &format!("t = {:.2} s  {pace}", f.time));
-        let mut rgba = px.take();
-        let mut frame = gif::Frame::from_rgba_speed(w as u16, h as u16, &mut rgba, 10);
-        frame.delay = (100.0 / GIF_FPS).round() as u16;
-        enc.write_frame(&frame).map_err(|e| err(e.to_string()))?;
-    }
-    Ok(frames.len())
-}
-
 /// The pictures `coordinator replay` can draw of the episode it replays.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct PictureArgs {
-    /// Also write the episode as an animated GIF (400 × 300, 20 frames a second).
+    /// Also write the episode as an animated GIF (640 × 480, 20 frames a second).
     #[arg(long)]
     pub gif: Option<std::path::PathBuf>,
     /// Also write a PNG strip of `--frames` evenly spaced frames.

@@ -156,3 +156,66 @@ fn every_robot_scene_draws_its_bodies_in_view() {
         }
     }
 }
+
+/// The GIF's frames laid over each other as a viewer shows them (RGBA, transparent pixels
+/// leave what is below), and each frame's rectangle in pixels.
+fn composited(path: &Path) -> (Vec<Vec<u8>>, Vec<usize>) {
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::RGBA);
+    let mut decoder = options
+        .read_info(std::fs::File::open(path).unwrap())
+        .unwrap();
+    let (w, h) = (decoder.width() as usize, decoder.height() as usize);
+    let mut canvas = vec![0u8; w * h * 4];
+    let (mut shown, mut areas) = (Vec::new(), Vec::new());
+    while let Some(f) = decoder.read_next_frame().unwrap() {
+        let (left, top, fw) = (f.left as usize, f.top as usize, f.width as usize);
+        for (k, p) in f.buffer.chunks_exact(4).enumerate() {
+            if p[3] != 0 {
+                let at = ((top + k / fw) * w + left + k % fw) * 4;
+                canvas[at..at + 4].copy_from_slice(p);
+            }
+        }
+        areas.push(fw * f.height as usize);
+        shown.push(canvas.clone());
+    }
+    (shown, areas)
+}
+
+#[test]
+fn the_gif_shows_each_frame_as_drawn_while_storing_only_what_changed() {
+    let job = scenario("pendulum-pid.toml");
+    // 1 s, one row a frame: the pole leans a little more each frame, the cart creeps.
+    let rows = (0..21).map(|k| {
+        let k = f64::from(k);
+        vec![k * 0.05, 0.002 * k, 0.0, 0.01 * k, 0.0, 0.0]
+    });
+    let episode = Episode {
+        rows: rows.collect(),
+        ..cart_pole_episode()
+    };
+    let stage = Stage::of(&job, &episode).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("cart.gif");
+    assert_eq!(super::write_gif(&stage, 1.0, &path).unwrap(), 21);
+    let (shown, areas) = composited(&path);
+    let (w, h) = super::GIF_SIZE;
+    assert_eq!((shown.len(), areas[0]), (21, (w * h) as usize));
+    // Between camera steps only the pole, the cart and the caption change.
+    assert!(
+        areas[1..].iter().all(|&a| a < (w * h) as usize / 2),
+        "{areas:?}"
+    );
+    for (k, shown) in shown.iter().enumerate() {
+        let f = &stage.frames[k];
+        let cam = Camera::steady(&stage, f, w, h);
+        let caption = format!("t = {:.2} s  real time", f.time);
+        let drawn = draw::seen_by(&cam, &stage, f, (w, h), &caption).take();
+        let far = shown
+            .chunks_exact(4)
+            .zip(drawn.chunks_exact(4))
+            .filter(|(a, b)| (0..3).any(|i| a[i].abs_diff(b[i]) > 40))
+            .count();
+        assert!(far < 50, "frame {k}: {far} pixels far from the drawing");
+    }
+}
