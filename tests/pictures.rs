@@ -168,6 +168,52 @@ fn coordinator_report_rewrites_a_runs_report_from_its_replay_csv() {
 }
 
 #[test]
+fn a_run_in_progress_has_a_report_that_draws_in_a_browser() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    let job = job("pendulum-short.toml");
+    let _c = coordinator_plain(&[
+        "--job".as_ref(),
+        job.as_os_str(),
+        "--out".as_ref(),
+        run.as_os_str(),
+        "--in-process".as_ref(),
+        "--no-progress".as_ref(),
+        "--generations".as_ref(),
+        "100000".as_ref(),
+        "--report-every".as_ref(),
+        "0".as_ref(),
+    ]);
+    let page = run.join("report.html");
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while !page.is_file() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no report.html within 60 s"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let html = read(&run, "report.html");
+    assert!(
+        html.contains("<p id=\"in-progress\">In progress: "),
+        "{html}"
+    );
+    assert!(!run.join("summary.toml").exists(), "the run is still going");
+    let Some(browser) = chromium("a_run_in_progress_has_a_report_that_draws_in_a_browser") else {
+        return;
+    };
+    let url = format!("file://{}", page.display());
+    let (dom, log) = headless(&browser, &tmp.path().join("profile"), &url, &["--dump-dom"]);
+    let v = status(&dom, &log);
+    assert_eq!(
+        v["errors"],
+        serde_json::json!([]),
+        "console errors: {v}\n{log}"
+    );
+    assert!(v["plotPaths"].as_u64().unwrap() > 0, "no plot: {v}");
+}
+
+#[test]
 fn the_run_report_draws_in_a_browser() {
     let tmp = tempfile::tempdir().unwrap();
     let run = short_run(tmp.path());

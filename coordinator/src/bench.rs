@@ -116,6 +116,8 @@ async fn measure(
         lines: false,
         resume: None,
         checkpoint_every: crate::run::CHECKPOINT_EVERY,
+        // A measurement: the report only at the end.
+        report_every: Duration::MAX,
     };
     info!(job = %name, evaluators = %label, "measuring");
     let cpu = process_cpu();

@@ -225,6 +225,10 @@ pub struct EvalArgs {
     /// Seconds between checkpoints while a generation runs on the bus (0: after every result).
     #[arg(long, default_value_t = crate::run::CHECKPOINT_EVERY.as_secs_f64())]
     pub checkpoint_every: f64,
+    /// Seconds between rewrites of the run directory's report.html while the run goes (0: after
+    /// every generation); the last is written at the end.
+    #[arg(long, default_value_t = crate::run::REPORT_EVERY.as_secs_f64())]
+    pub report_every: f64,
     /// Share of a verified worker's results repeated on another worker and compared bit for
     /// bit (workers this coordinator did not start are on probation first); 0 trusts every
     /// worker.
@@ -254,6 +258,8 @@ pub enum CliError {
     Timeout(f64),
     #[error("--checkpoint-every must be a number of seconds >= 0, found {0}")]
     CheckpointEvery(f64),
+    #[error("--report-every must be a number of seconds >= 0, found {0}")]
+    ReportEvery(f64),
     #[error(transparent)]
     Verify(#[from] VerifyError),
 }
@@ -354,6 +360,8 @@ impl RunArgs {
             resume,
             checkpoint_every: Duration::try_from_secs_f64(self.eval.checkpoint_every)
                 .map_err(|_| CliError::CheckpointEvery(self.eval.checkpoint_every))?,
+            report_every: Duration::try_from_secs_f64(self.eval.report_every)
+                .map_err(|_| CliError::ReportEvery(self.eval.report_every))?,
         })
     }
 }

@@ -268,11 +268,18 @@ pub fn write_run_report(job: &Job, dir: &Path) -> Result<PathBuf, ReportError> {
     let best = Best::load(&dir.join("best.toml"))?;
     let (stage, seconds) = champion_stage(job, dir, &best)?;
     let mut html = page_start(&format!("{}: run report", job.name()));
-    let summary = read("summary.toml").unwrap_or_default();
+    // summary.toml is written at the end: before that, the run is going on.
+    let summary = match read("summary.toml") {
+        Ok(text) => summary_table(&text),
+        Err(_) => {
+            let rows = read("generations.csv").map_or(0, |t| t.lines().count().saturating_sub(1));
+            format!("<p id=\"in-progress\">In progress: {rows} generations so far. This page is written again every few minutes (<code>--report-every</code>) and at the end.</p>")
+        }
+    };
     let _ = writeln!(
         html,
         "<section id=\"summary\"><h2>Run</h2>{}<p>Champion: generation {}, fitness {}, replayed {:.2} s.</p></section>",
-        summary_table(&summary),
+        summary,
         best.generation,
         best.fitness,
         seconds
@@ -301,11 +308,14 @@ pub fn write_run_report(job: &Job, dir: &Path) -> Result<PathBuf, ReportError> {
         escape(job.source())
     );
     html.push_str(&page_end());
-    let path = dir.join("report.html");
-    std::fs::write(&path, html).map_err(|source| ReportError::Io {
-        path: path.clone(),
-        source,
-    })?;
+    // Written aside and renamed, so that a browser watching a run never reads half a page.
+    let (path, aside) = (dir.join("report.html"), dir.join("report.html.part"));
+    std::fs::write(&aside, html)
+        .and_then(|()| std::fs::rename(&aside, &path))
+        .map_err(|source| ReportError::Io {
+            path: path.clone(),
+            source,
+        })?;
     Ok(path)
 }
 

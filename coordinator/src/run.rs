@@ -56,6 +56,8 @@ pub struct RunConfig {
     pub resume: Option<Box<Checkpoint>>,
     /// How often a checkpoint is written while a generation runs on the bus.
     pub checkpoint_every: Duration,
+    /// How often report.html is rewritten between generations while the run goes.
+    pub report_every: Duration,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -147,6 +149,10 @@ fn record(
 /// A checkpoint is also written while a generation runs, at most this often (the default of
 /// `--checkpoint-every`).
 pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(2);
+/// The default of `--report-every`: a lab watching a many-hour run sees it every 2 minutes, at
+/// the cost of one replay of the champion (under a second for the biped).
+pub const REPORT_EVERY: Duration = Duration::from_secs(120);
+
 /// Between generations a checkpoint is written at most this often (and after the first and
 /// the last): for short generations, writing it is most of their cost.
 const CHECKPOINT_BETWEEN: Duration = Duration::from_millis(100);
@@ -184,6 +190,7 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
     let evaluations_before = state.evolution.evaluations();
     let mut saved = None;
     let mut snapshots = Snapshots::default();
+    let mut reported = Instant::now();
     let last = loop {
         if let Some(b) = bus.as_ref().filter(|_| verifying(&config)) {
             snapshots.keep(&state, b.dispatcher.oldest_unconfirmed());
@@ -198,6 +205,10 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
         let stats = close_generation(&config, &mut state, &mut dir, done, &mut saved)?;
         if state.evolution.finished() || shutdown.is_cancelled() {
             break stats;
+        }
+        if reported.elapsed() >= config.report_every {
+            report_so_far(&config, &state, &dir);
+            reported = Instant::now();
         }
     };
     // The last generation's state, whatever the throttle skipped.
@@ -511,6 +522,27 @@ fn close_generation(
         println!("{line}");
     }
     Ok(stats)
+}
+
+/// report.html of the run so far (the plot, the champion's replay and the page), for a lab to
+/// watch a long run; a failure is only a warning.
+fn report_so_far(config: &RunConfig, state: &Checkpoint, dir: &RunDir) {
+    let Some(c) = state.evolution.champion() else {
+        return;
+    };
+    let written = dir
+        .write_plot(&format!("{} (seed {})", config.job.name(), config.seed))
+        .map_err(|e| e.to_string())
+        .and_then(|()| {
+            let best = Best::new(&config.job, &c);
+            replay_champion(&config.job, &best, &dir.path).map_err(|e| e.to_string())
+        })
+        .and_then(|_| {
+            crate::report::write_run_report(&config.job, &dir.path).map_err(|e| e.to_string())
+        });
+    if let Err(e) = written {
+        tracing::warn!("report.html not rewritten: {e}");
+    }
 }
 
 /// The run's summary (without the dispatch counters); replays the champion on the way.
