@@ -75,6 +75,21 @@ fn check_report(out: &Path, lines: &[String]) -> String {
     md
 }
 
+/// `coordinator report` writes the comparison's pages again, each run's report first.
+fn report_again(out: &Path, rows: &[csv::StringRecord]) {
+    std::fs::remove_file(out.join("comparison.html")).unwrap();
+    for row in rows {
+        let run = out.join(&row[0]).join(format!("seed-{}", &row[1]));
+        std::fs::remove_file(run.join("report.html")).unwrap();
+    }
+    let again = finish(
+        coordinator_plain(&["report".as_ref(), out.as_os_str()]),
+        |_| {},
+    );
+    let written = again.iter().filter(|l| l.starts_with("wrote ")).count();
+    assert_eq!(written, 5, "{again:#?}");
+}
+
 #[test]
 fn two_jobs_over_two_seeds_make_one_table() {
     let tmp = tempfile::tempdir().unwrap();
@@ -135,24 +150,7 @@ fn two_jobs_over_two_seeds_make_one_table() {
     }
 
     let md = check_report(&out, &lines);
-    // `coordinator report` writes the comparison's pages again, each run's report first.
-    std::fs::remove_file(out.join("comparison.html")).unwrap();
-    for row in &rows {
-        std::fs::remove_file(
-            out.join(&row[0])
-                .join(format!("seed-{}/report.html", &row[1])),
-        )
-        .unwrap();
-    }
-    let again = finish(
-        coordinator_plain(&["report".as_ref(), out.as_os_str()]),
-        |_| {},
-    );
-    assert_eq!(
-        again.iter().filter(|l| l.starts_with("wrote ")).count(),
-        5,
-        "{again:#?}"
-    );
+    report_again(&out, &rows);
     check_report(&out, &lines);
 
     // Run again: every run is finished, nothing runs, the same table comes out.

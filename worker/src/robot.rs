@@ -444,21 +444,9 @@ impl RobotSim {
             }
             let base = if a.on { a.setpoint } else { q };
             a.driven = (base + adjust, max_torque);
-            let (parent, child) = (a.parent, a.child);
-            let local_axis = a.local_axis;
-            let angular = a.angular;
-            let a = &self.axes[i];
-            a.set_motor(&mut self.world, base + adjust, velocity, max_torque);
+            self.axes[i].set_motor(&mut self.world, base + adjust, velocity, max_torque);
             if torque != 0.0 {
-                let world_axis = *self.world.bodies[child].rotation() * local_axis;
-                let (on_child, on_parent) = (world_axis * torque, world_axis * -torque);
-                if angular {
-                    self.world.bodies[child].add_torque(on_child, true);
-                    self.world.bodies[parent].add_torque(on_parent, true);
-                } else {
-                    self.world.bodies[child].add_force(on_child, true);
-                    self.world.bodies[parent].add_force(on_parent, true);
-                }
+                self.add_axis_torque(i, torque);
             }
         }
         self.touching.fill(false);
@@ -528,6 +516,22 @@ impl RobotSim {
     /// How many surroundings (the ground, the obstacles, then the free bodies) the robot can touch.
     pub fn surroundings(&self) -> usize {
         self.surroundings
+    }
+
+    /// An effort channel's torque (N·m, or N on a prismatic axis) about axis `i`, between its
+    /// child and its parent.
+    fn add_axis_torque(&mut self, i: usize, torque: f32) {
+        let a = &self.axes[i];
+        let world_axis = *self.world.bodies[a.child].rotation() * a.local_axis;
+        let (on_child, on_parent) = (world_axis * torque, world_axis * -torque);
+        let (child, parent, angular) = (a.child, a.parent, a.angular);
+        if angular {
+            self.world.bodies[child].add_torque(on_child, true);
+            self.world.bodies[parent].add_torque(on_parent, true);
+        } else {
+            self.world.bodies[child].add_force(on_child, true);
+            self.world.bodies[parent].add_force(on_parent, true);
+        }
     }
 
     /// Per axis, what its motor was driven to in the last step and its torque bound (0 when
