@@ -59,7 +59,9 @@ def ours(exe, job, out, seconds=None, best=None):
         args += ["--best", str(best)]
     _, full = coordinator(exe, *args, *(["--seconds", str(seconds)] if seconds else []))
     cols = read_csv(out)
-    _, setup = coordinator(exe, *args, "--steps", "1")
+    # The set-up alone: a one-step replay, written beside (not over) the episode.
+    one_step = [out.with_suffix(".setup.csv") if a == str(out) else a for a in args]
+    _, setup = coordinator(exe, *one_step, "--steps", "1")
     simulated = cols["time"][-1]
     return cols, simulated / max(full - setup, 1e-9)
 

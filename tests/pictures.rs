@@ -10,6 +10,7 @@
 
 mod support;
 
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -27,24 +28,13 @@ fn replay_writes_a_gif_and_a_filmstrip() {
     let tmp = tempfile::tempdir().unwrap();
     let run = short_run(tmp.path());
     let (gif, strip) = (tmp.path().join("replay.gif"), tmp.path().join("strip.png"));
-    let out = Command::new(COORDINATOR)
-        .args(["replay", "--job"])
-        .arg(job("pendulum-short.toml"))
-        .arg("--best")
-        .arg(run.join("best.toml"))
-        .args(["--seconds", "2", "--speed", "2", "--frames", "4", "--gif"])
-        .arg(&gif)
-        .arg("--filmstrip")
-        .arg(&strip)
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (job, best) = (job("pendulum-short.toml"), run.join("best.toml"));
+    let mut args: Vec<&OsStr> = vec!["replay".as_ref(), "--job".as_ref(), job.as_os_str()];
+    args.extend([OsStr::new("--best"), best.as_os_str()]);
+    args.extend(["--seconds", "2", "--speed", "2", "--frames", "4"].map(OsStr::new));
+    args.extend([OsStr::new("--gif"), gif.as_os_str()]);
+    args.extend([OsStr::new("--filmstrip"), strip.as_os_str()]);
+    let stdout = coordinator_says(&args);
     assert!(stdout.contains("filmstrip of 4 frames"), "{stdout}");
     let png = tiny_skia::Pixmap::load_png(&strip).unwrap();
     assert_eq!((png.width(), png.height()), (4 * 320 + 3 * 4, 240));
@@ -131,18 +121,7 @@ fn coordinator_report_rewrites_a_runs_report_from_its_replay_csv() {
         best.replace(genome, "genome = [1.0]"),
     )
     .unwrap();
-    let out = Command::new(COORDINATOR)
-        .arg("report")
-        .arg(&run)
-        .env("RUST_LOG", "warn")
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stdout = coordinator_says(&["report".as_ref(), run.as_os_str()]);
     assert!(stdout.contains("report.html"), "{stdout}");
     let html = read(&run, "report.html");
     assert!(
@@ -155,11 +134,7 @@ fn coordinator_report_rewrites_a_runs_report_from_its_replay_csv() {
             "no {id} section"
         );
     }
-    let out = Command::new(COORDINATOR)
-        .arg("report")
-        .arg(tmp.path())
-        .output()
-        .unwrap();
+    let out = coordinator_output(&["report".as_ref(), tmp.path().as_os_str()]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         !out.status.success() && stderr.contains("neither a run directory"),

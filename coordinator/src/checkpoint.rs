@@ -85,6 +85,15 @@ impl Checkpoint {
         write_atomic(&path, &bytes)
     }
 
+    /// The job as this state holds it (its text, origin and the files it names).
+    pub fn job(&self) -> Result<protocol::Job, protocol::JobError> {
+        protocol::Job::parse_with(
+            &self.job_source,
+            &self.job_origin,
+            self.job_includes.clone(),
+        )
+    }
+
     pub fn load(dir: &Path) -> Result<Self, CheckpointError> {
         let path = dir.join(FILE);
         let bytes = std::fs::read(&path).map_err(|source| CheckpointError::Read {

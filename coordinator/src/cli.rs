@@ -276,12 +276,7 @@ impl RunArgs {
     pub fn load_job(&self) -> Result<(Job, Option<Box<Checkpoint>>), CliError> {
         if let Some(dir) = &self.resume {
             let checkpoint = Checkpoint::load(dir)?;
-            let job = Job::parse_with(
-                &checkpoint.job_source,
-                &checkpoint.job_origin,
-                checkpoint.job_includes.clone(),
-            )?;
-            return Ok((job, Some(Box::new(checkpoint))));
+            return Ok((checkpoint.job()?, Some(Box::new(checkpoint))));
         }
         Ok((Job::load(self.job.as_ref().ok_or(CliError::NoJob)?)?, None))
     }

@@ -31,30 +31,21 @@ pub enum ExportError {
     },
 }
 
-/// The MJCF model of `job`'s robot scene, with its physics step (`dt / substeps`) and gravity.
-pub fn model_of(job: &Job) -> Option<String> {
+/// Writes the model of `args.job`'s robot scene, with its physics step (`dt / substeps`) and
+/// gravity, and says where.
+pub fn run(args: &ExportMjcfArgs) -> Result<PathBuf, ExportError> {
+    let job = Job::load(&args.job)?;
     let Scene::Robot(scene) = job.scene() else {
-        return None;
+        return Err(ExportError::NotARobot {
+            job: args.job.display().to_string(),
+        });
     };
     let options = MjcfOptions {
         timestep: job.dt() / scene.spec.substeps as f64,
         gravity: scene.spec.gravity,
     };
-    Some(export(&scene.robot, &options))
-}
-
-/// Writes the model of `args.job` and says where.
-pub fn run(args: &ExportMjcfArgs) -> Result<PathBuf, ExportError> {
-    let job = Job::load(&args.job)?;
-    let xml = model_of(&job).ok_or_else(|| ExportError::NotARobot {
-        job: args.job.display().to_string(),
-    })?;
-    let out = args.out.clone().unwrap_or_else(|| {
-        let Scene::Robot(scene) = job.scene() else {
-            unreachable!("a robot scene")
-        };
-        PathBuf::from(format!("{}.xml", scene.robot.name))
-    });
+    let xml = export(&scene.robot, &options);
+    let out = (args.out.clone()).unwrap_or_else(|| format!("{}.xml", scene.robot.name).into());
     std::fs::write(&out, xml).map_err(|source| ExportError::Write {
         path: out.clone(),
         source,

@@ -4,7 +4,6 @@
 
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::report::{write_comparison, write_run_report, ReportError};
-use protocol::Job;
 use std::path::{Path, PathBuf};
 
 /// `coordinator report`: a run's or a comparison's report, written again.
@@ -74,11 +73,6 @@ pub fn rewrite_report(dir: &Path) -> Result<Vec<PathBuf>, RewriteError> {
 
 /// The report of the run in `dir`, its job as the checkpoint holds it.
 fn run_report(dir: &Path) -> Result<PathBuf, RewriteError> {
-    let checkpoint = Checkpoint::load(dir)?;
-    let job = Job::parse_with(
-        &checkpoint.job_source,
-        &checkpoint.job_origin,
-        checkpoint.job_includes.clone(),
-    )?;
+    let job = Checkpoint::load(dir)?.job()?;
     Ok(write_run_report(&job, dir)?)
 }

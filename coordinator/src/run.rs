@@ -190,7 +190,7 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
     let evaluations_before = state.evolution.evaluations();
     let mut saved = None;
     let mut snapshots = Snapshots::default();
-    let mut reported = Instant::now();
+    let (mut reported, mut replayed) = (Instant::now(), None);
     let last = loop {
         if let Some(b) = bus.as_ref().filter(|_| verifying(&config)) {
             snapshots.keep(&state, b.dispatcher.oldest_unconfirmed());
@@ -207,7 +207,7 @@ pub async fn run(config: RunConfig, shutdown: CancellationToken) -> Result<Summa
             break stats;
         }
         if reported.elapsed() >= config.report_every {
-            report_so_far(&config, &state, &dir);
+            report_so_far(&config, &state, &dir, &mut replayed);
             reported = Instant::now();
         }
     };
@@ -525,17 +525,30 @@ fn close_generation(
 }
 
 /// report.html of the run so far (the plot, the champion's replay and the page), for a lab to
-/// watch a long run; a failure is only a warning.
-fn report_so_far(config: &RunConfig, state: &Checkpoint, dir: &RunDir) {
+/// watch a long run; the champion is replayed only when it is not the one `replayed` last. A
+/// failure is only a warning.
+fn report_so_far(
+    config: &RunConfig,
+    state: &Checkpoint,
+    dir: &RunDir,
+    replayed: &mut Option<(u32, u32, usize, u64)>,
+) {
     let Some(c) = state.evolution.champion() else {
         return;
     };
+    // A roll-back may put another individual at the same place: its fitness tells them apart.
+    let which = Some((c.phase, c.generation, c.index, c.fitness.to_bits()));
     let written = dir
         .write_plot(&format!("{} (seed {})", config.job.name(), config.seed))
         .map_err(|e| e.to_string())
         .and_then(|()| {
+            if *replayed == which {
+                return Ok(());
+            }
             let best = Best::new(&config.job, &c);
-            replay_champion(&config.job, &best, &dir.path).map_err(|e| e.to_string())
+            replay_champion(&config.job, &best, &dir.path).map_err(|e| e.to_string())?;
+            *replayed = which;
+            Ok(())
         })
         .and_then(|_| {
             crate::report::write_run_report(&config.job, &dir.path).map_err(|e| e.to_string())

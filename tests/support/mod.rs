@@ -4,6 +4,7 @@
 
 #![allow(dead_code)]
 
+use std::ffi::OsStr;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -419,27 +420,38 @@ pub fn recorded_fitness(run: &Path) -> f64 {
 /// arguments (e.g. `--seconds 20`), within [`LINE_LIMIT`]; checks that it succeeded and returns
 /// what it printed.
 pub fn replay(job: &Path, run: &Path, extra: &[&str]) -> String {
+    let (best, out) = (run.join("best.toml"), run.join("episode.csv"));
+    let mut args: Vec<&OsStr> = vec!["replay".as_ref(), "--job".as_ref(), job.as_os_str()];
+    args.extend([
+        OsStr::new("--best"),
+        best.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    args.extend(extra.iter().map(OsStr::new));
+    coordinator_says(&args)
+}
+
+/// The coordinator run with `args` to its end (`RUST_LOG=warn`), within [`LINE_LIMIT`].
+pub fn coordinator_output(args: &[&OsStr]) -> std::process::Output {
     let child = Command::new(COORDINATOR)
-        .args(["replay", "--job"])
-        .arg(job)
-        .arg("--best")
-        .arg(run.join("best.toml"))
-        .arg("--out")
-        .arg(run.join("episode.csv"))
-        .args(extra)
+        .args(args)
         .env("RUST_LOG", "warn")
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("replay starts");
-    let out = output_within(child, LINE_LIMIT, "coordinator replay");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
+        .expect("the coordinator starts");
+    output_within(child, LINE_LIMIT, "coordinator")
+}
+
+/// [`coordinator_output`], checked to have succeeded: what it printed.
+pub fn coordinator_says(args: &[&OsStr]) -> String {
+    let out = coordinator_output(args);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stdout}{stderr}");
+    stdout
 }
 
 /// Replays the run's `best.toml` with `coordinator replay` into `<run>/episode.csv`, checks

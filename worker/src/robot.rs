@@ -628,3 +628,41 @@ impl RobotSim {
         ([p.x, p.y, p.z], [r.x, r.y, r.z, r.w])
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `Body::inertia` (what the MJCF export writes) is what rapier gives the body's collider.
+    #[test]
+    fn the_descriptions_inertias_are_rapiers() {
+        let body = |shape, size, radius, length| Body {
+            name: "b".into(),
+            shape,
+            size,
+            radius,
+            length,
+            position: [0.0; 3],
+            rotation: [0.0; 3],
+            mass: Some(2.5),
+            density: 1000.0,
+            friction: 1.0,
+            fixed: false,
+            collides: true,
+        };
+        for b in [
+            body(Shape::Box, Some([0.2, 0.5, 0.9]), None, None),
+            body(Shape::Sphere, None, Some(0.3), None),
+            body(Shape::Capsule, None, Some(0.05), Some(0.4)),
+            body(Shape::Cylinder, None, Some(0.1), Some(0.6)),
+        ] {
+            let rapier = collider(&b).build().mass_properties().principal_inertia();
+            let mut theirs = [rapier.x, rapier.y, rapier.z].map(f64::from);
+            let mut ours = b.inertia();
+            theirs.sort_by(f64::total_cmp);
+            ours.sort_by(f64::total_cmp);
+            let close = (0..3).all(|i| (ours[i] - theirs[i]).abs() <= 1e-5 * theirs[i]);
+            assert!(close, "{:?}: ours {ours:?}, rapier's {theirs:?}", b.shape);
+        }
+    }
+}
